@@ -103,3 +103,17 @@ def distill(
         pose_noise=pose_noise, seed=seed, checkpoint_every=checkpoint_every,
     )  # fmt: skip
     _run(cfg, threads, fresh)
+
+
+@train_app.command("export")
+def export(
+    run: Path = typer.Option(..., "--run", help="a finished run folder (train_config.json, metrics.jsonl, model/)"),
+    out: Path = typer.Option(..., "--out", help="model folder to write"),
+    command: str = typer.Option("", "--command", help="the command that trained it (for the model card)"),
+    fp32: bool = typer.Option(False, "--fp32", help="keep fp32 weights (default: fp16)"),
+) -> None:
+    """Write a trained model as a shippable folder (fp16 weights + MODEL_CARD.md)."""
+    from evograsp.training.export import export_model
+
+    path = export_model(run, out, command, fp16=not fp32)
+    print(f"exported {path}")

@@ -118,7 +118,7 @@ class Evolver:
             tokens = self.model.model.encode(self.sampler.objects(self.objects))
         for g in self.opt.param_groups:
             g["lr"] = self.state["lr"]
-        losses = []
+        losses, ratios = [], []
         n_steps = len(res.timesteps) - 1
         for _ in range(cfg.n_ft):
             for n in range(n_steps):
@@ -131,6 +131,7 @@ class Evolver:
                 loss.backward()
                 self.opt.step()
                 losses.append(float(loss.detach()))
+                ratios.append(float(r.detach().abs().mean()))
         # implicit reward after the update: Σ_n log-ratio per grasp; accuracy over (preferred, not) pairs
         self.model.eval()
         with torch.no_grad():
@@ -138,6 +139,7 @@ class Evolver:
                          for n in range(n_steps))  # fmt: skip
         pos, neg = reward[labels > 0], reward[labels < 0]
         acc = float((pos[:, None] > neg[None, :]).float().mean()) if len(pos) and len(neg) else float("nan")
+        self._last_log_ratio = max(ratios) if ratios else 0.0
         return sum(losses) / max(len(losses), 1), acc
 
     def propose(self, r: int) -> SampleResult:
@@ -168,7 +170,8 @@ class Evolver:
         record = {
             "round": r, "suc6": succ, "pen_mm": float(labels.info["pen_mm"].mean()) if "pen_mm" in labels.info else None,
             "preferred": int((labels.labels > 0).sum()), "not_preferred": int((labels.labels < 0).sum()),
-            "lr": self.state["lr"], "loss": loss, "pref_accuracy": acc, **(timing or {}), "time_finetuning_s": t1 - t0,
+            "lr": self.state["lr"], "loss": loss, "pref_accuracy": acc, "max_abs_log_ratio": self._last_log_ratio,
+            **(timing or {}), "time_finetuning_s": t1 - t0,
         }  # fmt: skip
         t2 = time.perf_counter()
         record.update(self._held_out(r))

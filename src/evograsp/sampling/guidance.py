@@ -24,22 +24,36 @@ class PhysicsGuidance:
     strength: float = 1.0
     #: ERF as the total depth of penetrating hand points ("sum") or the deepest one ("max")
     erf_reduce: str = "sum"
+    #: norm of the guided step relative to the noise it replaces (the anchors: 1)
+    scale: float = 1.0
 
     def energy(self, poses: torch.Tensor, distance: Callable) -> torch.Tensor:
         """(B, 33) canonical poses → (B,) E."""
         t = physics_terms(self.hand, poses, distance, erf_reduce=self.erf_reduce)
         return (t.srf + t.spf + self.erf_weight * t.erf).abs()
 
-    def noise(self, x0: torch.Tensor, noise: torch.Tensor, to_pose: Callable, distance: Callable) -> torch.Tensor:
-        """The guided replacement for ``noise`` (B, D) given the denoised estimate ``x0`` (B, D) in model
-        space; ``to_pose`` maps model space to canonical poses (differentiably)."""
+    def descent(self, x0: torch.Tensor, to_pose: Callable, distance: Callable) -> tuple[torch.Tensor, torch.Tensor]:
+        """Unit direction of steepest descent of E at ``x0`` (B, D) in model space, and the gradient norm (B, 1)."""
         with torch.enable_grad():
             x = x0.detach().requires_grad_(True)
             (grad,) = torch.autograd.grad(self.energy(to_pose(x), distance).sum(), x)
         norm = grad.norm(dim=-1, keepdim=True)
-        direction = torch.where(norm > 1e-12, -grad / norm.clamp_min(1e-12), torch.zeros_like(grad))
-        guided = direction * noise.norm(dim=-1, keepdim=True)
+        return torch.where(norm > 1e-12, -grad / norm.clamp_min(1e-12), torch.zeros_like(grad)), norm
+
+    def noise(self, x0: torch.Tensor, noise: torch.Tensor, to_pose: Callable, distance: Callable) -> torch.Tensor:
+        """The guided replacement for ``noise`` (B, D) given the denoised estimate ``x0`` (B, D) in model
+        space; ``to_pose`` maps model space to canonical poses (differentiably)."""
+        direction, norm = self.descent(x0, to_pose, distance)
+        guided = direction * noise.norm(dim=-1, keepdim=True) * self.scale
         guided = torch.where(norm > 1e-12, guided, noise)  # nothing to follow: keep the noise
         if self.strength >= 1.0:
             return guided
         return (1 - self.strength**2) ** 0.5 * noise + self.strength * guided
+
+    def refine(self, x: torch.Tensor, to_pose: Callable, distance: Callable, steps: int, size: float) -> torch.Tensor:
+        """``steps`` normalised descent steps of length ``size`` (model-space units) on the final sample:
+        an optional polish after the last (unguided) step, beyond the anchors' rule."""
+        for _ in range(steps):
+            direction, _ = self.descent(x, to_pose, distance)
+            x = x + size * direction
+        return x
