@@ -59,3 +59,19 @@ def test_guided_noise_keeps_the_norm_and_descends_the_energy():
     e1 = guide.energy(to_pose(x0 + 1e-3 * u), obj.sdf)
     moved = e0 > 0
     assert moved.any() and (e1[moved] <= e0[moved] + 1e-7).all()
+
+
+def test_refinement_lowers_the_energy_and_applies_to_guided_sampling_only():
+    obj = _obj()
+    model = tiny_model("consistency")
+    plain = GraspSampler(model)
+    polished = GraspSampler(model, refine_steps=10, refine_size=0.01)
+    a = plain.sample(obj, 8, steps=4, guided=True, seed=2)
+    b = polished.sample(obj, 8, steps=4, guided=True, seed=2)
+    # same trajectory up to the last sample, which the refinement moved downhill
+    assert torch.equal(a.trajectory[:-1], b.trajectory[:-1]) and not torch.equal(a.poses, b.poses)
+    e_a, e_b = (plain.guidance.energy(r.poses, obj.sdf) for r in (a, b))
+    assert e_b.mean() < e_a.mean()
+    u_a = plain.sample(obj, 8, steps=4, guided=False, seed=2)
+    u_b = polished.sample(obj, 8, steps=4, guided=False, seed=2)
+    assert torch.equal(u_a.poses, u_b.poses)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import json
-import shutil
 import sys
 from pathlib import Path
 
@@ -24,8 +23,6 @@ from evograsp.objects.mesh import load_mesh  # noqa: E402
 from evograsp.pose import matrix_to_quat, rot6d_to_matrix  # noqa: E402
 from evograsp.view import build_glb_scene, grasp_scene, hand_parts, scene_html, write_glb, write_html  # noqa: E402
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--ignore-gpu-blocklist"]
 
 
 @pytest.fixture(scope="module")
@@ -129,15 +126,6 @@ def test_view_command_writes_files_and_says_what_is_missing(grasp_file, tmp_path
 
 
 # ---- in a real headless browser -------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright for Python is not installed")
-    if not Path(CHROMIUM).is_file() or shutil.which(CHROMIUM) is None:
-        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 def canvas_pixels(page) -> np.ndarray:

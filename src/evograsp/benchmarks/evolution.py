@@ -7,7 +7,6 @@ drawn with new seeds, never on the grasps it trained on.
 
 from __future__ import annotations
 
-import json
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -114,19 +113,21 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
     return data
 
 
-def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig, betas=(0.1, 1.0, 2.0),
-                         n_fts=(1, 5), steps=(2, 4)) -> dict:  # fmt: skip
+#: (K, β, N_ft): β × N_ft at K = 4, and K = 2 at the defaults
+HYPER_GRID = tuple((4, b, n) for b in (0.1, 1.0, 2.0) for n in (1, 5)) + ((2, 1.0, 1),)
+
+
+def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig,
+                         grid=HYPER_GRID) -> dict:  # fmt: skip
     results = []
-    for k in steps:
-        for beta in betas:
-            for n_ft in n_fts:
-                cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
-                tag = f"K{k}_beta{beta:g}_nft{n_ft}"
-                logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag, lambda o: SimPreference(),
-                                       lambda o: sim_evaluator(), desc=tag)  # fmt: skip
-                suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
-                results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
-                                "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
+    for k, beta, n_ft in grid:
+        cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
+        tag = f"K{k}_beta{beta:g}_nft{n_ft}"
+        logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag, lambda o: SimPreference(),
+                               lambda o: sim_evaluator(), desc=tag)  # fmt: skip
+        suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
+        results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
+                        "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
     data = {"benchmark": "hyperparameters", "rounds": base.rounds, "objects": [o.name for o in objects], "rows": results,
             "machine": machine()}  # fmt: skip
     rows = [[r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results]

@@ -8,13 +8,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from evograsp.benchmarks.common import Table, machine, save_result
 from evograsp.console import progress
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
-from evograsp.sampling import GraspSampler
+from evograsp.sampling import DEFAULT_REFINE_STEPS, GraspSampler
 
 
 @dataclass(frozen=True)
@@ -23,13 +22,14 @@ class Row:
     model: str
     steps: int
     guided: bool
+    refine: int = 0  # physics descent steps after guided sampling (0: the anchors' rule only)
 
 
 def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, workers: int | None) -> dict:
     """Sample ``num`` grasps per object (timed, one object at a time), judge them, aggregate."""
     from evograsp.sim import PROTOCOL_V1, evaluate_object
 
-    sampler = GraspSampler(GraspModel.from_pretrained(row.model))
+    sampler = GraspSampler(GraspModel.from_pretrained(row.model), refine_steps=row.refine)
     sampler.sample(objects[0], 2, steps=min(row.steps, 2), guided=row.guided, seed=seed)  # warm-up
     times, results = [], []
     for k, obj in enumerate(objects):
@@ -42,7 +42,7 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
     per_obj = {o.name: {"suc6": float(r.suc6.mean()), "suc1": float(r.suc1.mean()), "pen_mm": float(r.pen_mm.mean()),
                         "time_s": t} for o, r, t in zip(objects, results, times)}  # fmt: skip
     return {
-        "name": row.name, "model": row.model, "steps": row.steps, "guided": row.guided,
+        "name": row.name, "model": row.model, "steps": row.steps, "guided": row.guided, "refine": row.refine,
         "suc6": float(suc6.mean()), "suc1": float(np.concatenate([r.suc1 for r in results]).mean()),
         "pen_mm": float(np.concatenate([r.pen_mm for r in results]).mean()),
         "diversity": float(np.mean([r.summary()["diversity"] for r in results if r.suc6.any()] or [np.nan])),
@@ -59,6 +59,8 @@ def table1_rows(teacher: str, cm: str, teacher_steps: int = 100) -> list[Row]:
             Row(f"teacher DDPM-{teacher_steps} unguided", teacher, teacher_steps, False)]  # fmt: skip
     for guided in (True, False):
         rows += [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in (1, 2, 4, 8)]
+    # beyond the anchors: guided sampling followed by a short physics descent (`evograsp grasp`'s default)
+    rows += [Row(f"CM-{k} guided + refine {DEFAULT_REFINE_STEPS}", cm, k, True, DEFAULT_REFINE_STEPS) for k in (4, 8)]
     return rows
 
 
@@ -85,7 +87,8 @@ def table1(teacher: str, cm: str, objects, out: Path, num: int = 32, seed: int =
 
 def table2(cm_plain: str, cm_pgd: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4) -> dict:
     rows = [Row("CM only", cm_plain, steps, False), Row("+ PGD (physics in distillation)", cm_pgd, steps, False),
-            Row("+ PGS (physics-guided sampling)", cm_plain, steps, True), Row("+ PGD + PGS", cm_pgd, steps, True)]  # fmt: skip
+            Row("+ PGS (physics-guided sampling)", cm_plain, steps, True), Row("+ PGD + PGS", cm_pgd, steps, True),
+            Row(f"+ PGD + PGS + refine {DEFAULT_REFINE_STEPS} (beyond the paper)", cm_pgd, steps, True, DEFAULT_REFINE_STEPS)]  # fmt: skip
     results = run_rows(rows, objects, num, seed, workers, "table 2")
     data = {"benchmark": "table2", "steps": steps, "num_objects": len(objects), "grasps_per_object": num,
             "rows": results, "machine": machine()}  # fmt: skip
@@ -135,7 +138,8 @@ def cross_dataset(cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int
 
     gs = load_dataset("dexgraspnet", dexgraspnet_root)
     objects = [load_object(o.mesh, o.scale, name=o.name) for o in gs.objects]
-    model_rows = run_rows([Row(f"CM-{steps} guided", cm, steps, True), Row(f"CM-{steps} unguided", cm, steps, False)],
+    model_rows = run_rows([Row(f"CM-{steps} guided + refine {DEFAULT_REFINE_STEPS}", cm, steps, True, DEFAULT_REFINE_STEPS),
+                           Row(f"CM-{steps} guided", cm, steps, True), Row(f"CM-{steps} unguided", cm, steps, False)],
                           objects, num, seed, workers, "cross-dataset")  # fmt: skip
     gt = [evaluate_object(o, gs.poses[gs.indices_of(k)][:num], protocol=PROTOCOL_V1, workers=workers, progress=False)
           for k, o in enumerate(objects)]  # fmt: skip

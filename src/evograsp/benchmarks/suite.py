@@ -6,6 +6,7 @@ assembling them; docs/RESULTS.md is that file plus the commands, machine and the
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -40,13 +41,15 @@ class Sizes:
     @staticmethod
     def of(quick: bool) -> "Sizes":
         return Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1) if quick else Sizes(
-            objects=None, grasps=32, rounds=10, hyper_objects=3, hyper_rounds=5)  # fmt: skip
+            objects=None, grasps=32, rounds=10, hyper_objects=2, hyper_rounds=3)  # fmt: skip
 
 
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
-        dexgraspnet_root=None, workers: int | None = None) -> dict:  # fmt: skip
+        dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None) -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
+    if rounds is not None:
+        sz = replace(sz, rounds=rounds)
     objs = test_objects(root, sz.objects)
     evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
     evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.grasps, steps=4)
@@ -77,14 +80,19 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         elif name == "cross_dataset" and dexgraspnet_root:
             done[name] = generation.cross_dataset(models.cm, dexgraspnet_root, out, sz.grasps, workers=workers)
         timings[name] = time.perf_counter() - t0
-    summary = {"quick": quick, "models": models.__dict__, "benchmarks": list(done), "seconds": timings, "machine": machine()}
+    summary = {"quick": quick, "sizes": sz.__dict__, "models": models.__dict__, "benchmarks": list(done), "seconds": timings, "machine": machine()}
+    runs = out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
+    with runs.open("a") as f:
+        f.write(json.dumps(summary) + "\n")
     write_json(out / "summary.json", summary)
-    assemble(out, [n for n in BENCHMARKS if n in done])
+    # results.md gathers every benchmark present in the folder, so ``--only`` runs add up
+    assemble(out, list(BENCHMARKS))
     return summary
 
 
 def assemble(out: Path, names: list[str]) -> Path:
-    """Concatenate the benchmarks' markdown tables (and plot links) into ``<out>/results.md``."""
+    """Concatenate the markdown tables (and plot links) of those of ``names`` present in ``out``
+    into ``<out>/results.md``."""
     parts = []
     md_name = {"steps": "steps_curve", "hyper": "hyperparameters"}
     for n in names:

@@ -24,6 +24,7 @@ def bench(
     cm_plain: Optional[Path] = typer.Option(None, "--cm-plain", help="CM distilled without physics (Table 2)"),
     cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6)"),
     workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
+    rounds: Optional[int] = typer.Option(None, "--rounds", help="evolution rounds (default: 10; --quick: 2)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -40,7 +41,10 @@ def bench(
     models = suite.Models(str(teacher or shipped_model_path("teacher")), str(cm or shipped_model_path("consistency")),
                           str(plain) if plain else None, str(degraded) if degraded else None)  # fmt: skip
     dgn = dexgraspnet_root or find_data("dexgraspnet_sample")
-    summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers)
+    if rounds is not None and rounds < 1:
+        raise InputError("--rounds must be at least 1")
+    summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
+                        rounds=rounds)
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:

@@ -22,6 +22,7 @@ def grasp(
     scale: float = typer.Option(1.0, "--scale", help="multiply mesh vertices by this (e.g. 0.001 for millimetres)"),
     seed: int = typer.Option(0, "--seed"),
     solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim"),
+    refine: int = typer.Option(10, "--refine", help="physics descent steps on the final guided sample (0: the anchors' rule only)"),
 ) -> None:
     from evograsp.data import GraspSet, ObjectRef
     from evograsp.errors import InputError
@@ -33,14 +34,16 @@ def grasp(
         raise InputError("--num must be at least 1")
     if steps < 1:
         raise InputError("--steps must be at least 1")
+    if refine < 0:
+        raise InputError("--refine must be 0 or more")
     obj = load_object(mesh, scale)
     net = load_model(model)
-    res = GraspSampler(net).sample(obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver)
+    res = GraspSampler(net, refine_steps=0 if no_guidance else refine).sample(obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver)
     gs = GraspSet(
         res.poses, res.obj_index, [ObjectRef(obj.name, str(mesh.resolve()), scale)],
         {"trajectory": res.trajectory.transpose(0, 1).contiguous()},
         {"model": str(model) if model else "shipped:consistency", "kind": net.config.kind, "steps": steps,
-         "guided": not no_guidance, "seed": seed, "timesteps": res.timesteps, "seconds": res.seconds},
+         "guided": not no_guidance, "refine_steps": 0 if no_guidance else refine, "seed": seed, "timesteps": res.timesteps, "seconds": res.seconds},
     )  # fmt: skip
     gs.save(out)
     print(f"wrote {num} grasps for {obj.name} to {out} in {res.seconds:.2f} s "

@@ -73,13 +73,4 @@ def label(
     print(f"labelling {session.obj.name}: batch {session.batch_id} (round {session.store.batch(session.batch_id).round}),"
           f" store {session.store.path}, run {session.run_dir}")  # fmt: skip
     print(f"open {server.url} (Ctrl-C to stop)", flush=True)
-    if open_browser:
-        import webbrowser
-
-        webbrowser.open(server.url)
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.httpd.server_close()
+    server.serve_until_interrupted(open_browser)

@@ -74,13 +74,4 @@ def view(
 
         server = WebServer(page_routes(scene_html(scenes, title, mode="serve")), host, port)
         print(f"viewer at {server.url} (Ctrl-C to stop)", flush=True)
-        if open_browser:
-            import webbrowser
-
-            webbrowser.open(server.url)
-        try:
-            server.serve_forever()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.httpd.server_close()
+        server.serve_until_interrupted(open_browser)

@@ -13,7 +13,7 @@ from evograsp.demo.objects import demo_objects
 from evograsp.demo.report import write_report
 from evograsp.models import GraspModel
 from evograsp.models.shipped import shipped_model_path
-from evograsp.sampling import GraspSampler
+from evograsp.sampling import DEFAULT_REFINE_STEPS, GraspSampler
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,8 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     cm_path = Path(cm_path or shipped_model_path("consistency"))
     teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
-    sampler = GraspSampler(GraspModel.from_pretrained(cm_path))
+    cm = GraspModel.from_pretrained(cm_path)
+    sampler = GraspSampler(cm, refine_steps=DEFAULT_REFINE_STEPS)  # refinement applies to guided sampling only
     rows, views = [], []
     t_start = time.perf_counter()
     for obj in progress(objs, desc="generate + judge", unit="obj"):

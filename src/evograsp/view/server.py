@@ -177,6 +177,19 @@ class WebServer:
     def serve_forever(self) -> None:
         self.httpd.serve_forever()
 
+    def serve_until_interrupted(self, open_browser: bool = False) -> None:
+        """Serve in the foreground (optionally opening the page in a browser) until Ctrl-C."""
+        if open_browser:
+            import webbrowser
+
+            webbrowser.open(self.url)
+        try:
+            self.serve_forever()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.httpd.server_close()
+
     def start(self) -> "WebServer":
         """Serve from a background thread (tests, notebooks)."""
         self._thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)

@@ -1,0 +1,92 @@
+"""``evograsp grasp`` with the shipped models: a canonical grasp file for any mesh, reproducible by seed,
+and one clear line (exit 2) for each kind of bad input."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import trimesh
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from tiny import tiny_config, tiny_model  # noqa: E402
+
+from evograsp.cli import main  # noqa: E402
+from evograsp.data import GraspSet  # noqa: E402
+from evograsp.hand import load_hand  # noqa: E402
+from evograsp.models import GraspModel  # noqa: E402
+from evograsp.models.shipped import shipped_model_path  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def mug(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("grasp_cli") / "can.stl"
+    trimesh.creation.cylinder(radius=0.033, height=0.11, sections=32).export(path)
+    return path
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err and "\n" not in err and "Traceback" not in err
+    return err
+
+
+def test_shipped_models_load_and_are_what_their_cards_say():
+    for name, kind in (("consistency", "consistency"), ("teacher", "teacher")):
+        path = shipped_model_path(name)
+        model = GraspModel.from_pretrained(path)
+        assert model.config.kind == kind and (path / "MODEL_CARD.md").is_file()
+        assert (path / "model.safetensors").stat().st_size < 15e6  # fp16, both together ≤ 30 MB
+
+
+def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
+    a, b, c = (tmp_path / f"{n}.safetensors" for n in "abc")
+    assert main(["grasp", "--mesh", str(mug), "--num", "6", "--steps", "4", "--seed", "1", "--out", str(a)]) == 0
+    assert "wrote 6 grasps" in capsys.readouterr().out
+    assert main(["grasp", "--mesh", str(mug), "--num", "6", "--steps", "4", "--seed", "1", "--out", str(b)]) == 0
+    assert main(["grasp", "--mesh", str(mug), "--num", "6", "--steps", "2", "--no-guidance", "--out", str(c)]) == 0
+    ga, gb, gc = GraspSet.load(a), GraspSet.load(b), GraspSet.load(c)
+    assert ga.poses.shape == (6, 33) and torch.equal(ga.poses, gb.poses) and not torch.equal(ga.poses, gc.poses)
+    hand = load_hand()
+    q = ga.poses[:, 9:]
+    assert (q >= hand.joint_lower - 1e-6).all() and (q <= hand.joint_upper + 1e-6).all()
+    meta = ga.info
+    assert meta["guided"] and meta["refine_steps"] == 10 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
+    meta_c = gc.info
+    assert not meta_c["guided"] and meta_c["refine_steps"] == 0
+
+
+def test_bad_inputs_give_one_line(mug, tmp_path, capsys):
+    out = str(tmp_path / "g.safetensors")
+    # a mesh in millimetres
+    mm = tmp_path / "can_mm.stl"
+    trimesh.creation.cylinder(radius=33.0, height=110.0, sections=32).export(mm)
+    assert main(["grasp", "--mesh", str(mm), "--out", out]) == 2
+    assert "--scale" in one_line_error(capsys)
+    # an unreadable mesh
+    junk = tmp_path / "junk.obj"
+    junk.write_text("this is not a mesh\n")
+    assert main(["grasp", "--mesh", str(junk), "--out", out]) == 2
+    one_line_error(capsys)
+    # a checkpoint whose weights do not match its config
+    foreign = tmp_path / "foreign"
+    tiny_model("consistency").save_pretrained(foreign)
+    cfg = tiny_config("consistency").to_dict()
+    cfg["denoiser"]["width"] = 48
+    (foreign / "config.json").write_text(json.dumps(cfg))
+    assert main(["grasp", "--mesh", str(mug), "--model", str(foreign), "--out", out]) == 2
+    assert "config" in one_line_error(capsys)
+    # a truncated weights file
+    trunc = tmp_path / "trunc"
+    tiny_model("consistency").save_pretrained(trunc)
+    w = trunc / "model.safetensors"
+    w.write_bytes(w.read_bytes()[:1000])
+    assert main(["grasp", "--mesh", str(mug), "--model", str(trunc), "--out", out]) == 2
+    assert "truncated" in one_line_error(capsys)
+    assert main(["grasp", "--mesh", str(mug), "--num", "0", "--out", out]) == 2
+    assert main(["grasp", "--mesh", str(mug), "--refine", "-1", "--out", out]) == 2
+    assert not Path(out).exists()  # nothing half-written
