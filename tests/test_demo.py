@@ -58,10 +58,13 @@ def test_demo_report_renders_in_a_browser(report, browser, tmp_path):
     # the plots decoded to real images
     widths = page.eval_on_selector_all("img.plot", "els => els.map(e => e.naturalWidth)")
     assert len(widths) == 2 and min(widths) > 100
-    # each embedded 3D view started drawing
-    assert len(page.frames) == 3
-    for frame in page.frames[1:]:
-        frame.wait_for_function("window.evograsp && window.evograsp.viewer.frames > 0", timeout=30_000)
+    # each embedded 3D view started drawing (scrolled into view: Chromium does not animate hidden frames)
+    frames = page.locator("iframe")
+    assert frames.count() == 2
+    for k in range(frames.count()):
+        frames.nth(k).scroll_into_view_if_needed()
+        frame = frames.nth(k).element_handle().content_frame()
+        frame.wait_for_function("window.evograsp && window.evograsp.viewer.frames > 0", timeout=60_000)
     page.screenshot(path=str(tmp_path / "demo.png"), full_page=True)
     page.close()
     assert errors == []

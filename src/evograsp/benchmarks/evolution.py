@@ -113,8 +113,8 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
     return data
 
 
-#: (K, β, N_ft): β × N_ft at K = 4, and K = 2 at the defaults
-HYPER_GRID = tuple((4, b, n) for b in (0.1, 1.0, 2.0) for n in (1, 5)) + ((2, 1.0, 1),)
+#: (K, β, N_ft): the paper's grid in small
+HYPER_GRID = tuple((k, b, n) for k in (2, 4) for b in (0.1, 1.0, 2.0) for n in (1, 5))
 
 
 def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig,

@@ -41,7 +41,7 @@ class Sizes:
     @staticmethod
     def of(quick: bool) -> "Sizes":
         return Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1) if quick else Sizes(
-            objects=None, grasps=32, rounds=10, hyper_objects=2, hyper_rounds=3)  # fmt: skip
+            objects=None, grasps=32, rounds=10, hyper_objects=1, hyper_rounds=3)  # fmt: skip
 
 
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,

@@ -152,6 +152,7 @@ PAGE_JS = r"""
   }
 
   // ---- labelling app ----
+  let labelQueue = Promise.resolve();
   function labeller() { return $("labeller").value.trim(); }
   async function api(method, path, body) {
     const opts = { method: method, headers: {} };
@@ -193,12 +194,17 @@ PAGE_JS = r"""
     if (!labeller()) { status("type a labeller name first", true); return; }
     const i = sel, grasp = state.grasps[i].id, batch = state.batch.id;
     if (value !== 0) select(nextUnlabelled(i));
-    const mySeq = ++seq;
-    try {
-      const s = await api("POST", "/api/label", { batch: batch, grasp: grasp, label: value, labeller: labeller() });
-      await applyState(s, mySeq);
-      status(value === 0 ? "cleared grasp " + (i + 1) : "grasp " + (i + 1) + ": " + (value > 0 ? "preferred" : "not preferred"));
-    } catch (e) { status(e.message, true); }
+    const body = { batch: batch, grasp: grasp, label: value, labeller: labeller() };
+    // one label request at a time, in click order: a later click on the same grasp must win
+    labelQueue = labelQueue.then(async function () {
+      const mySeq = ++seq;
+      try {
+        const s = await api("POST", "/api/label", body);
+        await applyState(s, mySeq);
+        status(value === 0 ? "cleared grasp " + (i + 1) : "grasp " + (i + 1) + ": " + (value > 0 ? "preferred" : "not preferred"));
+      } catch (e) { status(e.message, true); }
+    });
+    return labelQueue;
   }
   async function evolve() {
     if (!state || busy) return;
