@@ -24,6 +24,7 @@ class DemoConfig:
     rounds: int = 3
     evolve_object: str = "bottle"
     teacher_steps: int = 100
+    refine_steps: int = DEFAULT_REFINE_STEPS
     seed: int = 0
     workers: int | None = None
 
@@ -47,9 +48,10 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
     cm = GraspModel.from_pretrained(cm_path)
-    sampler = GraspSampler(cm, refine_steps=DEFAULT_REFINE_STEPS)  # refinement applies to guided sampling only
+    sampler = GraspSampler(cm, refine_steps=cfg.refine_steps)  # refinement applies to guided sampling only
     rows, views = [], []
     t_start = time.perf_counter()
+    sampler.sample(objs[0], 2, steps=2, guided=True, seed=cfg.seed)  # warm-up: the timed calls below are steady-state
     for obj in progress(objs, desc="generate + judge", unit="obj"):
         sampler.objects([obj])
         for guided in (True, False):
