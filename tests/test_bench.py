@@ -46,6 +46,7 @@ def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
     md = (tmp_path / "table1.md").read_text()
     assert md.count("\n|") >= 13 and "speed-up" in md and "1.0×" in md  # the reference row against itself
     assert json.loads((tmp_path / "table1.json").read_text())["reference_row"] == names[0]
+    assert (tmp_path / "table1.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_path, monkeypatch):
@@ -55,9 +56,23 @@ def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_pat
     suite.run(m, tmp_path, quick=True, only=("steps",), workers=1)
     results = (tmp_path / "results.md").read_text()
     assert "Table 2" in results and "Fig. 7" in results and "![steps](steps_curve.png)" in results
-    assert (tmp_path / "steps_curve.png").stat().st_size > 1000
+    assert (tmp_path / "steps_curve.png").stat().st_size > 1000 and (tmp_path / "table2.png").stat().st_size > 1000
+    assert "![table2](table2.png)" in results
     t2 = json.loads((tmp_path / "table2.json").read_text())
     assert [r["name"] for r in t2["rows"]][:4] == ["CM only", "+ PGD (physics in distillation)",
                                                    "+ PGS (physics-guided sampling)", "+ PGD + PGS"]  # fmt: skip
     assert len((tmp_path / "runs.jsonl").read_text().splitlines()) == 2
     assert main(["bench", "--only", "table9", "--out", str(tmp_path)]) == 2
+
+
+def test_plots_redraw_from_the_result_json(tmp_path):
+    from evograsp.benchmarks.plots import plot_all
+
+    logs = {o: [{"round": r, "eval_suc6": 0.5 + 0.1 * r * k, "eval_pen_mm": 5.0 - r} for r in range(3)] for k, o in enumerate("ab")}
+    evo = {"benchmark": "evolution", "per_object": logs, "suc6": [0.5, 0.55, 0.6], "pen_mm": [5.0, 4.0, 3.0]}
+    hyper = {"rounds": 2, "rows": [{"K": 4, "beta": b, "n_ft": 1, "suc6_gain": g} for b, g in ((0.1, 0.05), (1.0, -0.02))]}
+    (tmp_path / "evolution.json").write_text(json.dumps(evo))
+    (tmp_path / "hyperparameters.json").write_text(json.dumps(hyper))
+    drawn = plot_all(tmp_path)
+    assert sorted(p.name for p in drawn) == ["evolution.png", "hyperparameters.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in drawn)

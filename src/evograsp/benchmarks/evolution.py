@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from evograsp.benchmarks.common import Table, machine, save_result
+from evograsp.benchmarks.plots import plot_evolution, plot_hyper
 from evograsp.console import progress
 from evograsp.hpo import EvolveConfig, Evolver, Region, RegionPreference, SimPreference, sim_evaluator, touches_region
 from evograsp.hpo.evolve import read_log
@@ -50,6 +51,7 @@ def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveC
     rows = [[r, suc[r], pen[r]] for r in range(len(suc))]
     save_result(out, name, data, [Table(f"{name}: held-out Suc.6 and Pen. per round (mean over {len(objects)} objects)",
                                         ["round", "Suc.6", "Pen. (mm)"], rows)])  # fmt: skip
+    plot_evolution(data, Path(out) / f"{name}.png")
     return data
 
 
@@ -133,6 +135,7 @@ def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: E
     rows = [[r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results]
     save_result(out, "hyperparameters", data, [Table(f"Hyperparameters ({base.rounds} rounds, {len(objects)} objects)",
                                                      ["K", "β", "N_ft", "Suc.6 start", "Suc.6 end", "gain", "Pen. end (mm)"], rows)])  # fmt: skip
+    plot_hyper(data, Path(out) / "hyperparameters.png")
     return data
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from evograsp.benchmarks.common import Table, machine, save_result
+from evograsp.benchmarks.plots import plot_methods
 from evograsp.console import progress
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
@@ -82,6 +83,7 @@ def table1(teacher: str, cm: str, objects, out: Path, num: int = 32, seed: int =
     data = {"benchmark": "table1", "num_objects": len(objects), "grasps_per_object": num, "rows": results,
             "machine": machine(), "reference_row": ref}  # fmt: skip
     save_result(out, "table1", data, [_table("Table 1 — MultiDex test objects, protocol v1", results, ref)])
+    plot_methods(data, Path(out) / "table1.png")
     return data
 
 
@@ -93,6 +95,7 @@ def table2(cm_plain: str, cm_pgd: str, objects, out: Path, num: int = 32, seed: 
     data = {"benchmark": "table2", "steps": steps, "num_objects": len(objects), "grasps_per_object": num,
             "rows": results, "machine": machine()}  # fmt: skip
     save_result(out, "table2", data, [_table(f"Table 2 — ablation (CM-{steps})", results, None)])
+    plot_methods(data, Path(out) / "table2.png")
     return data
 
 

@@ -69,7 +69,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
             done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded")
             base = done.get("evolution") or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg)
             evolution.plot_curves({"original model": base["suc6"], "degraded model": done[name]["suc6"]},
-                                  "held-out Suc.6", out / "degraded.png")  # fmt: skip
+                                  "held-out Suc.6", out / "degraded_vs_original.png")  # fmt: skip
         elif name == "region":
             done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg)
         elif name == "hyper":
@@ -99,7 +99,7 @@ def assemble(out: Path, names: list[str]) -> Path:
         md = out / f"{md_name.get(n, n)}.md"
         if md.exists():
             parts.append(md.read_text().strip())
-        for png in (f"{md_name.get(n, n)}.png",):
+        for png in (f"{md_name.get(n, n)}.png",) + (("degraded_vs_original.png",) if n == "degraded" else ()):
             if (out / png).exists():
                 parts.append(f"![{n}]({png})")
     path = out / "results.md"
