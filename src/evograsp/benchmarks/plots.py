@@ -27,6 +27,8 @@ def plot_methods(data: dict, path: Path, time_axis: bool = True) -> Path:
     for r, xi in zip(rows, x):
         ax.annotate(r["name"], (xi, r["suc6"]), textcoords="offset points", xytext=(5, 4), fontsize=7)
     ax.set_xscale("log")
+    lo, hi = min(x), max(x)
+    ax.set_xlim(lo / 1.5, hi * 6)  # room for the labels right of the points
     ax.set_xlabel("time per object, 32 grasps (s, log scale)")
     ax.set_ylabel("Suc.6")
     ax.grid(alpha=0.3)

@@ -41,7 +41,7 @@ class Sizes:
     @staticmethod
     def of(quick: bool) -> "Sizes":
         return Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1) if quick else Sizes(
-            objects=None, grasps=32, rounds=10, hyper_objects=1, hyper_rounds=3)  # fmt: skip
+            objects=None, grasps=32, rounds=10, hyper_objects=2, hyper_rounds=3)  # fmt: skip
 
 
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
@@ -74,7 +74,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
             done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg)
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)
-            done[name] = evolution.hyperparameter_table(models.cm, objs[: sz.hyper_objects], out, base)
+            done[name] = evolution.hyperparameter_table(models.cm, hyper_objects(objs, sz.hyper_objects, done, out), out, base)
         elif name == "round_timing":
             done[name] = evolution.round_timing(models.cm, objs[0], out)
         elif name == "cross_dataset" and dexgraspnet_root:
@@ -88,6 +88,20 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
     # results.md gathers every benchmark present in the folder, so ``--only`` runs add up
     assemble(out, list(BENCHMARKS))
     return summary
+
+
+def hyper_objects(objs: list, n: int, done: dict, out: Path) -> list:
+    """The ``n`` objects with the most room to improve: the lowest round-0 held-out Suc.6 of the
+    evolution benchmark (this run's, else the one in ``out``); the first ``n`` when there is none
+    (an object the model already grasps every time can only get worse)."""
+    evo = done.get("evolution")
+    if evo is None and (Path(out) / "evolution.json").exists():
+        evo = json.loads((Path(out) / "evolution.json").read_text())
+    if not evo:
+        return objs[:n]
+    start = {o: log[0]["eval_suc6"] for o, log in evo["per_object"].items() if log}
+    ranked = sorted((o for o in objs if o.name in start), key=lambda o: start[o.name])
+    return ranked[:n] or objs[:n]
 
 
 def assemble(out: Path, names: list[str]) -> Path:
