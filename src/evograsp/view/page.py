@@ -100,14 +100,19 @@ PAGE_JS = r"""
     return { title: g.title, label: s.label, mine: s.mine, suc6: s.suc6, pen_mm: s.pen_mm, plus: s.plus, minus: s.minus };
   }
   function renderList() {
-    const box = $("grasps"); box.textContent = "";
+    // chips are updated in place, never rebuilt: a poll's re-render must not swallow a click in progress
+    const box = $("grasps");
+    while (box.children.length > count()) box.lastChild.remove();
+    while (box.children.length < count()) {
+      const b = document.createElement("button");
+      b.dataset.idx = box.children.length; b.textContent = String(box.children.length + 1);
+      box.appendChild(b);
+    }
     for (let i = 0; i < count(); i++) {
-      const g = info(i), b = document.createElement("button");
+      const g = info(i), b = box.children[i];
       b.className = "chip" + (g.label > 0 ? " pref" : g.label < 0 ? " not" : (g.plus ? " tie" : "")) +
         (i === sel ? " sel" : "") + (g.mine ? " mine" : "");
-      b.textContent = String(i + 1); b.dataset.idx = i; b.title = g.title;
-      b.addEventListener("click", function () { select(i); });
-      box.appendChild(b);
+      b.title = g.title;
     }
     viewer.setColors(Array.from({ length: count() }, (_, i) => COLORS[String(Math.sign(info(i).label || 0))]));
   }
@@ -242,6 +247,10 @@ PAGE_JS = r"""
     try { viewer = new EvograspViewer($("view")); }
     catch (e) { status("cannot draw the scene: " + e.message, true); return; }
     window.evograsp = { viewer: viewer, selected: () => sel, state: () => state };
+    $("grasps").addEventListener("click", function (e) {
+      const b = e.target.closest(".chip");
+      if (b) select(Number(b.dataset.idx));
+    });
     $("btn-prev").addEventListener("click", function () { select(sel - 1); });
     $("btn-next").addEventListener("click", function () { select(sel + 1); });
     $("btn-all").addEventListener("click", function () {
