@@ -193,3 +193,23 @@ def test_region_preference_never_prefers_touching_grasps(obj):
     labels = src(obj, poses)
     assert labels.labels.tolist() == [1, -1] and labels.info["touching"].tolist() == [False, True]
     assert hand.surface_points(near).shape[1] == 2048
+
+
+def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
+    # LoRA's initial A and its dropout come from torch's global generator: the loop must seed them itself
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
+    cfg = EvolveConfig(rounds=2, num=8, steps=2, lr=3e-3, lr_max=1e-2, guided=False)
+    logs = []
+    for k in (1, 2):
+        torch.manual_seed(k)
+        Evolver(base, [obj], pref, cfg, tmp_path / str(k), evaluator=None).run()
+        logs.append([(r["loss"], r["max_abs_log_ratio"]) for r in
+                     (json.loads(l) for l in (tmp_path / str(k) / "evolve.jsonl").read_text().splitlines()) if r["round"] > 0])  # fmt: skip
+    assert logs[0] == logs[1] and len(logs[0]) == 2
+    state = torch.random.get_rng_state()
+    torch.manual_seed(3)
+    expected = torch.rand(1)
+    torch.manual_seed(3)
+    Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=8, steps=2, guided=False), tmp_path / "3", evaluator=None)
+    assert torch.equal(torch.rand(1), expected)  # and the caller's generator is left as it was
+    torch.random.set_rng_state(state)

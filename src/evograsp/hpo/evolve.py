@@ -86,7 +86,7 @@ class Evolver:
             self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
             self.state = json.loads((last / "state.json").read_text())
         else:
-            self.model = AdaptedModel(GraspModel.from_pretrained(self.base_path), self.base_path, cfg.lora)
+            self.model = AdaptedModel(GraspModel.from_pretrained(self.base_path), self.base_path, cfg.lora, seed=cfg.seed)
         self.opt = torch.optim.Adam(self.model.trainable_parameters(), lr=self.state["lr"])
         if last is not None and (last / "optimizer.pt").is_file():
             self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
@@ -164,7 +164,11 @@ class Evolver:
         """Finetune on a labelled batch, evaluate on held-out seeds, save round r; returns its record."""
         t0 = time.perf_counter()
         gen = torch.Generator().manual_seed(self.cfg.seed * 7 + r)
-        loss, acc = self._finetune(res, labels.labels, gen)
+        # LoRA dropout draws from torch's global generator: seed it per round (and restore it after), so a
+        # round learns the same whether the run was resumed or not and whatever ran before in the process
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.cfg.seed * 7919 + r)
+            loss, acc = self._finetune(res, labels.labels, gen)
         t1 = time.perf_counter()
         succ = labels.success_rate
         record = {

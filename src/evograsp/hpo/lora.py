@@ -49,15 +49,19 @@ class AdaptedModel:
     ``reference()`` a context in which the same network runs without the adapter."""
 
     def __init__(self, base: GraspModel, base_path: str | Path, settings: LoraSettings = LoraSettings(),
-                 peft_model: PeftModel | None = None):  # fmt: skip
+                 peft_model: PeftModel | None = None, seed: int = 0):  # fmt: skip
         if base.config.kind != "consistency":
             raise InputError("HPO finetunes a consistency model (got a teacher)")
         self.base_path = str(base_path)
         self.settings = settings
-        self.peft = peft_model or get_peft_model(
-            base, LoraConfig(r=settings.rank, lora_alpha=settings.alpha, lora_dropout=settings.dropout,
-                             target_modules=TARGET_MODULES, init_lora_weights=True)  # fmt: skip
-        )
+        if peft_model is None:
+            # peft draws A's initial weights from torch's global generator: seed it (and restore it after)
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed)
+                peft_model = get_peft_model(
+                    base, LoraConfig(r=settings.rank, lora_alpha=settings.alpha, lora_dropout=settings.dropout,
+                                     target_modules=TARGET_MODULES, init_lora_weights=True))  # fmt: skip
+        self.peft = peft_model
 
     @property
     def model(self) -> GraspModel:

@@ -103,7 +103,8 @@ class GraspModel(nn.Module):
         if not (path / CONFIG_NAME).is_file() or not (path / WEIGHTS_NAME).is_file():
             raise InputError(f"{path} is not a model folder (needs {CONFIG_NAME} and {WEIGHTS_NAME})")
         config = ModelConfig.load(path / CONFIG_NAME)
-        model = GraspModel(config)
+        with torch.random.fork_rng(devices=[]):  # the initial weights are overwritten: leave the caller's RNG alone
+            model = GraspModel(config)
         try:
             state = load_file(str(path / WEIGHTS_NAME), device=str(map_location))
         except (SafetensorError, OSError, ValueError) as e:
