@@ -228,6 +228,8 @@ def test_two_browsers_label_the_same_batch_and_every_click_is_stored_once(browse
     b.locator("#btn-pref").click()  # bob changes his mind on grasp 1
     for page in (a, b):
         wait_progress(page, f"{NUM} of {NUM} labelled (you: {NUM})")
+    # the progress line is already complete after bob's first six clicks: wait for his seventh to be stored
+    b.wait_for_function("window.evograsp.state().grasps[0].mine === 1", timeout=30_000)
     got = rows(app.db)
     assert len(got) == 2 * NUM
     assert got == sorted([(1, i, "ann", 1) for i in range(NUM)] + [(1, 0, "bob", 1)] + [(1, i, "bob", -1) for i in range(1, NUM)])
