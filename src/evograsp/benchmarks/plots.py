@@ -17,6 +17,13 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_methods(data: dict, path: Path, time_axis: bool = True) -> Path:
     """Table 1 / Table 2: Suc.6 against time per object (log), Pen. as the marker's colour."""
     plt = _plt()
@@ -33,10 +40,7 @@ def plot_methods(data: dict, path: Path, time_axis: bool = True) -> Path:
     ax.set_ylabel("Suc.6")
     ax.grid(alpha=0.3)
     fig.colorbar(sc, ax=ax, label="Pen. (mm)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_evolution(data: dict, path: Path) -> Path:
@@ -54,10 +58,7 @@ def plot_evolution(data: dict, path: Path) -> Path:
         a.grid(alpha=0.3)
     ax[0].legend()
     fig.suptitle(f"{data['benchmark']}: {len(data['per_object'])} objects (grey: each object)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_hyper(data: dict, path: Path) -> Path:
@@ -72,10 +73,7 @@ def plot_hyper(data: dict, path: Path) -> Path:
     ax.set_ylabel(f"Suc.6 gain after {data['rounds']} rounds")
     ax.tick_params(axis="x", rotation=45, labelsize=8)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 #: region.png is drawn by the benchmark itself (two curves on one axis)
