@@ -63,6 +63,8 @@ def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_pat
                                                    "+ PGS (physics-guided sampling)", "+ PGD + PGS"]  # fmt: skip
     assert len((tmp_path / "runs.jsonl").read_text().splitlines()) == 2
     assert main(["bench", "--only", "table9", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--only", "evolution", "--evolution-steps", "1", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--only", "evolution", "--rounds", "0", "--out", str(tmp_path)]) == 2
 
 
 def test_plots_redraw_from_the_result_json(tmp_path):

@@ -25,6 +25,7 @@ def bench(
     cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6)"),
     workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
     rounds: Optional[int] = typer.Option(None, "--rounds", help="evolution rounds (default: 10; --quick: 2)"),
+    evolution_steps: int = typer.Option(4, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -43,8 +44,10 @@ def bench(
     dgn = dexgraspnet_root or find_data("dexgraspnet_sample")
     if rounds is not None and rounds < 1:
         raise InputError("--rounds must be at least 1")
+    if evolution_steps < 2:
+        raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
-                        rounds=rounds)
+                        rounds=rounds, evolution_steps=evolution_steps)
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:
