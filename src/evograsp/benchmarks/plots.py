@@ -24,7 +24,7 @@ def _save(plt, fig, path: Path) -> Path:
     return path
 
 
-def plot_methods(data: dict, path: Path, time_axis: bool = True) -> Path:
+def plot_methods(data: dict, path: Path) -> Path:
     """Table 1 / Table 2: Suc.6 against time per object (log), Pen. as the marker's colour."""
     plt = _plt()
     rows = data["rows"]
@@ -78,7 +78,7 @@ def plot_hyper(data: dict, path: Path) -> Path:
 
 #: region.png is drawn by the benchmark itself (two curves on one axis)
 PLOTTERS = {"table1": plot_methods, "table2": plot_methods, "evolution": plot_evolution, "degraded": plot_evolution,
-            "region": None, "hyperparameters": plot_hyper}  # fmt: skip
+            "hyperparameters": plot_hyper}  # fmt: skip
 
 
 def plot_all(folder: Path) -> list[Path]:
@@ -86,7 +86,7 @@ def plot_all(folder: Path) -> list[Path]:
     done = []
     for name, fn in PLOTTERS.items():
         src = Path(folder) / f"{name}.json"
-        if fn is not None and src.exists():
+        if src.exists():
             done.append(fn(json.loads(src.read_text()), Path(folder) / f"{name}.png"))
     return done
 

@@ -36,14 +36,15 @@ def grasp(
         raise InputError("--steps must be at least 1")
     if refine < 0:
         raise InputError("--refine must be 0 or more")
+    refine_steps = 0 if no_guidance else refine  # refinement polishes guided samples only
     obj = load_object(mesh, scale)
     net = load_model(model)
-    res = GraspSampler(net, refine_steps=0 if no_guidance else refine).sample(obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver)
+    res = GraspSampler(net, refine_steps=refine_steps).sample(obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver)
     gs = GraspSet(
         res.poses, res.obj_index, [ObjectRef(obj.name, str(mesh.resolve()), scale)],
         {"trajectory": res.trajectory.transpose(0, 1).contiguous()},
         {"model": str(model) if model else "shipped:consistency", "kind": net.config.kind, "steps": steps,
-         "guided": not no_guidance, "refine_steps": 0 if no_guidance else refine, "seed": seed, "timesteps": res.timesteps, "seconds": res.seconds},
+         "guided": not no_guidance, "refine_steps": refine_steps, "seed": seed, "timesteps": res.timesteps, "seconds": res.seconds},
     )  # fmt: skip
     gs.save(out)
     print(f"wrote {num} grasps for {obj.name} to {out} in {res.seconds:.2f} s "

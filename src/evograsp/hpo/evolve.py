@@ -110,8 +110,9 @@ class Evolver:
                 metrics.setdefault(key, []).append(torch.as_tensor(v, dtype=torch.float32).reshape(-1))
         return {f"eval_{key}": float(torch.cat(v).mean()) for key, v in metrics.items()}
 
-    def _finetune(self, res, labels: torch.Tensor, gen: torch.Generator) -> tuple[float, float]:
-        """N_ft passes over the K-1 scored transitions; returns mean loss and implicit preference accuracy."""
+    def _finetune(self, res, labels: torch.Tensor, gen: torch.Generator) -> tuple[float, float, float]:
+        """N_ft passes over the K-1 scored transitions; returns the mean loss, the implicit preference
+        accuracy and the largest mean |log-ratio| of any update."""
         cfg = self.cfg
         self.model.train()
         with torch.no_grad():
@@ -139,8 +140,7 @@ class Evolver:
                          for n in range(n_steps))  # fmt: skip
         pos, neg = reward[labels > 0], reward[labels < 0]
         acc = float((pos[:, None] > neg[None, :]).float().mean()) if len(pos) and len(neg) else float("nan")
-        self._last_log_ratio = max(ratios) if ratios else 0.0
-        return sum(losses) / max(len(losses), 1), acc
+        return sum(losses) / max(len(losses), 1), acc, max(ratios, default=0.0)
 
     def propose(self, r: int) -> SampleResult:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""
@@ -168,13 +168,13 @@ class Evolver:
         # round learns the same whether the run was resumed or not and whatever ran before in the process
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.cfg.seed * 7919 + r)
-            loss, acc = self._finetune(res, labels.labels, gen)
+            loss, acc, max_ratio = self._finetune(res, labels.labels, gen)
         t1 = time.perf_counter()
         succ = labels.success_rate
         record = {
             "round": r, "suc6": succ, "pen_mm": float(labels.info["pen_mm"].mean()) if "pen_mm" in labels.info else None,
             "preferred": int((labels.labels > 0).sum()), "not_preferred": int((labels.labels < 0).sum()),
-            "lr": self.state["lr"], "loss": loss, "pref_accuracy": acc, "max_abs_log_ratio": self._last_log_ratio,
+            "lr": self.state["lr"], "loss": loss, "pref_accuracy": acc, "max_abs_log_ratio": max_ratio,
             **(timing or {}), "time_finetuning_s": t1 - t0,
         }  # fmt: skip
         t2 = time.perf_counter()

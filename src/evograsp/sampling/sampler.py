@@ -10,14 +10,14 @@ import torch
 from evograsp.hand import HandModel, load_hand
 from evograsp.models import GraspModel, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
-
-#: polishing steps after guided sampling in ``evograsp grasp`` and the demo (measured in docs/RESULTS.md);
-#: the library default stays 0 so that evolution scores exactly the transitions it sampled
-DEFAULT_REFINE_STEPS = 10
 from evograsp.objects.sdf import SDFBank
 from evograsp.pose import JOINTS
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
+
+#: polishing steps after guided sampling in ``evograsp grasp`` and the demo (measured in docs/RESULTS.md);
+#: the library default stays 0 so that evolution scores exactly the transitions it sampled
+DEFAULT_REFINE_STEPS = 10
 
 
 @dataclass
