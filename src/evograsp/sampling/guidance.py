@@ -24,8 +24,6 @@ class PhysicsGuidance:
     strength: float = 1.0
     #: ERF as the total depth of penetrating hand points ("sum") or the deepest one ("max")
     erf_reduce: str = "sum"
-    #: norm of the guided step relative to the noise it replaces (the anchors: 1)
-    scale: float = 1.0
 
     def energy(self, poses: torch.Tensor, distance: Callable) -> torch.Tensor:
         """(B, 33) canonical poses → (B,) E."""
@@ -44,7 +42,7 @@ class PhysicsGuidance:
         """The guided replacement for ``noise`` (B, D) given the denoised estimate ``x0`` (B, D) in model
         space; ``to_pose`` maps model space to canonical poses (differentiably)."""
         direction, norm = self.descent(x0, to_pose, distance)
-        guided = direction * noise.norm(dim=-1, keepdim=True) * self.scale
+        guided = direction * noise.norm(dim=-1, keepdim=True)
         guided = torch.where(norm > 1e-12, guided, noise)  # nothing to follow: keep the noise
         if self.strength >= 1.0:
             return guided

@@ -55,14 +55,12 @@ class GraspSampler:
     """Generates grasps for objects. Object conditioning (FPS/kNN) is cached per object key."""
 
     def __init__(self, model: GraspModel, hand: HandModel | None = None, erf_weight: float = 0.2, strength: float = 1.0,
-                 erf_reduce: str = "sum", scale: float = 1.0, refine_steps: int = 0, refine_size: float = 0.05,
-                 mode: str = "noise", mean_steps: int = 1, mean_size: float = 0.1):  # fmt: skip
+                 erf_reduce: str = "sum", refine_steps: int = 0, refine_size: float = 0.05):  # fmt: skip
         self.model = model.eval()
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)
         self.hand = hand or load_hand(n_surface=512)
-        self.guidance = PhysicsGuidance(self.hand, erf_weight, strength, erf_reduce, scale)
+        self.guidance = PhysicsGuidance(self.hand, erf_weight, strength, erf_reduce)
         self.refine_steps, self.refine_size = refine_steps, refine_size
-        self.mode, self.mean_steps, self.mean_size = mode, mean_steps, mean_size
         self._cache: dict = {}
 
     def objects(self, objs: list[GraspObject]) -> ObjectBatch:
@@ -90,15 +88,10 @@ class GraspSampler:
             tt = torch.full((len(x),), t, dtype=torch.long)
             eps = self.model(x, tt, tokens, obj_index)
             noise = torch.randn(x.shape, generator=gen)
-            shift = None
             if guided and i < len(ts) - 1:
-                x0 = sch.denoised(eps, t, x)
-                if self.mode == "noise":
-                    noise = self.guidance.noise(x0, noise, to_pose, distance)
-                else:
-                    shift = self.guidance.refine(x0, to_pose, distance, self.mean_steps, self.mean_size) - x0
+                noise = self.guidance.noise(sch.denoised(eps, t, x), noise, to_pose, distance)
             out = sch.step(eps, t, x, noise=noise)
-            x = out.prev_sample if shift is None else out.prev_sample + sch.mean_gain(t, x) * shift
+            x = out.prev_sample
             traj.append(x)
             noises.append(noise if i < len(ts) - 1 or sch.previous(t) >= 0 else torch.zeros_like(noise))
         if guided and self.refine_steps:

@@ -55,10 +55,6 @@ class ConsistencyScheduler(NoiseSchedule):
     def denoised(self, model_output: torch.Tensor, t, x_t: torch.Tensor) -> torch.Tensor:
         return self.consistency_function(model_output, t, x_t)
 
-    def mean_gain(self, t: int, like: torch.Tensor) -> torch.Tensor:
-        """∂ mean / ∂ x̂0 of the step from t (guidance of the step's mean shifts x̂0)."""
-        return self.alpha_bar(self.previous(t), like).sqrt()
-
     def step(self, model_output: torch.Tensor, t: int, x_t: torch.Tensor, noise: torch.Tensor | None = None,
              generator: torch.Generator | None = None) -> StepOutput:  # fmt: skip
         f = self.consistency_function(model_output, t, x_t)

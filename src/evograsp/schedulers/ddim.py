@@ -28,10 +28,6 @@ class DDIMScheduler(NoiseSchedule):
             noise = torch.randn_like(x_t) if self.eta > 0 else torch.zeros_like(x_t)
         return StepOutput(mean + sigma * noise, x0, mean, sigma.expand_as(mean))
 
-    def mean_gain(self, t: int, like: torch.Tensor) -> torch.Tensor:
-        """∂ mean / ∂ x̂0 of the step from t (guidance of the step's mean shifts x̂0)."""
-        return self.alpha_bar(self.previous(t), like).sqrt()
-
     def step(self, model_output: torch.Tensor, t: int, x_t: torch.Tensor, noise: torch.Tensor | None = None,
              generator: torch.Generator | None = None) -> StepOutput:  # fmt: skip
         if noise is None and self.eta > 0:

@@ -16,12 +16,6 @@ class DDPMScheduler(NoiseSchedule):
             raise ValueError(f"num_inference_steps must be in 1..{T}")
         self.timesteps = torch.linspace(T - 1, 0, n).round().long().unique_consecutive()
 
-    def mean_gain(self, t: int, like: torch.Tensor) -> torch.Tensor:
-        """∂ mean / ∂ x̂0 of the step from t (guidance of the step's mean shifts x̂0)."""
-        s = self.previous(t)
-        a_t, a_s = self.alpha_bar(t, like), self.alpha_bar(s, like)
-        return a_s.sqrt() * (1 - a_t / a_s) / (1 - a_t)
-
     def step(self, model_output: torch.Tensor, t: int, x_t: torch.Tensor, noise: torch.Tensor | None = None,
              generator: torch.Generator | None = None) -> StepOutput:  # fmt: skip
         """One step t → s (the next timestep): the posterior q(x_s | x_t, x̂0)."""
