@@ -78,3 +78,21 @@ def test_plots_redraw_from_the_result_json(tmp_path):
     drawn = plot_all(tmp_path)
     assert sorted(p.name for p in drawn) == ["evolution.png", "hyperparameters.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in drawn)
+
+
+def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reused(tmp_path):
+    from evograsp.benchmarks.evolution import compare_degraded, stored_curve
+    from evograsp.hpo import EvolveConfig
+
+    cfg = EvolveConfig(rounds=2)
+    original = {"suc6": [0.6, 0.62, 0.65], "pen_mm": [7.0, 7.1, 7.2], "config": json.loads(json.dumps(cfg.to_dict())),
+                "objects": ["a"]}  # fmt: skip
+    degraded = compare_degraded({"suc6": [0.4, 0.55, 0.63], "pen_mm": [8.0, 7.5, 7.4]}, original, tmp_path)
+    assert degraded["ends_above_original_start"] and not degraded["ends_above_original_evolved"]
+    assert json.loads((tmp_path / "degraded.json").read_text())["original_start"] == 0.6
+    assert (tmp_path / "degraded_vs_original.png").read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "evolution.json").write_text(json.dumps(original))
+    obj = type("O", (), {"name": "a"})()
+    assert stored_curve(tmp_path, "evolution", cfg, [obj])["suc6"] == original["suc6"]
+    assert stored_curve(tmp_path, "evolution", EvolveConfig(rounds=3), [obj]) is None  # another configuration
+    assert stored_curve(tmp_path, "evolution", cfg, [type("O", (), {"name": "b"})()]) is None  # other objects

@@ -12,7 +12,7 @@ from tiny import tiny_model
 from evograsp.errors import InputError
 from evograsp.hpo import (
     AdaptedModel, CallablePreference, EvolveConfig, Evolver, LoraSettings, Region, RegionPreference, diffusion_dpo_loss,
-    gaussian_log_ratio, hpo_loss, load_adapter, top_k_preferred,
+    gaussian_kl, gaussian_log_ratio, hpo_loss, load_adapter, top_k_preferred,
 )  # fmt: skip
 from evograsp.hpo.evolve import adapt_lr
 from evograsp.hpo.scoring import transition_log_ratios
@@ -76,6 +76,21 @@ def test_clip_is_a_trust_region():
     assert hpo_loss(torch.tensor([0.0]), torch.tensor([1]), beta=1.0) > 0
 
 
+def test_kl_penalty_is_the_gaussian_kl_and_pulls_a_drifted_policy_back():
+    g = torch.Generator().manual_seed(0)
+    m, m_ref = torch.randn(4, 33, generator=g), torch.randn(4, 33, generator=g)
+    std = torch.full((4, 33), 0.5)
+    expected = torch.distributions.kl_divergence(torch.distributions.Normal(m, std), torch.distributions.Normal(m_ref, std)).sum(-1)
+    assert torch.allclose(gaussian_kl(m, m_ref, std), expected, atol=1e-4)
+    assert torch.equal(gaussian_kl(m_ref, m_ref, std), torch.zeros(4))
+    # far beyond the clip the preference term is silent, the penalty is not: it points back to the reference
+    shift = torch.full((1, 33), 3.0, requires_grad=True)
+    x = torch.zeros(1, 33)
+    r = gaussian_log_ratio(x, shift, torch.zeros(1, 33), torch.ones(1, 33))
+    (hpo_loss(r, torch.tensor([1]), beta=1.0, clip=2.0) + gaussian_kl(shift, torch.zeros(1, 33), torch.ones(1, 33)).mean()).backward()
+    assert (shift.grad > 0).all()  # gradient descent lowers the shift
+
+
 def test_lora_with_b_zero_equals_base_and_adapter_roundtrip(base, obj, tmp_path):
     from evograsp.models import GraspModel
 
@@ -137,6 +152,8 @@ def test_top_k_rule_and_region_parsing():
     pen = torch.tensor([3.0, 1.0, 0.0, 2.0, 5.0, 0.5, 4.0])
     lab = top_k_preferred(success, pen, 3)
     assert lab.tolist() == [-1, 1, -1, 1, -1, 1, -1]
+    # the other successful grasps left out of the loss: only the failure stays not preferred
+    assert top_k_preferred(success, pen, 3, rest=0).tolist() == [0, 1, -1, 1, 0, 1, 0]
     assert Region.parse("sphere:0,0,0.05,0.02").contains(torch.tensor([[0.0, 0.0, 0.06]])).item()
     assert not Region.parse("box:0,0,0,0.1,0.1,0.1").contains(torch.tensor([[-0.01, 0.0, 0.0]])).item()
     for bad in ("sphere:1,2", "box:0,0,0,-1,1,1", "cone:1,2,3", "sphere:a,b,c,d"):
@@ -213,3 +230,30 @@ def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
     Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=8, steps=2, guided=False), tmp_path / "3", evaluator=None)
     assert torch.equal(torch.rand(1), expected)  # and the caller's generator is left as it was
     torch.random.set_rng_state(state)
+
+
+def test_replay_reuses_earlier_rounds_and_resumes_exactly(base, obj, tmp_path):
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
+    cfg = EvolveConfig(rounds=3, num=8, steps=2, lr=3e-3, lr_max=1e-2, guided=False, replay=2)
+    whole = Evolver(base, [obj], pref, cfg, tmp_path / "whole", evaluator=None).run()
+    assert [r.get("replayed") for r in whole] == [None, 0, 1, 2]
+    # interrupted after round 2, resumed: round 3 replays rounds 1 and 2 from disk and learns the same
+    Evolver(base, [obj], pref, EvolveConfig(**{**cfg.to_dict(), "rounds": 2, "lora": cfg.lora}), tmp_path / "cut",
+            evaluator=None).run()  # fmt: skip
+    resumed = Evolver(base, [obj], pref, cfg, tmp_path / "cut", evaluator=None).run()
+    assert resumed[-1]["replayed"] == 2
+    assert [r["loss"] for r in resumed[1:]] == [r["loss"] for r in whole[1:]]
+    for bad in ({"replay": -1}, {"eval_num": 0}, {"n_ft": 0}):
+        with pytest.raises(InputError):
+            EvolveConfig(**bad)
+
+
+def test_held_out_seeds_are_fixed_unless_reseeded(base, obj, tmp_path):
+    seen = []
+    evaluator = lambda o, poses: seen.append(poses.clone()) or {"suc6": torch.zeros(len(poses))}  # noqa: E731
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
+    for reseed in (False, True):
+        seen.clear()
+        cfg = EvolveConfig(rounds=1, num=4, eval_num=4, steps=2, lr=0.0, lr_min=0.0, guided=False, eval_reseed=reseed)
+        Evolver(base, [obj], pref, cfg, tmp_path / str(reseed), evaluator).run()
+        assert torch.allclose(seen[0], seen[1]) != reseed  # lr 0: only the seeds can change the sample

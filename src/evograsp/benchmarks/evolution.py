@@ -42,9 +42,9 @@ def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
 
 
 def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
-                    name: str = "evolution") -> dict:  # fmt: skip
-    logs = _evolve_objects(cm, objects, cfg, Path(out) / name, lambda o: SimPreference(), lambda o: sim_evaluator(),
-                           desc=name)  # fmt: skip
+                    name: str = "evolution", workers: int | None = None) -> dict:  # fmt: skip
+    logs = _evolve_objects(cm, objects, cfg, Path(out) / name, lambda o: SimPreference(workers=workers),
+                           lambda o: sim_evaluator(workers=workers), desc=name)  # fmt: skip
     suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
     data = {"benchmark": name, "model": cm, "config": cfg.to_dict(), "objects": list(logs), "suc6": suc, "pen_mm": pen,
             "suc6_gain": suc[-1] - suc[0], "pen_change_mm": pen[-1] - pen[0], "per_object": logs, "machine": machine()}  # fmt: skip
@@ -55,6 +55,21 @@ def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveC
     return data
 
 
+def compare_degraded(degraded: dict, original: dict, out: Path) -> dict:
+    """Fig. 6: the degraded model's curve against the original model's line (its round-0 Suc.6, not
+    evolved) and against the original's own evolution curve; adds the verdicts to degraded.json."""
+    deg, orig = degraded["suc6"], original["suc6"]
+    degraded = {**degraded, "original_suc6": orig, "original_start": orig[0], "ends_above_original_start": deg[-1] > orig[0],
+                "ends_above_original_evolved": deg[-1] > orig[-1]}  # fmt: skip
+    rows = [[r, deg[r], degraded["pen_mm"][r], orig[0], orig[r] if r < len(orig) else None] for r in range(len(deg))]
+    save_result(out, "degraded", degraded, [Table("Degraded model: held-out Suc.6 per round vs the original model",
+                                                  ["round", "Suc.6 degraded", "Pen. (mm) degraded", "Suc.6 original (start)",
+                                                   "Suc.6 original (evolving)"], rows)])  # fmt: skip
+    plot_curves({"degraded model (evolving)": deg, "original model (not evolved)": [orig[0]] * len(deg),
+                 "original model (evolving)": orig}, "held-out Suc.6", Path(out) / "degraded_vs_original.png")  # fmt: skip
+    return degraded
+
+
 def plot_curves(curves: dict[str, list[float]], ylabel: str, path: Path) -> Path:
     import matplotlib
 
@@ -63,7 +78,8 @@ def plot_curves(curves: dict[str, list[float]], ylabel: str, path: Path) -> Path
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for label, ys in curves.items():
-        ax.plot(range(len(ys)), ys, "o-", label=label)
+        flat = len(set(ys)) == 1 and len(ys) > 1
+        ax.plot(range(len(ys)), ys, "--" if flat else "o-", label=label)
     ax.set_xlabel("round")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
@@ -90,11 +106,12 @@ def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int 
     return Region("sphere", tuple(float(x) for x in c), radius)
 
 
-def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig()) -> dict:
+def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
+                     workers: int | None = None) -> dict:  # fmt: skip
     regions = {o.name: forbidden_region(cm, o) for o in objects}
 
     def evaluator_for(obj):
-        sim = sim_evaluator()
+        sim = sim_evaluator(workers=workers)
         region = regions[obj.name]
 
         def evaluate(o, poses):
@@ -102,7 +119,7 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
 
         return evaluate
 
-    logs = _evolve_objects(cm, objects, cfg, Path(out) / "region", lambda o: RegionPreference(regions[o.name], SimPreference()),
+    logs = _evolve_objects(cm, objects, cfg, Path(out) / "region", lambda o: RegionPreference(regions[o.name], SimPreference(workers=workers)),
                            evaluator_for, desc="region preference")  # fmt: skip
     touch, suc = _mean_curve(logs, "eval_touching"), _mean_curve(logs, "eval_suc6")
     data = {"benchmark": "region", "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
@@ -120,13 +137,13 @@ HYPER_GRID = tuple((k, b, n) for k in (2, 4) for b in (0.1, 1.0, 2.0) for n in (
 
 
 def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig,
-                         grid=HYPER_GRID) -> dict:  # fmt: skip
+                         grid=HYPER_GRID, workers: int | None = None) -> dict:  # fmt: skip
     results = []
     for k, beta, n_ft in grid:
         cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
         tag = f"K{k}_beta{beta:g}_nft{n_ft}"
-        logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag, lambda o: SimPreference(),
-                               lambda o: sim_evaluator(), desc=tag)  # fmt: skip
+        logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag, lambda o: SimPreference(workers=workers),
+                               lambda o: sim_evaluator(workers=workers), desc=tag)  # fmt: skip
         suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
         results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
                         "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
@@ -137,6 +154,18 @@ def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: E
                                                      ["K", "β", "N_ft", "Suc.6 start", "Suc.6 end", "gain", "Pen. end (mm)"], rows)])  # fmt: skip
     plot_hyper(data, Path(out) / "hyperparameters.png")
     return data
+
+
+def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject]) -> dict | None:
+    """A finished curve benchmark in ``out`` run with this configuration on these objects, else None."""
+    import json
+
+    path = Path(out) / f"{name}.json"
+    if not path.is_file():
+        return None
+    data = json.loads(path.read_text())
+    same = data.get("config") == json.loads(json.dumps(cfg.to_dict())) and data.get("objects") == [o.name for o in objects]
+    return data if same else None
 
 
 def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3) -> dict:

@@ -36,11 +36,13 @@ class Sizes:
     rounds: int
     hyper_objects: int
     hyper_rounds: int
+    #: held-out grasps per object and round of the evolution benchmarks (the same seeds every round)
+    eval_grasps: int = 64
     teacher_steps: int = 100
 
     @staticmethod
     def of(quick: bool) -> "Sizes":
-        return Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1) if quick else Sizes(
+        return Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1, eval_grasps=8) if quick else Sizes(
             objects=None, grasps=32, rounds=10, hyper_objects=2, hyper_rounds=3)  # fmt: skip
 
 
@@ -53,7 +55,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         sz = replace(sz, rounds=rounds)
     objs = test_objects(root, sz.objects)
     evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
-    evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.grasps, steps=evolution_steps)
+    evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps, steps=evolution_steps)
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()
@@ -65,17 +67,20 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         elif name == "steps":
             done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers)
         elif name == "evolution":
-            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg)
+            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers)
         elif name == "degraded" and models.cm_degraded:
-            done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded")
-            base = done.get("evolution") or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg)
-            evolution.plot_curves({"original model": base["suc6"], "degraded model": done[name]["suc6"]},
-                                  "held-out Suc.6", out / "degraded_vs_original.png")  # fmt: skip
+            done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded", workers=workers)
+            # the original model's curve: this run's, a finished one of the same configuration in out, or run now
+            base = (done.get("evolution") or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs)
+                    or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers))  # fmt: skip
+            done[name] = evolution.compare_degraded(done[name], base, out)
         elif name == "region":
-            done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg)
+            done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg,
+                                                     workers=workers)  # fmt: skip
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)
-            done[name] = evolution.hyperparameter_table(models.cm, hyper_objects(objs, sz.hyper_objects, done, out), out, base)
+            done[name] = evolution.hyperparameter_table(models.cm, hyper_objects(objs, sz.hyper_objects, done, out), out, base,
+                                                         workers=workers)  # fmt: skip
         elif name == "round_timing":
             done[name] = evolution.round_timing(models.cm, objs[0], out)
         elif name == "cross_dataset" and dexgraspnet_root:

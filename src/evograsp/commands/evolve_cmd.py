@@ -45,12 +45,15 @@ def evolve(
     store: Optional[Path] = typer.Option(None, "--store", help="labelling store (with --preference human)"),
     model: Optional[Path] = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
     beta: float = typer.Option(1.0, "--beta"),
-    n_ft: int = typer.Option(1, "--n-ft", help="finetuning passes per round"),
-    lr: float = typer.Option(1e-4, "--lr"),
+    n_ft: int = typer.Option(3, "--n-ft", help="finetuning passes per round"),
+    lr: float = typer.Option(3e-4, "--lr"),
     loss: str = typer.Option("hpo", "--loss", help="hpo or dpo (paired Diffusion-DPO)"),
+    kl: float = typer.Option(0.25, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
+    replay: int = typer.Option(9, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the held-out evaluation each round"),
+    eval_num: int = typer.Option(32, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"),
     seed: int = typer.Option(0, "--seed"),
 ) -> None:
     from evograsp.data import load_dataset
@@ -72,7 +75,7 @@ def evolve(
         objs = [load_object(r.mesh, r.scale, name=r.name) for r in refs[:objects]]
     base = model or shipped_model_path()
     cfg = EvolveConfig(rounds=rounds, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, loss=loss,
-                       guided=not no_guidance, seed=seed)  # fmt: skip
+                       kl=kl, replay=replay, eval_num=eval_num, guided=not no_guidance, seed=seed)  # fmt: skip
     source = make_source(preference, store, top_k)
     evaluator = None if no_eval else sim_evaluator()
     groups = [[o] for o in objs] if mode == "per-object" and len(objs) > 1 else [objs]

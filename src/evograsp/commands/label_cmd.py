@@ -61,8 +61,8 @@ def label(
     seed: int = typer.Option(0, "--seed"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
     beta: float = typer.Option(1.0, "--beta"),
-    lr: float = typer.Option(1e-4, "--lr"),
-    n_ft: int = typer.Option(1, "--n-ft", help="finetuning passes per round"),
+    lr: float = typer.Option(3e-4, "--lr"),
+    n_ft: int = typer.Option(3, "--n-ft", help="finetuning passes per round"),
     sim: bool = typer.Option(False, "--sim", help="show the shake test's verdict on every grasp (slower batches)"),
     open_browser: bool = typer.Option(False, "--open", help="also open the app in a browser"),
 ) -> None:

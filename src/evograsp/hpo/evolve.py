@@ -21,7 +21,7 @@ from evograsp.errors import InputError
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.lora import AdaptedModel, LoraSettings, load_adapter
 from evograsp.hpo.preferences import Labels
-from evograsp.hpo.scoring import transition_log_ratios
+from evograsp.hpo.scoring import transition_log_ratios, transition_terms
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.paths import atomic_write_text
@@ -36,8 +36,8 @@ class EvolveConfig:
     steps: int = 4
     num: int = 32
     beta: float = 1.0
-    n_ft: int = 1
-    lr: float = 1e-4
+    n_ft: int = 3
+    lr: float = 3e-4
     lr_min: float = 1e-5
     lr_max: float = 1e-3
     #: adaptive learning rate: ×lr_down when the success rate improves, ×lr_up when it drops
@@ -46,9 +46,17 @@ class EvolveConfig:
     loss: str = "hpo"  # or "dpo" (paired Diffusion-DPO)
     balance: bool = True
     clip: float | None = 2.0
+    #: weight of the KL(πθ ‖ πref) penalty of each scored step: keeps the policy near the reference
+    kl: float = 0.25
     guided: bool = True
     seed: int = 0
+    #: also finetune on the labelled batches of up to this many earlier rounds: the log-ratio is taken
+    #: against the fixed reference, so an old round's labels stay valid (DPO is off-policy)
+    replay: int = 9
     eval_num: int = 32
+    #: held-out seeds: the same ones every round (False: round-to-round changes are the model's, not the
+    #: draw's) or new ones each round (True); never a training seed either way
+    eval_reseed: bool = False
     lora: LoraSettings = field(default_factory=LoraSettings)
 
     def __post_init__(self):
@@ -56,6 +64,10 @@ class EvolveConfig:
             raise InputError("HPO scores the stochastic sampling transitions: use --steps 2 or more")
         if self.loss not in ("hpo", "dpo"):
             raise InputError("loss must be hpo or dpo")
+        if self.replay < 0:
+            raise InputError("replay must be 0 or more rounds")
+        if min(self.num, self.eval_num, self.n_ft) < 1:
+            raise InputError("num, eval_num and n_ft must be at least 1")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -67,6 +79,30 @@ def adapt_lr(lr: float, success: float | None, previous: float | None, cfg: Evol
         return lr
     lr = lr * (cfg.lr_down if success > previous else cfg.lr_up)
     return min(max(lr, cfg.lr_min), cfg.lr_max)
+
+
+@dataclass
+class Batch:
+    """One round's labelled trajectories: ``trajectory`` (K + 1, N, D), ``obj_index`` (N,), ``labels`` (N,)."""
+
+    trajectory: torch.Tensor
+    obj_index: torch.Tensor
+    labels: torch.Tensor
+    timesteps: list[int]
+
+    def save(self, path: Path) -> None:
+        from safetensors.torch import save_file
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_file({"trajectory": self.trajectory.contiguous(), "obj_index": self.obj_index.contiguous(),
+                   "labels": self.labels.contiguous(), "timesteps": torch.tensor(self.timesteps)}, str(path))  # fmt: skip
+
+    @staticmethod
+    def load(path: Path) -> "Batch":
+        from safetensors.torch import load_file
+
+        t = load_file(str(path))
+        return Batch(t["trajectory"], t["obj_index"], t["labels"], t["timesteps"].tolist())
 
 
 class Evolver:
@@ -102,45 +138,57 @@ class Evolver:
         if self.evaluator is None:
             return {}
         with torch.no_grad():
-            res = self.sampler.sample(self.objects, self.cfg.eval_num, self.cfg.steps, self.cfg.guided,
-                                      seed=HELD_OUT_SEED + 7919 * r)  # fmt: skip
+            seed = HELD_OUT_SEED + (7919 * r if self.cfg.eval_reseed else 0)
+            res = self.sampler.sample(self.objects, self.cfg.eval_num, self.cfg.steps, self.cfg.guided, seed=seed)
         metrics: dict[str, list] = {}
         for k, obj in enumerate(self.objects):
             for key, v in self.evaluator(obj, res.poses[res.obj_index == k]).items():
                 metrics.setdefault(key, []).append(torch.as_tensor(v, dtype=torch.float32).reshape(-1))
         return {f"eval_{key}": float(torch.cat(v).mean()) for key, v in metrics.items()}
 
-    def _finetune(self, res, labels: torch.Tensor, gen: torch.Generator) -> tuple[float, float, float]:
-        """N_ft passes over the K-1 scored transitions; returns the mean loss, the implicit preference
-        accuracy and the largest mean |log-ratio| of any update."""
+    def _finetune(self, batches: list[Batch], gen: torch.Generator) -> dict:
+        """N_ft passes over the K-1 scored transitions of this round's batch (the last) and the replayed
+        ones; one Adam step per transition on the mean of the batches' losses. Returns the mean loss, the
+        implicit preference accuracy on this round's batch, the largest mean |log-ratio| and the mean KL
+        to the reference of the last update."""
         cfg = self.cfg
         self.model.train()
         with torch.no_grad():
             tokens = self.model.model.encode(self.sampler.objects(self.objects))
         for g in self.opt.param_groups:
             g["lr"] = self.state["lr"]
-        losses, ratios = [], []
-        n_steps = len(res.timesteps) - 1
+        losses, ratios, kls = [], [], []
+        n_steps = len(batches[-1].timesteps) - 1
         for _ in range(cfg.n_ft):
             for n in range(n_steps):
-                r = transition_log_ratios(self.model, tokens, res.obj_index, res.trajectory, res.timesteps, n)
-                if cfg.loss == "hpo":
-                    loss = hpo_loss(r, labels, cfg.beta, cfg.clip, cfg.balance)
-                else:
-                    loss = diffusion_dpo_loss(r, labels, cfg.beta, cfg.clip, gen)
+                loss = 0.0
+                for b in batches:
+                    r, kl = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n)
+                    if cfg.loss == "hpo":
+                        loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
+                    else:
+                        loss = loss + diffusion_dpo_loss(r, b.labels, cfg.beta, cfg.clip, gen)
+                    if cfg.kl:
+                        loss = loss + cfg.kl * kl.mean()
+                    ratios.append(float(r.detach().abs().mean()))
+                    kls.append(float(kl.detach().mean()))
+                loss = loss / len(batches)
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()
                 self.opt.step()
                 losses.append(float(loss.detach()))
-                ratios.append(float(r.detach().abs().mean()))
         # implicit reward after the update: Σ_n log-ratio per grasp; accuracy over (preferred, not) pairs
         self.model.eval()
+        b = batches[-1]
         with torch.no_grad():
-            reward = sum(transition_log_ratios(self.model, tokens, res.obj_index, res.trajectory, res.timesteps, n)
+            reward = sum(transition_log_ratios(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n)
                          for n in range(n_steps))  # fmt: skip
+        labels = b.labels
         pos, neg = reward[labels > 0], reward[labels < 0]
         acc = float((pos[:, None] > neg[None, :]).float().mean()) if len(pos) and len(neg) else float("nan")
-        return sum(losses) / max(len(losses), 1), acc, max(ratios, default=0.0)
+        last = len(batches) * n_steps  # the KL terms of the last pass
+        return {"loss": sum(losses) / max(len(losses), 1), "pref_accuracy": acc, "max_abs_log_ratio": max(ratios, default=0.0),
+                "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1)}  # fmt: skip
 
     def propose(self, r: int) -> SampleResult:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""
@@ -166,15 +214,17 @@ class Evolver:
         gen = torch.Generator().manual_seed(self.cfg.seed * 7 + r)
         # LoRA dropout draws from torch's global generator: seed it per round (and restore it after), so a
         # round learns the same whether the run was resumed or not and whatever ran before in the process
+        batch = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps))
+        batches = [*self._replayed(r), batch]
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.cfg.seed * 7919 + r)
-            loss, acc, max_ratio = self._finetune(res, labels.labels, gen)
+            fit = self._finetune(batches, gen)
         t1 = time.perf_counter()
         succ = labels.success_rate
         record = {
             "round": r, "suc6": succ, "pen_mm": float(labels.info["pen_mm"].mean()) if "pen_mm" in labels.info else None,
             "preferred": int((labels.labels > 0).sum()), "not_preferred": int((labels.labels < 0).sum()),
-            "lr": self.state["lr"], "loss": loss, "pref_accuracy": acc, "max_abs_log_ratio": max_ratio,
+            "replayed": len(batches) - 1, "lr": self.state["lr"], **fit,
             **(timing or {}), "time_finetuning_s": t1 - t0,
         }  # fmt: skip
         t2 = time.perf_counter()
@@ -182,8 +232,19 @@ class Evolver:
         record["time_eval_s"] = time.perf_counter() - t2
         self.state = {"round": r, "lr": adapt_lr(self.state["lr"], succ, self.state["prev_success"], self.cfg),
                       "prev_success": succ if succ is not None else self.state["prev_success"]}  # fmt: skip
-        self._save_round(r, record)
+        self._save_round(r, record, batch)
         return record
+
+    def _replayed(self, r: int) -> list[Batch]:
+        """The labelled batches of the ``replay`` rounds before r that this run saved (same K only)."""
+        out = []
+        for q in range(max(1, r - self.cfg.replay), r):
+            f = self.out / "rounds" / f"round_{q:03d}" / "batch.safetensors"
+            if f.is_file():
+                b = Batch.load(f)
+                if len(b.timesteps) == self.cfg.steps:
+                    out.append(b)
+        return out
 
     def run_round(self, r: int) -> dict:
         t0 = time.perf_counter()
@@ -193,10 +254,11 @@ class Evolver:
         t2 = time.perf_counter()
         return self.learn(r, res, labels, {"time_sampling_s": t1 - t0, "time_labelling_s": t2 - t1})
 
-    def _save_round(self, r: int, record: dict) -> None:
+    def _save_round(self, r: int, record: dict, batch: Batch) -> None:
         d = self.out / "rounds" / f"round_{r:03d}"
         tmp = d.with_name(d.name + ".tmp")
         self.model.save(tmp / "adapter", {"round": r})
+        batch.save(tmp / "batch.safetensors")
         torch.save(self.opt.state_dict(), tmp / "optimizer.pt")
         atomic_write_text(tmp / "record.json", json.dumps(record, indent=2) + "\n")
         atomic_write_text(tmp / "state.json", json.dumps(self.state) + "\n")  # written last: marks the round done

@@ -25,6 +25,12 @@ def gaussian_log_ratio(x: torch.Tensor, mean: torch.Tensor, mean_ref: torch.Tens
     return ((mean - mean_ref) * (2 * x - mean - mean_ref)).sum(-1) / (2 * std.pow(2).mean(-1))
 
 
+def gaussian_kl(mean: torch.Tensor, mean_ref: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """KL(N(mean, σ²) ‖ N(mean_ref, σ²)) per row: (B, D) → (B,). The trust region's penalty: unlike
+    the clip, it pulls back a policy that has drifted far from the reference on any sample."""
+    return (mean - mean_ref).pow(2).sum(-1) / (2 * std.pow(2).mean(-1))
+
+
 def clip_log_ratio(r: torch.Tensor, clip: float | None) -> torch.Tensor:
     if clip is None:
         return r

@@ -41,11 +41,13 @@ class Labels:
         return float((self.labels > 0).float().mean())
 
 
-def top_k_preferred(success: torch.Tensor, penetration: torch.Tensor, k: int) -> torch.Tensor:
-    """+1 for the (at most) k successful grasps with the lowest penetration, −1 for all others."""
+def top_k_preferred(success: torch.Tensor, penetration: torch.Tensor, k: int, rest: int = NOT_PREFERRED) -> torch.Tensor:
+    """+1 for the (at most) k successful grasps with the lowest penetration, −1 for the failures, and
+    ``rest`` for the other successful grasps (the anchor: −1; 0 leaves them out of the loss)."""
     labels = torch.full(success.shape, NOT_PREFERRED, dtype=torch.long)
     idx = torch.nonzero(success).flatten()
     if len(idx):
+        labels[idx] = rest
         best = idx[torch.argsort(penetration[idx], stable=True)[:k]]
         labels[best] = PREFERRED
     return labels
@@ -56,10 +58,13 @@ class SimPreference:
 
     name = "sim"
 
-    def __init__(self, top_k: int = 5, protocol=None, workers: int | None = None):
+    def __init__(self, top_k: int = 5, protocol=None, workers: int | None = None, rest: int = NOT_PREFERRED):
         from evograsp.sim import PROTOCOL_V1
 
+        if rest not in (NOT_PREFERRED, UNLABELLED):
+            raise InputError("the successful grasps outside the top k are either not preferred (-1) or left out (0)")
         self.top_k = top_k
+        self.rest = rest
         self.protocol = protocol or PROTOCOL_V1
         self.workers = workers
 
@@ -69,7 +74,7 @@ class SimPreference:
         res = evaluate_object(obj, poses, protocol=self.protocol, workers=self.workers, progress=False)
         success = torch.as_tensor(res.suc6, dtype=torch.bool)
         pen = torch.as_tensor(res.pen_mm, dtype=torch.float32)
-        return Labels(top_k_preferred(success, pen, self.top_k), success,
+        return Labels(top_k_preferred(success, pen, self.top_k, self.rest), success,
                       {"pen_mm": pen, "suc1": torch.as_tensor(res.suc1, dtype=torch.bool)})  # fmt: skip
 
 
@@ -126,7 +131,8 @@ class RegionPreference:
         base = self.base(obj, poses)
         if isinstance(self.base, SimPreference) and base.success is not None:
             ok = base.success & ~touching
-            labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k)
+            labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.base.rest)
+            labels[touching] = NOT_PREFERRED
         else:
             labels = torch.where(touching, torch.full_like(base.labels, NOT_PREFERRED), base.labels)
         return Labels(labels, base.success, {**base.info, "touching": touching})

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from evograsp.hpo.loss import gaussian_log_ratio
+from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
 from evograsp.hpo.lora import AdaptedModel
 from evograsp.schedulers import ConsistencyScheduler
 
@@ -16,6 +16,12 @@ def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: 
     trajectory (K + 1, N, D): x at τ_K (initial noise), …, the final sample; ``step`` in 0 … K − 2.
     Differentiable in the adapter's parameters; the reference pass runs without gradients.
     """
+    return transition_terms(model, tokens, obj_index, trajectory, timesteps, step)[0]
+
+
+def transition_terms(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor,
+                     trajectory: torch.Tensor, timesteps: list[int], step: int) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(log-ratio, KL(πθ ‖ πref)) of the ``step``-th stochastic transition, each (N,)."""
     cfg = model.model.config
     sch = ConsistencyScheduler(cfg.schedule, cfg.consistency)
     sch.timesteps = torch.tensor(timesteps)
@@ -27,7 +33,7 @@ def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: 
     mean = a_s.sqrt() * sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t)
     with torch.no_grad(), model.reference():
         mean_ref = a_s.sqrt() * sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t)
-    return gaussian_log_ratio(x_s, mean, mean_ref, std)
+    return gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std)
 
 
 def num_scored_steps(timesteps: list[int]) -> int:
