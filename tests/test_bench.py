@@ -96,3 +96,18 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
     assert stored_curve(tmp_path, "evolution", cfg, [obj])["suc6"] == original["suc6"]
     assert stored_curve(tmp_path, "evolution", EvolveConfig(rounds=3), [obj]) is None  # another configuration
     assert stored_curve(tmp_path, "evolution", cfg, [type("O", (), {"name": "b"})()]) is None  # other objects
+
+
+def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, objects, tmp_path, monkeypatch):
+    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
+    m = suite.Models(str(models / "teacher"), str(models / "cm"), cm_degraded=str(models / "plain"))
+    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_seed=3)
+    evo = json.loads((tmp_path / "evolution.json").read_text())
+    assert evo["config"]["seed"] == 3 and len(evo["suc6"]) == 3  # round 0 + 2 quick rounds
+    log = tmp_path / "evolution" / objects[0].name / "evolve.jsonl"
+    stamp = log.stat().st_mtime_ns
+    suite.run(m, tmp_path, quick=True, only=("degraded",), workers=1, evolution_seed=3)
+    assert log.stat().st_mtime_ns == stamp  # the original's curve was read back, not run again
+    deg = json.loads((tmp_path / "degraded.json").read_text())
+    assert deg["original_suc6"] == evo["suc6"] and "ends_above_original_start" in deg
+    assert "degraded_vs_original.png" in (tmp_path / "results.md").read_text()

@@ -48,14 +48,15 @@ class Sizes:
 
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
         dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
-        evolution_steps: int = 4) -> dict:  # fmt: skip
+        evolution_steps: int = 4, evolution_seed: int = 0) -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
         sz = replace(sz, rounds=rounds)
     objs = test_objects(root, sz.objects)
     evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
-    evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps, steps=evolution_steps)
+    evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps, steps=evolution_steps,
+                           seed=evolution_seed)  # fmt: skip
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()

@@ -26,6 +26,8 @@ def bench(
     workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
     rounds: Optional[int] = typer.Option(None, "--rounds", help="evolution rounds (default: 10; --quick: 2)"),
     evolution_steps: int = typer.Option(4, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
+    evolution_seed: int = typer.Option(0, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
+                                                                   "(the held-out seeds stay the same)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -47,7 +49,7 @@ def bench(
     if evolution_steps < 2:
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
-                        rounds=rounds, evolution_steps=evolution_steps)
+                        rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed)
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:
