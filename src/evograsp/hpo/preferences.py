@@ -131,8 +131,8 @@ class RegionPreference:
         base = self.base(obj, poses)
         if isinstance(self.base, SimPreference) and base.success is not None:
             ok = base.success & ~touching
+            # touching grasps are outside ``ok``, so top_k_preferred already marks them not preferred
             labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.base.rest)
-            labels[touching] = NOT_PREFERRED
         else:
             labels = torch.where(touching, torch.full_like(base.labels, NOT_PREFERRED), base.labels)
         return Labels(labels, base.success, {**base.info, "touching": touching})
