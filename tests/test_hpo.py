@@ -210,6 +210,18 @@ def test_region_preference_never_prefers_touching_grasps(obj):
     labels = src(obj, poses)
     assert labels.labels.tolist() == [1, -1] and labels.info["touching"].tolist() == [False, True]
     assert hand.surface_points(near).shape[1] == 2048
+    # with the shake test as the base, a touching grasp is not preferred even when it passes, whatever ``rest``
+    from evograsp.hpo import SimPreference
+    from evograsp.hpo.preferences import Labels
+
+    class BothPass(SimPreference):
+        def __call__(self, o, poses):
+            return Labels(torch.zeros(len(poses), dtype=torch.long), torch.ones(len(poses), dtype=torch.bool),
+                          {"pen_mm": torch.tensor([1.0, 0.5])})  # fmt: skip
+
+    for rest in (-1, 0):
+        src = RegionPreference(Region.parse("box:-0.1,-0.1,-0.1,0.1,0.1,0.1"), BothPass(rest=rest))
+        assert src(obj, poses).labels.tolist() == [1, -1]
 
 
 def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
