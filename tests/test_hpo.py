@@ -145,6 +145,18 @@ def test_log_ratio_is_zero_at_the_reference_and_scores_the_next_sample(base, obj
     traj[2] += 0.5  # changing the *next* sample changes the score
     r2 = transition_log_ratios(adapted, tokens, res.obj_index, traj, res.timesteps, 1)
     assert not torch.allclose(r1, r2)
+    # the endpoint target scores √ᾱ_s x_0 under the same Gaussian: the next sample replaced by it
+    from evograsp.schedulers import ConsistencyScheduler
+
+    cfg = adapted.model.config
+    a_s = ConsistencyScheduler(cfg.schedule, cfg.consistency).alpha_bar(res.timesteps[2], res.trajectory[1])
+    moved = res.trajectory.clone()
+    moved[2] = a_s.sqrt() * res.trajectory[-1]
+    r_end = transition_log_ratios(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1, target="endpoint")
+    assert torch.allclose(r_end, transition_log_ratios(adapted, tokens, res.obj_index, moved, res.timesteps, 1))
+    assert not torch.allclose(r_end, r1)
+    with pytest.raises(InputError):
+        EvolveConfig(target="final")
 
 
 def test_top_k_rule_and_region_parsing():
@@ -167,6 +179,10 @@ def test_adaptive_lr():
     assert adapt_lr(1e-4, 0.3, 0.4, cfg) == pytest.approx(1.4e-4)
     assert adapt_lr(1.9e-4, 0.3, 0.4, cfg) == pytest.approx(2e-4)
     assert adapt_lr(1e-4, None, 0.4, cfg) == 1e-4
+    # with n grasps behind each rate, a change within one standard error of the difference is noise
+    assert adapt_lr(1e-4, 0.5, 0.4, cfg, n=32) == 1e-4  # ±0.12 on 32 grasps
+    assert adapt_lr(1e-4, 0.5, 0.4, cfg, n=400) == pytest.approx(1e-4 * cfg.lr_down)  # ±0.035
+    assert adapt_lr(1e-4, 0.2, 0.4, cfg, n=32) == pytest.approx(1.4e-4)
     with pytest.raises(InputError):
         EvolveConfig(steps=1)
 
@@ -209,19 +225,30 @@ def test_region_preference_never_prefers_touching_grasps(obj):
     src = RegionPreference(Region.parse("box:-0.1,-0.1,-0.1,0.1,0.1,0.1"), AllGood())
     labels = src(obj, poses)
     assert labels.labels.tolist() == [1, -1] and labels.info["touching"].tolist() == [False, True]
+    assert labels.goal.tolist() == [True, False] and labels.goal_rate == 0.5  # the goal: not touching
     assert hand.surface_points(near).shape[1] == 2048
-    # with the shake test as the base, a touching grasp is not preferred even when it passes, whatever ``rest``
+    # with the shake test as the base (top 1 here), a touching grasp is not preferred even when it passes
+    # and has the lowest penetration; a passing grasp that avoids the region beyond the top k is left
+    # out by default (rest=0), whatever the base's own rule for the rest, or not preferred (rest=-1)
     from evograsp.hpo import SimPreference
     from evograsp.hpo.preferences import Labels
 
-    class BothPass(SimPreference):
+    class AllPass(SimPreference):
         def __call__(self, o, poses):
             return Labels(torch.zeros(len(poses), dtype=torch.long), torch.ones(len(poses), dtype=torch.bool),
-                          {"pen_mm": torch.tensor([1.0, 0.5])})  # fmt: skip
+                          {"pen_mm": torch.tensor([1.0, 0.5, 2.0])})  # fmt: skip
 
-    for rest in (-1, 0):
-        src = RegionPreference(Region.parse("box:-0.1,-0.1,-0.1,0.1,0.1,0.1"), BothPass(rest=rest))
-        assert src(obj, poses).labels.tolist() == [1, -1]
+    far2 = make_pose(torch.tensor([[0.0, 0.0, 1.2]]), torch.eye(3)[None], torch.zeros(1, 24))
+    poses = torch.cat([far, near, far2])
+    box = Region.parse("box:-0.1,-0.1,-0.1,0.1,0.1,0.1")
+    for base_rest in (-1, 0):
+        assert RegionPreference(box, AllPass(top_k=1, rest=base_rest))(obj, poses).labels.tolist() == [1, -1, 0]
+    got = RegionPreference(box, AllPass(top_k=1))(obj, poses)
+    # all three hold, but the goal (what the adaptive learning rate follows) is holding without touching
+    assert got.success_rate == 1.0 and got.goal.tolist() == [True, False, True]
+    assert RegionPreference(box, AllPass(top_k=1), rest=-1)(obj, poses).labels.tolist() == [1, -1, -1]
+    with pytest.raises(InputError):
+        RegionPreference(box, rest=1)
 
 
 def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
@@ -269,3 +296,41 @@ def test_held_out_seeds_are_fixed_unless_reseeded(base, obj, tmp_path):
         cfg = EvolveConfig(rounds=1, num=4, eval_num=4, steps=2, lr=0.0, lr_min=0.0, guided=False, eval_reseed=reseed)
         Evolver(base, [obj], pref, cfg, tmp_path / str(reseed), evaluator).run()
         assert torch.allclose(seen[0], seen[1]) != reseed  # lr 0: only the seeds can change the sample
+
+
+def test_exploration_changes_only_the_training_rounds_sampling(base, obj, tmp_path):
+    from evograsp.models import GraspModel
+    from evograsp.sampling import GraspSampler
+
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
+    ev = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, explore=0.0), tmp_path / "e")
+    plain = GraspSampler(GraspModel.from_pretrained(base))
+    proposal = ev.propose(1).poses  # round 1's seed with seed 0: 1
+    # λ = 0 keeps all of each step's noise: the unguided sample of the same seed, not the guided one
+    assert torch.equal(proposal, plain.sample(obj, 4, 2, guided=False, seed=1).poses)
+    assert not torch.allclose(proposal, plain.sample(obj, 4, 2, guided=True, seed=1).poses)
+    assert ev.sampler.guidance.strength == 1.0  # the held-out sampling stays guided as configured
+    same = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, explore=None), tmp_path / "g")
+    assert same.explorer is same.sampler
+    with pytest.raises(InputError):
+        EvolveConfig(explore=1.5)
+
+
+def test_adaptive_lr_follows_the_sources_goal(base, obj, tmp_path):
+    from evograsp.hpo.preferences import Labels
+
+    class Goal:  # every grasp holds; the share meeting the goal rises from round 1 to round 2
+        name = "goal"
+        calls = 0
+
+        def __call__(self, o, poses):
+            self.calls += 1
+            n = len(poses)
+            goal = torch.arange(n) < (n // 4 if self.calls == 1 else 3 * n // 4)
+            return Labels(torch.where(goal, 1, -1), torch.ones(n, dtype=torch.bool), {}, goal=goal)
+
+    cfg = EvolveConfig(rounds=2, num=8, steps=2, lr=1e-3, lr_max=1e-2, guided=False)
+    recs = Evolver(base, [obj], Goal(), cfg, tmp_path).run()
+    assert [r["goal_rate"] for r in recs[1:]] == [0.25, 0.75] and [r["suc6"] for r in recs[1:]] == [1.0, 1.0]
+    state = json.loads((tmp_path / "rounds" / "round_002" / "state.json").read_text())
+    assert state["lr"] == pytest.approx(1e-3 * cfg.lr_down)  # success flat, goal up (beyond the band): lowered

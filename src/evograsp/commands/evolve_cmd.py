@@ -52,6 +52,8 @@ def evolve(
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
     replay: int = typer.Option(9, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
+    explore: Optional[float] = typer.Option(None, "--explore", help="guidance strength λ (0–1) of the training rounds' sampling; "
+                                            "λ < 1 keeps part of each step's noise as exploration (default: as the held-out sampling)"),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the held-out evaluation each round"),
     eval_num: int = typer.Option(32, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"),
     seed: int = typer.Option(0, "--seed"),
@@ -75,7 +77,7 @@ def evolve(
         objs = [load_object(r.mesh, r.scale, name=r.name) for r in refs[:objects]]
     base = model or shipped_model_path()
     cfg = EvolveConfig(rounds=rounds, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, loss=loss,
-                       kl=kl, replay=replay, eval_num=eval_num, guided=not no_guidance, seed=seed)  # fmt: skip
+                       kl=kl, replay=replay, eval_num=eval_num, guided=not no_guidance, explore=explore, seed=seed)  # fmt: skip
     source = make_source(preference, store, top_k)
     evaluator = None if no_eval else sim_evaluator()
     groups = [[o] for o in objs] if mode == "per-object" and len(objs) > 1 else [objs]

@@ -9,6 +9,7 @@ the next round.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ from evograsp.errors import InputError
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.lora import AdaptedModel, LoraSettings, load_adapter
 from evograsp.hpo.preferences import Labels
-from evograsp.hpo.scoring import transition_log_ratios, transition_terms
+from evograsp.hpo.scoring import TARGETS, transition_log_ratios, transition_terms
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.paths import atomic_write_text
@@ -43,12 +44,22 @@ class EvolveConfig:
     #: adaptive learning rate: ×lr_down when the success rate improves, ×lr_up when it drops
     lr_down: float = 0.7
     lr_up: float = 1.4
+    #: ... but only for a change beyond this many standard errors of the difference (0: any change)
+    lr_band: float = 1.0
     loss: str = "hpo"  # or "dpo" (paired Diffusion-DPO)
     balance: bool = True
     clip: float | None = 2.0
     #: weight of the KL(πθ ‖ πref) penalty of each scored step: keeps the policy near the reference
     kl: float = 0.25
     guided: bool = True
+    #: what each scored step's Gaussian is evaluated at: "next" (the step's next sample, the paper's HPO)
+    #: or "endpoint" (the trajectory's final grasp; see :func:`evograsp.hpo.scoring.transition_terms`)
+    target: str = "next"
+    #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
+    #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
+    #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
+    #: information on what was preferred. λ < 1 keeps √(1−λ²) of the noise as exploration.
+    explore: float | None = None
     seed: int = 0
     #: also finetune on the labelled batches of up to this many earlier rounds: the log-ratio is taken
     #: against the fixed reference, so an old round's labels stay valid (DPO is off-policy)
@@ -64,19 +75,32 @@ class EvolveConfig:
             raise InputError("HPO scores the stochastic sampling transitions: use --steps 2 or more")
         if self.loss not in ("hpo", "dpo"):
             raise InputError("loss must be hpo or dpo")
+        if self.target not in TARGETS:
+            raise InputError(f"target must be one of {', '.join(TARGETS)}")
         if self.replay < 0:
             raise InputError("replay must be 0 or more rounds")
         if min(self.num, self.eval_num, self.n_ft) < 1:
             raise InputError("num, eval_num and n_ft must be at least 1")
+        if self.explore is not None and not 0.0 <= self.explore <= 1.0:
+            raise InputError("explore (the training rounds' guidance strength) must be within [0, 1]")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def adapt_lr(lr: float, success: float | None, previous: float | None, cfg: EvolveConfig) -> float:
-    """The paper's adaptive learning rate: smaller steps once it improves, larger when it regresses."""
+def adapt_lr(lr: float, success: float | None, previous: float | None, cfg: EvolveConfig, n: int | None = None) -> float:
+    """The paper's adaptive learning rate: smaller steps once it improves, larger when it regresses.
+
+    With ``n`` (grasps behind each rate), a change within ``cfg.lr_band`` standard errors of the
+    difference of two such rates counts as no change: on 32 grasps a rate moves by ±12 points between
+    two draws of the same model, and reacting to that is a random walk of the learning rate.
+    """
     if success is None or previous is None or success == previous:
         return lr
+    if n:
+        p = (success + previous) / 2
+        if abs(success - previous) <= cfg.lr_band * math.sqrt(2 * p * (1 - p) / n):
+            return lr
     lr = lr * (cfg.lr_down if success > previous else cfg.lr_up)
     return min(max(lr, cfg.lr_min), cfg.lr_max)
 
@@ -127,6 +151,7 @@ class Evolver:
         if last is not None and (last / "optimizer.pt").is_file():
             self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
         self.sampler = GraspSampler(self.model.model)
+        self.explorer = self.sampler if cfg.explore is None else GraspSampler(self.model.model, self.sampler.hand, strength=cfg.explore)
 
     def _last_round(self) -> Path | None:
         rounds = sorted((self.out / "rounds").glob("round_*/state.json")) if (self.out / "rounds").is_dir() else []
@@ -163,7 +188,7 @@ class Evolver:
             for n in range(n_steps):
                 loss = 0.0
                 for b in batches:
-                    r, kl = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n)
+                    r, kl = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target)
                     if cfg.loss == "hpo":
                         loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
                     else:
@@ -181,7 +206,7 @@ class Evolver:
         self.model.eval()
         b = batches[-1]
         with torch.no_grad():
-            reward = sum(transition_log_ratios(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n)
+            reward = sum(transition_log_ratios(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target)
                          for n in range(n_steps))  # fmt: skip
         labels = b.labels
         pos, neg = reward[labels > 0], reward[labels < 0]
@@ -193,11 +218,11 @@ class Evolver:
     def propose(self, r: int) -> SampleResult:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""
         self.model.eval()
-        return self.sampler.sample(self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.cfg.seed * 100_003 + r)
+        return self.explorer.sample(self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.cfg.seed * 100_003 + r)
 
     def label(self, res: SampleResult) -> Labels:
         """Labels of a batch from the preference source, object by object."""
-        labels, success, pens = [], [], []
+        labels, success, pens, goals = [], [], [], []
         for k, obj in enumerate(self.objects):
             lab = self.source(obj, res.poses[res.obj_index == k])
             labels.append(lab.labels)
@@ -205,8 +230,11 @@ class Evolver:
                 success.append(lab.success)
             if "pen_mm" in lab.info:
                 pens.append(lab.info["pen_mm"])
+            if lab.goal is not None:
+                goals.append(lab.goal)
         info = {"pen_mm": torch.cat(pens)} if pens else {}
-        return Labels(torch.cat(labels), torch.cat(success) if len(success) == len(self.objects) else None, info)
+        every = lambda parts: torch.cat(parts) if len(parts) == len(self.objects) else None  # noqa: E731
+        return Labels(torch.cat(labels), every(success), info, every(goals))
 
     def learn(self, r: int, res: SampleResult, labels: Labels, timing: dict | None = None) -> dict:
         """Finetune on a labelled batch, evaluate on held-out seeds, save round r; returns its record."""
@@ -220,18 +248,20 @@ class Evolver:
             torch.manual_seed(self.cfg.seed * 7919 + r)
             fit = self._finetune(batches, gen)
         t1 = time.perf_counter()
-        succ = labels.success_rate
+        succ, goal = labels.success_rate, labels.goal_rate
         record = {
             "round": r, "suc6": succ, "pen_mm": float(labels.info["pen_mm"].mean()) if "pen_mm" in labels.info else None,
             "preferred": int((labels.labels > 0).sum()), "not_preferred": int((labels.labels < 0).sum()),
+            **({"goal_rate": goal} if labels.goal is not None else {}),
             "replayed": len(batches) - 1, "lr": self.state["lr"], **fit,
             **(timing or {}), "time_finetuning_s": t1 - t0,
         }  # fmt: skip
         t2 = time.perf_counter()
         record.update(self._held_out(r))
         record["time_eval_s"] = time.perf_counter() - t2
-        self.state = {"round": r, "lr": adapt_lr(self.state["lr"], succ, self.state["prev_success"], self.cfg),
-                      "prev_success": succ if succ is not None else self.state["prev_success"]}  # fmt: skip
+        # the adaptive learning rate follows the source's goal (its success rate unless it sets one)
+        self.state = {"round": r, "lr": adapt_lr(self.state["lr"], goal, self.state["prev_success"], self.cfg, len(labels.labels)),
+                      "prev_success": goal if goal is not None else self.state["prev_success"]}  # fmt: skip
         self._save_round(r, record, batch)
         return record
 

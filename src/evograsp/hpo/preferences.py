@@ -26,15 +26,23 @@ CONTACT_TOLERANCE = 0.005
 @dataclass
 class Labels:
     """labels (N,) int64 in {+1, −1, 0}; ``success`` (N,) bool where the source knows it;
-    ``info`` per-grasp arrays / scalars (e.g. penetration) for logging."""
+    ``info`` per-grasp arrays / scalars (e.g. penetration) for logging; ``goal`` (N,) bool: whether a
+    grasp is what the source asks for, where that is more than success (the adaptive learning rate
+    follows it)."""
 
     labels: torch.Tensor
     success: torch.Tensor | None = None
     info: dict = field(default_factory=dict)
+    goal: torch.Tensor | None = None
 
     @property
     def success_rate(self) -> float | None:
         return None if self.success is None else float(self.success.float().mean())
+
+    @property
+    def goal_rate(self) -> float | None:
+        """Share of grasps that meet the source's goal (its success rate when it sets no goal)."""
+        return self.success_rate if self.goal is None else float(self.goal.float().mean())
 
     @property
     def preferred_share(self) -> float:
@@ -118,24 +126,35 @@ def touches_region(obj: GraspObject, poses: torch.Tensor, region: Region, tol: f
 
 class RegionPreference:
     """No hand contact within ``region``: touching grasps are not preferred; among the others the
-    base source decides (default: the shake test)."""
+    base source decides (default: the shake test).
+
+    With the shake test as the base, the base's top k of the grasps that avoid the region and pass are
+    preferred and the other such grasps get ``rest`` — by default left out (0), not the base's rule:
+    once most grasps avoid the region, marking the good ones beyond the top k not preferred would push
+    the policy back towards the region (measured: the touching share fell, then climbed back).
+    """
 
     name = "region"
 
-    def __init__(self, region: Region, base=None):
+    def __init__(self, region: Region, base=None, rest: int = UNLABELLED):
+        if rest not in (NOT_PREFERRED, UNLABELLED):
+            raise InputError("the grasps that avoid the region outside the top k are either not preferred (-1) or left out (0)")
         self.region = region
         self.base = base if base is not None else SimPreference()
+        self.rest = rest
 
     def __call__(self, obj: GraspObject, poses: torch.Tensor) -> Labels:
         touching = touches_region(obj, poses, self.region)
         base = self.base(obj, poses)
+        ok = ~touching if base.success is None else base.success & ~touching
         if isinstance(self.base, SimPreference) and base.success is not None:
-            ok = base.success & ~touching
             # touching grasps are outside ``ok``, so top_k_preferred already marks them not preferred
-            labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.base.rest)
+            labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.rest)
         else:
             labels = torch.where(touching, torch.full_like(base.labels, NOT_PREFERRED), base.labels)
-        return Labels(labels, base.success, {**base.info, "touching": touching})
+        # the goal is holding without touching: Suc.6 alone falls as grasps leave the (often easiest)
+        # region, and following it would raise the learning rate just when the policy is moving away
+        return Labels(labels, base.success, {**base.info, "touching": touching}, goal=ok)
 
 
 class CallablePreference:
