@@ -111,3 +111,19 @@ def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, object
     deg = json.loads((tmp_path / "degraded.json").read_text())
     assert deg["original_suc6"] == evo["suc6"] and "ends_above_original_start" in deg
     assert "degraded_vs_original.png" in (tmp_path / "results.md").read_text()
+
+
+def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_path, monkeypatch):
+    objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:2]]
+    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
+    m = suite.Models(str(models / "teacher"), str(models / "cm"))
+    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_mode="dataset")
+    evo = json.loads((tmp_path / "evolution.json").read_text())
+    assert evo["mode"] == "dataset" and list(evo["per_object"]) == [o.name for o in objs]
+    assert [p.name for p in (tmp_path / "evolution").iterdir()] == ["dataset"]  # one run, one adapter
+    shared = [json.loads(l) for l in (tmp_path / "evolution" / "dataset" / "evolve.jsonl").read_text().splitlines()]
+    for r, rec in enumerate(shared):  # each object's held-out means, and the curve is their mean
+        per = [evo["per_object"][o.name][r]["eval_suc6"] for o in objs]
+        assert per == [rec["eval_objects"][o.name]["suc6"] for o in objs]
+        assert evo["suc6"][r] == pytest.approx(sum(per) / 2)
+    assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-mode", "pooled"]) == 2

@@ -1,8 +1,8 @@
 """Evolution benchmarks (protocol v1): the evolution curve (paper Fig. 3), the degraded model
 (Fig. 6), a region preference, the hyperparameter table in small, and one round's time split.
 
-Each object evolves its own adapter (per-object mode); every round is judged on a held-out sample
-drawn with new seeds, never on the grasps it trained on.
+Each object evolves its own adapter (per-object mode) or all share one (dataset mode); every round is
+judged on a held-out sample drawn with seeds of its own, never on the grasps it trained on.
 """
 
 from __future__ import annotations
@@ -24,8 +24,27 @@ from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
 
 
+#: one adapter per object, or one adapter on all the objects together (6 × the labels per update)
+MODES = ("per-object", "dataset")
+
+
 def _evolve_objects(base: str, objects: list[GraspObject], cfg: EvolveConfig, out: Path, source_for, evaluator_for,
-                    fresh: bool = True, desc: str = "") -> dict[str, list[dict]]:  # fmt: skip
+                    fresh: bool = True, desc: str = "", mode: str = "per-object") -> dict[str, list[dict]]:  # fmt: skip
+    """Per-round logs per object name. In dataset mode (an object-independent source and evaluator)
+    each object's log is the shared run's with that object's held-out means as ``eval_*``."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}")
+    if mode == "dataset":
+        run = Path(out) / "dataset"
+        if fresh and run.exists():
+            shutil.rmtree(run)
+        log = Evolver(base, objects, source_for(objects[0]), cfg, run, evaluator_for(objects[0])).run()
+
+        def of(r: dict, name: str) -> dict:
+            own = r.get("eval_objects", {}).get(name) or {k[5:]: v for k, v in r.items() if k.startswith("eval_")}
+            return {**{k: v for k, v in r.items() if not k.startswith("eval_")}, **{f"eval_{k}": v for k, v in own.items()}}
+
+        return {o.name: [of(r, o.name) for r in log] for o in objects}
     logs = {}
     for obj in progress(objects, desc=desc or "evolving objects", unit="obj"):
         run = Path(out) / obj.name
@@ -42,11 +61,11 @@ def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
 
 
 def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
-                    name: str = "evolution", workers: int | None = None) -> dict:  # fmt: skip
+                    name: str = "evolution", workers: int | None = None, mode: str = "per-object") -> dict:  # fmt: skip
     logs = _evolve_objects(cm, objects, cfg, Path(out) / name, lambda o: SimPreference(workers=workers),
-                           lambda o: sim_evaluator(workers=workers), desc=name)  # fmt: skip
+                           lambda o: sim_evaluator(workers=workers), desc=name, mode=mode)  # fmt: skip
     suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
-    data = {"benchmark": name, "model": cm, "config": cfg.to_dict(), "objects": list(logs), "suc6": suc, "pen_mm": pen,
+    data = {"benchmark": name, "model": cm, "config": cfg.to_dict(), "mode": mode, "objects": list(logs), "suc6": suc, "pen_mm": pen,
             "suc6_gain": suc[-1] - suc[0], "pen_change_mm": pen[-1] - pen[0], "per_object": logs, "machine": machine()}  # fmt: skip
     rows = [[r, suc[r], pen[r]] for r in range(len(suc))]
     save_result(out, name, data, [Table(f"{name}: held-out Suc.6 and Pen. per round (mean over {len(objects)} objects)",
@@ -137,17 +156,17 @@ HYPER_GRID = tuple((k, b, n) for k in (2, 4) for b in (0.1, 1.0, 2.0) for n in (
 
 
 def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig,
-                         grid=HYPER_GRID, workers: int | None = None) -> dict:  # fmt: skip
+                         grid=HYPER_GRID, workers: int | None = None, mode: str = "per-object") -> dict:  # fmt: skip
     results = []
     for k, beta, n_ft in grid:
         cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
         tag = f"K{k}_beta{beta:g}_nft{n_ft}"
         logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag, lambda o: SimPreference(workers=workers),
-                               lambda o: sim_evaluator(workers=workers), desc=tag)  # fmt: skip
+                               lambda o: sim_evaluator(workers=workers), desc=tag, mode=mode)  # fmt: skip
         suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
         results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
                         "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
-    data = {"benchmark": "hyperparameters", "rounds": base.rounds, "objects": [o.name for o in objects], "rows": results,
+    data = {"benchmark": "hyperparameters", "rounds": base.rounds, "mode": mode, "objects": [o.name for o in objects], "rows": results,
             "machine": machine()}  # fmt: skip
     rows = [[r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results]
     save_result(out, "hyperparameters", data, [Table(f"Hyperparameters ({base.rounds} rounds, {len(objects)} objects)",
@@ -156,7 +175,7 @@ def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: E
     return data
 
 
-def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject]) -> dict | None:
+def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject], mode: str = "per-object") -> dict | None:
     """A finished curve benchmark in ``out`` run with this configuration on these objects, else None."""
     import json
 
@@ -164,7 +183,8 @@ def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObj
     if not path.is_file():
         return None
     data = json.loads(path.read_text())
-    same = data.get("config") == json.loads(json.dumps(cfg.to_dict())) and data.get("objects") == [o.name for o in objects]
+    same = (data.get("config") == json.loads(json.dumps(cfg.to_dict())) and data.get("objects") == [o.name for o in objects]
+            and data.get("mode", "per-object") == mode)  # fmt: skip
     return data if same else None
 
 

@@ -48,7 +48,7 @@ class Sizes:
 
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
         dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
-        evolution_steps: int = 4, evolution_seed: int = 0) -> dict:  # fmt: skip
+        evolution_steps: int = 4, evolution_seed: int = 0, evolution_mode: str = "per-object") -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
@@ -68,12 +68,13 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         elif name == "steps":
             done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers)
         elif name == "evolution":
-            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers)
+            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode)
         elif name == "degraded" and models.cm_degraded:
-            done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded", workers=workers)
+            done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded", workers=workers,
+                                                   mode=evolution_mode)  # fmt: skip
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
-            base = (done.get("evolution") or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs)
-                    or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers))  # fmt: skip
+            base = (done.get("evolution") or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode)
+                    or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode))  # fmt: skip
             done[name] = evolution.compare_degraded(done[name], base, out)
         elif name == "region":
             done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg,
@@ -81,7 +82,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)
             done[name] = evolution.hyperparameter_table(models.cm, hyper_objects(objs, sz.hyper_objects, done, out), out, base,
-                                                         workers=workers)  # fmt: skip
+                                                         workers=workers, mode=evolution_mode)  # fmt: skip
         elif name == "round_timing":
             done[name] = evolution.round_timing(models.cm, objs[0], out)
         elif name == "cross_dataset" and dexgraspnet_root:

@@ -28,6 +28,8 @@ def bench(
     evolution_steps: int = typer.Option(4, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
     evolution_seed: int = typer.Option(0, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
                                                                    "(the held-out seeds stay the same)"),
+    evolution_mode: str = typer.Option("per-object", "--evolution-mode", help="per-object (one adapter each) or dataset "
+                                       "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -48,8 +50,11 @@ def bench(
         raise InputError("--rounds must be at least 1")
     if evolution_steps < 2:
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
+    if evolution_mode not in ("per-object", "dataset"):
+        raise InputError("--evolution-mode must be per-object or dataset")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
-                        rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed)
+                        rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
+                        evolution_mode=evolution_mode)  # fmt: skip
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:

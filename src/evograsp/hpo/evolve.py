@@ -166,10 +166,16 @@ class Evolver:
             seed = HELD_OUT_SEED + (7919 * r if self.cfg.eval_reseed else 0)
             res = self.sampler.sample(self.objects, self.cfg.eval_num, self.cfg.steps, self.cfg.guided, seed=seed)
         metrics: dict[str, list] = {}
+        per_object = {}
         for k, obj in enumerate(self.objects):
-            for key, v in self.evaluator(obj, res.poses[res.obj_index == k]).items():
+            got = self.evaluator(obj, res.poses[res.obj_index == k]).items()
+            per_object[obj.name] = {key: float(torch.as_tensor(v, dtype=torch.float32).mean()) for key, v in got}
+            for key, v in got:
                 metrics.setdefault(key, []).append(torch.as_tensor(v, dtype=torch.float32).reshape(-1))
-        return {f"eval_{key}": float(torch.cat(v).mean()) for key, v in metrics.items()}
+        out = {f"eval_{key}": float(torch.cat(v).mean()) for key, v in metrics.items()}
+        if len(self.objects) > 1:  # one adapter on several objects: each object's means too
+            out["eval_objects"] = per_object
+        return out
 
     def _finetune(self, batches: list[Batch], gen: torch.Generator) -> dict:
         """N_ft passes over the K-1 scored transitions of this round's batch (the last) and the replayed
