@@ -117,9 +117,10 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:2]]
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
-    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_mode="dataset")
+    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_mode="dataset", evolution_target="endpoint")
     evo = json.loads((tmp_path / "evolution.json").read_text())
     assert evo["mode"] == "dataset" and list(evo["per_object"]) == [o.name for o in objs]
+    assert evo["config"]["target"] == "endpoint"
     assert [p.name for p in (tmp_path / "evolution").iterdir()] == ["dataset"]  # one run, one adapter
     shared = [json.loads(l) for l in (tmp_path / "evolution" / "dataset" / "evolve.jsonl").read_text().splitlines()]
     for r, rec in enumerate(shared):  # each object's held-out means, and the curve is their mean
@@ -127,3 +128,4 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
         assert per == [rec["eval_objects"][o.name]["suc6"] for o in objs]
         assert evo["suc6"][r] == pytest.approx(sum(per) / 2)
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-mode", "pooled"]) == 2
+    assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-target", "final"]) == 2

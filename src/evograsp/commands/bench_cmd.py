@@ -30,6 +30,8 @@ def bench(
                                                                    "(the held-out seeds stay the same)"),
     evolution_mode: str = typer.Option("per-object", "--evolution-mode", help="per-object (one adapter each) or dataset "
                                        "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks"),
+    evolution_target: str = typer.Option("next", "--evolution-target", help="what each scored step's Gaussian is evaluated at "
+                                         "in the evolution benchmarks: next (the paper's HPO) or endpoint"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -52,9 +54,11 @@ def bench(
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
     if evolution_mode not in ("per-object", "dataset"):
         raise InputError("--evolution-mode must be per-object or dataset")
+    if evolution_target not in ("next", "endpoint"):
+        raise InputError("--evolution-target must be next or endpoint")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
-                        evolution_mode=evolution_mode)  # fmt: skip
+                        evolution_mode=evolution_mode, evolution_target=evolution_target)  # fmt: skip
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:
