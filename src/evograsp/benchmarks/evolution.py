@@ -18,14 +18,10 @@ from evograsp.benchmarks.common import Table, machine, save_result
 from evograsp.benchmarks.plots import plot_evolution, plot_hyper
 from evograsp.console import progress
 from evograsp.hpo import EvolveConfig, Evolver, Region, RegionPreference, SimPreference, sim_evaluator, touches_region
-from evograsp.hpo.evolve import read_log
+from evograsp.hpo.evolve import MODES, read_log
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
-
-
-#: one adapter per object, or one adapter on all the objects together (6 × the labels per update)
-MODES = ("per-object", "dataset")
 
 
 def _evolve_objects(base: str, objects: list[GraspObject], cfg: EvolveConfig, out: Path, source_for, evaluator_for,

@@ -52,10 +52,13 @@ def bench(
         raise InputError("--rounds must be at least 1")
     if evolution_steps < 2:
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
-    if evolution_mode not in ("per-object", "dataset"):
-        raise InputError("--evolution-mode must be per-object or dataset")
-    if evolution_target not in ("next", "endpoint"):
-        raise InputError("--evolution-target must be next or endpoint")
+    from evograsp.hpo.evolve import MODES
+    from evograsp.hpo.scoring import TARGETS
+
+    if evolution_mode not in MODES:
+        raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
+    if evolution_target not in TARGETS:
+        raise InputError(f"--evolution-target must be {' or '.join(TARGETS)}")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
                         evolution_mode=evolution_mode, evolution_target=evolution_target)  # fmt: skip

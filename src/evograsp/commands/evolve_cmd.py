@@ -63,13 +63,14 @@ def evolve(
     from evograsp.data import load_dataset
     from evograsp.errors import InputError
     from evograsp.hpo import EvolveConfig, Evolver, sim_evaluator
+    from evograsp.hpo.evolve import MODES
     from evograsp.models.shipped import shipped_model_path
     from evograsp.objects import load_object
 
     if (mesh is None) == (dataset is None):
         raise InputError("give exactly one of --mesh FILE or --dataset NAME --root PATH")
-    if mode not in ("per-object", "dataset"):
-        raise InputError("--mode must be per-object or dataset")
+    if mode not in MODES:
+        raise InputError(f"--mode must be {' or '.join(MODES)}")
     if mesh is not None:
         objs = [load_object(mesh, scale)]
     else:

@@ -29,6 +29,8 @@ from evograsp.paths import atomic_write_text
 from evograsp.sampling import GraspSampler, SampleResult
 
 HELD_OUT_SEED = 1_000_003
+#: one adapter per object, or one adapter on all the objects together
+MODES = ("per-object", "dataset")
 
 
 @dataclass(frozen=True)
@@ -168,10 +170,11 @@ class Evolver:
         metrics: dict[str, list] = {}
         per_object = {}
         for k, obj in enumerate(self.objects):
-            got = self.evaluator(obj, res.poses[res.obj_index == k]).items()
-            per_object[obj.name] = {key: float(torch.as_tensor(v, dtype=torch.float32).mean()) for key, v in got}
-            for key, v in got:
-                metrics.setdefault(key, []).append(torch.as_tensor(v, dtype=torch.float32).reshape(-1))
+            got = {key: torch.as_tensor(v, dtype=torch.float32).reshape(-1)
+                   for key, v in self.evaluator(obj, res.poses[res.obj_index == k]).items()}  # fmt: skip
+            per_object[obj.name] = {key: float(v.mean()) for key, v in got.items()}
+            for key, v in got.items():
+                metrics.setdefault(key, []).append(v)
         out = {f"eval_{key}": float(torch.cat(v).mean()) for key, v in metrics.items()}
         if len(self.objects) > 1:  # one adapter on several objects: each object's means too
             out["eval_objects"] = per_object
