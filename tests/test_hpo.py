@@ -15,7 +15,7 @@ from evograsp.hpo import (
     gaussian_kl, gaussian_log_ratio, hpo_loss, load_adapter, top_k_preferred,
 )  # fmt: skip
 from evograsp.hpo.evolve import adapt_lr
-from evograsp.hpo.scoring import transition_log_ratios
+from evograsp.hpo.scoring import reference_means, transition_log_ratios, transition_terms
 from evograsp.objects import object_from_mesh
 from evograsp.sampling import GraspSampler
 
@@ -157,6 +157,35 @@ def test_log_ratio_is_zero_at_the_reference_and_scores_the_next_sample(base, obj
     assert not torch.allclose(r_end, r1)
     with pytest.raises(InputError):
         EvolveConfig(target="final")
+
+
+def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, obj, tmp_path):
+    from evograsp.models import GraspModel
+
+    adapted = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(dropout=0.0))
+    with torch.no_grad():
+        for p in adapted.trainable_parameters():
+            p.add_(torch.randn_like(p) * 0.05)  # an adapter that has already learnt something
+    res = GraspSampler(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
+    tokens = adapted.model.encode(GraspSampler(adapted.model).objects([obj]))
+    args = (adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
+    base_r, base_kl = transition_terms(*args)
+    assert base_kl.min() > 0 and not torch.allclose(base_r, torch.zeros_like(base_r))
+    prev = reference_means(*args, adapted=True)
+    r, kl = transition_terms(*args, "next", prev)
+    assert torch.allclose(r, torch.zeros_like(r), atol=1e-6) and torch.allclose(kl, torch.zeros_like(kl), atol=1e-9)
+    assert torch.allclose(transition_terms(*args, "next", reference_means(*args))[0], base_r)
+    # in the loop: each round starts at zero KL from its reference, so the logged KL is that round's step
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
+    cfg = EvolveConfig(rounds=2, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, reference="previous", kl=0.0)
+    recs = Evolver(base, [obj], pref, cfg, tmp_path / "prev").run()
+    fixed = Evolver(base, [obj], pref, EvolveConfig(**{**cfg.to_dict(), "reference": "base", "lora": cfg.lora}),
+                    tmp_path / "base").run()  # fmt: skip
+    assert recs[1]["loss"] == pytest.approx(fixed[1]["loss"])  # round 1: the policy at its start is the base
+    assert recs[2]["loss"] != pytest.approx(fixed[2]["loss"])
+    assert recs[1]["pref_accuracy"] > 0.8
+    with pytest.raises(InputError):
+        EvolveConfig(reference="ema")
 
 
 def test_top_k_rule_and_region_parsing():

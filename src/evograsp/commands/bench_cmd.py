@@ -32,6 +32,8 @@ def bench(
                                        "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks"),
     evolution_target: str = typer.Option("next", "--evolution-target", help="what each scored step's Gaussian is evaluated at "
                                          "in the evolution benchmarks: next (the paper's HPO) or endpoint"),
+    evolution_reference: str = typer.Option("base", "--evolution-reference", help="the evolution benchmarks' reference "
+                                            "policy: base (adapter disabled, the paper's) or previous (the policy at each round's start)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -53,15 +55,18 @@ def bench(
     if evolution_steps < 2:
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
     from evograsp.hpo.evolve import MODES
-    from evograsp.hpo.scoring import TARGETS
+    from evograsp.hpo.scoring import REFERENCES, TARGETS
 
     if evolution_mode not in MODES:
         raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
     if evolution_target not in TARGETS:
         raise InputError(f"--evolution-target must be {' or '.join(TARGETS)}")
+    if evolution_reference not in REFERENCES:
+        raise InputError(f"--evolution-reference must be {' or '.join(REFERENCES)}")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
-                        evolution_mode=evolution_mode, evolution_target=evolution_target)  # fmt: skip
+                        evolution_mode=evolution_mode, evolution_target=evolution_target,
+                        evolution_reference=evolution_reference)  # fmt: skip
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:

@@ -50,6 +50,8 @@ def evolve(
     loss: str = typer.Option("hpo", "--loss", help="hpo or dpo (paired Diffusion-DPO)"),
     target: str = typer.Option("next", "--target", help="what each step's Gaussian scores: next (the step's next sample, "
                                "the paper's HPO) or endpoint (the trajectory's final grasp)"),
+    reference: str = typer.Option("base", "--reference", help="what the log-ratios are taken against: base (the network "
+                                  "with the adapter disabled, the paper's) or previous (the policy at the start of each round)"),
     kl: float = typer.Option(0.25, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
     replay: int = typer.Option(9, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
@@ -71,6 +73,9 @@ def evolve(
         raise InputError("give exactly one of --mesh FILE or --dataset NAME --root PATH")
     if mode not in MODES:
         raise InputError(f"--mode must be {' or '.join(MODES)}")
+    cfg = EvolveConfig(rounds=rounds, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, loss=loss,
+                       kl=kl, replay=replay, eval_num=eval_num, guided=not no_guidance, explore=explore, target=target,
+                       reference=reference, seed=seed)  # fmt: skip
     if mesh is not None:
         objs = [load_object(mesh, scale)]
     else:
@@ -79,8 +84,6 @@ def evolve(
         refs = load_dataset(dataset, root, split=split).objects
         objs = [load_object(r.mesh, r.scale, name=r.name) for r in refs[:objects]]
     base = model or shipped_model_path()
-    cfg = EvolveConfig(rounds=rounds, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, loss=loss,
-                       kl=kl, replay=replay, eval_num=eval_num, guided=not no_guidance, explore=explore, target=target, seed=seed)  # fmt: skip
     source = make_source(preference, store, top_k)
     evaluator = None if no_eval else sim_evaluator()
     groups = [[o] for o in objs] if mode == "per-object" and len(objs) > 1 else [objs]

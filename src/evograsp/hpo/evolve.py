@@ -22,7 +22,7 @@ from evograsp.errors import InputError
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.lora import AdaptedModel, LoraSettings, load_adapter
 from evograsp.hpo.preferences import Labels
-from evograsp.hpo.scoring import TARGETS, transition_log_ratios, transition_terms
+from evograsp.hpo.scoring import REFERENCES, TARGETS, reference_means, transition_log_ratios, transition_terms
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.paths import atomic_write_text
@@ -57,6 +57,13 @@ class EvolveConfig:
     #: what each scored step's Gaussian is evaluated at: "next" (the step's next sample, the paper's HPO)
     #: or "endpoint" (the trajectory's final grasp; see :func:`evograsp.hpo.scoring.transition_terms`)
     target: str = "next"
+    #: what the log-ratios (and the clip and KL of the trust region) are taken against: "base" (the
+    #: network with the adapter disabled, the paper's) or "previous" (the policy at the start of each
+    #: round, as it was before that round's finetuning: each round is one trust-region step from the
+    #: last, so the policy can keep moving round after round instead of settling at a fixed distance
+    #: from the base). Either way no second copy of the network: the reference's means are computed
+    #: once per round, before the first update.
+    reference: str = "base"
     #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
     #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
     #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
@@ -79,6 +86,8 @@ class EvolveConfig:
             raise InputError("loss must be hpo or dpo")
         if self.target not in TARGETS:
             raise InputError(f"target must be one of {', '.join(TARGETS)}")
+        if self.reference not in REFERENCES:
+            raise InputError(f"reference must be one of {', '.join(REFERENCES)}")
         if self.replay < 0:
             raise InputError("replay must be 0 or more rounds")
         if min(self.num, self.eval_num, self.n_ft) < 1:
@@ -186,18 +195,22 @@ class Evolver:
         implicit preference accuracy on this round's batch, the largest mean |log-ratio| and the mean KL
         to the reference of the last update."""
         cfg = self.cfg
-        self.model.train()
+        n_steps = len(batches[-1].timesteps) - 1
+        self.model.eval()
         with torch.no_grad():
             tokens = self.model.model.encode(self.sampler.objects(self.objects))
+            # the reference is fixed during the round: its means once, before the first update
+            refs = [[reference_means(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.reference == "previous")
+                     for n in range(n_steps)] for b in batches]  # fmt: skip
+        self.model.train()
         for g in self.opt.param_groups:
             g["lr"] = self.state["lr"]
         losses, ratios, kls = [], [], []
-        n_steps = len(batches[-1].timesteps) - 1
         for _ in range(cfg.n_ft):
             for n in range(n_steps):
                 loss = 0.0
-                for b in batches:
-                    r, kl = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target)
+                for b, ref in zip(batches, refs):
+                    r, kl = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
                     if cfg.loss == "hpo":
                         loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
                     else:
@@ -215,7 +228,7 @@ class Evolver:
         self.model.eval()
         b = batches[-1]
         with torch.no_grad():
-            reward = sum(transition_log_ratios(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target)
+            reward = sum(transition_log_ratios(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, refs[-1][n])
                          for n in range(n_steps))  # fmt: skip
         labels = b.labels
         pos, neg = reward[labels > 0], reward[labels < 0]

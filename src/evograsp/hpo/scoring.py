@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 
 from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
@@ -12,20 +14,47 @@ from evograsp.schedulers import ConsistencyScheduler
 #: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or
 #: the trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`transition_terms`
 TARGETS = ("next", "endpoint")
+#: which policy the log-ratios are taken against: the base network (adapter disabled, the paper's), or
+#: the policy as it was at the start of the round ("previous": the trust region moves with the policy)
+REFERENCES = ("base", "previous")
 
 
 def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor,
-                          trajectory: torch.Tensor, timesteps: list[int], step: int, target: str = "next") -> torch.Tensor:  # fmt: skip
+                          trajectory: torch.Tensor, timesteps: list[int], step: int, target: str = "next",
+                          mean_ref: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
     """log πθ(x_{n-1} | x_n) − log πref(x_{n-1} | x_n) for the ``step``-th stochastic transition.
 
     trajectory (K + 1, N, D): x at τ_K (initial noise), …, the final sample; ``step`` in 0 … K − 2.
     Differentiable in the adapter's parameters; the reference pass runs without gradients.
     """
-    return transition_terms(model, tokens, obj_index, trajectory, timesteps, step, target)[0]
+    return transition_terms(model, tokens, obj_index, trajectory, timesteps, step, target, mean_ref)[0]
+
+
+def _consistency_mean(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
+                      timesteps: list[int], step: int) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(√ᾱ_s f(x_n, τ_n), ᾱ_s) of the ``step``-th transition under the network as it is called."""
+    cfg = model.model.config
+    sch = ConsistencyScheduler(cfg.schedule, cfg.consistency)
+    sch.timesteps = torch.tensor(timesteps)
+    t, s = timesteps[step], timesteps[step + 1]
+    x_t = trajectory[step]
+    tt = torch.full((len(x_t),), t, dtype=torch.long)
+    a_s = sch.alpha_bar(s, x_t)
+    return a_s.sqrt() * sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t), a_s
+
+
+def reference_means(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
+                    timesteps: list[int], step: int, adapted: bool = False) -> torch.Tensor:  # fmt: skip
+    """The reference policy's mean of the ``step``-th transition (N, D), without gradients: the base
+    network (adapter disabled), or with ``adapted=True`` the adapted network as it is now — a reference
+    that moves with the policy (see ``EvolveConfig.reference``)."""
+    with torch.no_grad(), (contextlib.nullcontext() if adapted else model.reference()):
+        return _consistency_mean(model, tokens, obj_index, trajectory, timesteps, step)[0]
 
 
 def transition_terms(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
-                     timesteps: list[int], step: int, target: str = "next") -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+                     timesteps: list[int], step: int, target: str = "next",
+                     mean_ref: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """(log-ratio, KL(πθ ‖ πref)) of the ``step``-th stochastic transition, each (N,).
 
     ``target="next"`` scores the next sample x_{n-1}. ``"endpoint"`` scores, under the same Gaussian,
@@ -33,22 +62,16 @@ def transition_terms(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch
     is pulled towards the final grasps of preferred trajectories and pushed from the others'. With
     guided sampling the next sample's offset from the mean is the physics step, set by the state, so it
     says little about what was preferred; the offset to the endpoint carries what the later steps did.
+    ``mean_ref`` (N, D): the reference's means if already computed (:func:`reference_means`; default:
+    the base network's, computed here).
     """
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}")
-    cfg = model.model.config
-    sch = ConsistencyScheduler(cfg.schedule, cfg.consistency)
-    sch.timesteps = torch.tensor(timesteps)
-    t, s = timesteps[step], timesteps[step + 1]
-    x_t, x_s = trajectory[step], trajectory[step + 1]
-    tt = torch.full((len(x_t),), t, dtype=torch.long)
-    a_s = sch.alpha_bar(s, x_t)
-    if target == "endpoint":
-        x_s = a_s.sqrt() * trajectory[-1]
-    std = (1 - a_s).sqrt().expand_as(x_t)
-    mean = a_s.sqrt() * sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t)
-    with torch.no_grad(), model.reference():
-        mean_ref = a_s.sqrt() * sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t)
+    mean, a_s = _consistency_mean(model, tokens, obj_index, trajectory, timesteps, step)
+    if mean_ref is None:
+        mean_ref = reference_means(model, tokens, obj_index, trajectory, timesteps, step)
+    x_s = a_s.sqrt() * trajectory[-1] if target == "endpoint" else trajectory[step + 1]
+    std = (1 - a_s).sqrt().expand_as(mean)
     return gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std)
 
 
