@@ -117,10 +117,11 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:2]]
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
-    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_mode="dataset", evolution_target="endpoint")
+    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_mode="dataset", evolution_target="endpoint",
+              evolution_reference="previous", evolution_kl=1.0)  # fmt: skip
     evo = json.loads((tmp_path / "evolution.json").read_text())
     assert evo["mode"] == "dataset" and list(evo["per_object"]) == [o.name for o in objs]
-    assert evo["config"]["target"] == "endpoint"
+    assert evo["config"]["target"] == "endpoint" and evo["config"]["reference"] == "previous" and evo["config"]["kl"] == 1.0
     assert [p.name for p in (tmp_path / "evolution").iterdir()] == ["dataset"]  # one run, one adapter
     shared = [json.loads(l) for l in (tmp_path / "evolution" / "dataset" / "evolve.jsonl").read_text().splitlines()]
     for r, rec in enumerate(shared):  # each object's held-out means, and the curve is their mean
@@ -129,3 +130,20 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
         assert evo["suc6"][r] == pytest.approx(sum(per) / 2)
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-mode", "pooled"]) == 2
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-target", "final"]) == 2
+    assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-reference", "ema"]) == 2
+    assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-kl", "-1"]) == 2
+
+
+def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_path, monkeypatch):
+    objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:1]]
+    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
+    m = suite.Models(str(models / "teacher"), str(models / "cm"))
+    suite.run(m, tmp_path, quick=True, only=("region",), workers=1, evolution_reference="previous", evolution_kl=1.0)
+    reg = json.loads((tmp_path / "region.json").read_text())
+    assert reg["config"]["reference"] == "previous" and reg["config"]["kl"] == 1.0
+    assert len(reg["touching"]) == len(reg["suc6"]) == 3  # round 0 + 2 quick rounds
+    assert all(0.0 <= v <= 1.0 for v in reg["touching"] + reg["suc6"])
+    assert reg["touching_drop_relative"] == pytest.approx(1 - reg["touching"][-1] / max(reg["touching"][0], 1e-9))
+    centre, radius = reg["regions"][objs[0].name]["centre"], reg["regions"][objs[0].name]["radius"]
+    assert len(centre) == 3 and radius == pytest.approx(0.025)
+    assert (tmp_path / "region.png").is_file()

@@ -137,7 +137,7 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
     logs = _evolve_objects(cm, objects, cfg, Path(out) / "region", lambda o: RegionPreference(regions[o.name], SimPreference(workers=workers)),
                            evaluator_for, desc="region preference")  # fmt: skip
     touch, suc = _mean_curve(logs, "eval_touching"), _mean_curve(logs, "eval_suc6")
-    data = {"benchmark": "region", "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
+    data = {"benchmark": "region", "config": cfg.to_dict(), "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
             "touching": touch, "suc6": suc, "touching_drop_relative": 1 - touch[-1] / max(touch[0], 1e-9),
             "suc6_change": suc[-1] - suc[0], "per_object": logs, "machine": machine()}  # fmt: skip
     rows = [[r, touch[r], suc[r]] for r in range(len(touch))]

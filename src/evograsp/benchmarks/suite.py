@@ -49,7 +49,7 @@ class Sizes:
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
         dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
         evolution_steps: int = 4, evolution_seed: int = 0, evolution_mode: str = "per-object",
-        evolution_target: str = "next", evolution_reference: str = "base") -> dict:  # fmt: skip
+        evolution_target: str = "next", evolution_reference: str = "base", evolution_kl: float = 0.25) -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
@@ -57,7 +57,8 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
     objs = test_objects(root, sz.objects)
     evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
     evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps, steps=evolution_steps,
-                           seed=evolution_seed, target=evolution_target, reference=evolution_reference)  # fmt: skip
+                           seed=evolution_seed, target=evolution_target, reference=evolution_reference,
+                           kl=evolution_kl)  # fmt: skip
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()

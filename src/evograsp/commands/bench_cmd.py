@@ -34,6 +34,8 @@ def bench(
                                          "in the evolution benchmarks: next (the paper's HPO) or endpoint"),
     evolution_reference: str = typer.Option("base", "--evolution-reference", help="the evolution benchmarks' reference "
                                             "policy: base (adapter disabled, the paper's) or previous (the policy at each round's start)"),
+    evolution_kl: float = typer.Option(0.25, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks "
+                                       "(EvolveConfig.kl)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -61,12 +63,14 @@ def bench(
         raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
     if evolution_target not in TARGETS:
         raise InputError(f"--evolution-target must be {' or '.join(TARGETS)}")
+    if evolution_kl < 0:
+        raise InputError("--evolution-kl must be 0 or more")
     if evolution_reference not in REFERENCES:
         raise InputError(f"--evolution-reference must be {' or '.join(REFERENCES)}")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
                         evolution_mode=evolution_mode, evolution_target=evolution_target,
-                        evolution_reference=evolution_reference)  # fmt: skip
+                        evolution_reference=evolution_reference, evolution_kl=evolution_kl)  # fmt: skip
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:

@@ -108,5 +108,6 @@ def evolve(
         run_dir = out / g[0].name if len(groups) > 1 else out
         recs = Evolver(base, g, source, cfg, run_dir, evaluator).run()
         last = recs[-1]
-        print(f"{', '.join(o.name for o in g)}: round {last['round']}  held-out Suc.6 "
-              f"{recs[0].get('eval_suc6', float('nan')):.3f} → {last.get('eval_suc6', float('nan')):.3f}  ({run_dir})")  # fmt: skip
+        held_out = (f"held-out Suc.6 {recs[0]['eval_suc6']:.3f} → {last['eval_suc6']:.3f}"
+                    if "eval_suc6" in recs[0] and "eval_suc6" in last else "no held-out evaluation")  # fmt: skip
+        print(f"{', '.join(o.name for o in g)}: round {last['round']}  {held_out}  ({run_dir})")
