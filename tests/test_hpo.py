@@ -186,6 +186,8 @@ def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, ob
     assert recs[1]["pref_accuracy"] > 0.8
     with pytest.raises(InputError):
         EvolveConfig(reference="ema")
+    with pytest.raises(InputError):
+        EvolveConfig(kl=-0.1)
 
 
 def test_top_k_rule_and_region_parsing():

@@ -56,17 +56,13 @@ def bench(
         raise InputError("--rounds must be at least 1")
     if evolution_steps < 2:
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
+    from evograsp.hpo import EvolveConfig
     from evograsp.hpo.evolve import MODES
-    from evograsp.hpo.scoring import REFERENCES, TARGETS
 
     if evolution_mode not in MODES:
         raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
-    if evolution_target not in TARGETS:
-        raise InputError(f"--evolution-target must be {' or '.join(TARGETS)}")
-    if evolution_kl < 0:
-        raise InputError("--evolution-kl must be 0 or more")
-    if evolution_reference not in REFERENCES:
-        raise InputError(f"--evolution-reference must be {' or '.join(REFERENCES)}")
+    # the evolution settings are checked where they live, before any benchmark starts
+    EvolveConfig(target=evolution_target, reference=evolution_reference, kl=evolution_kl)
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
                         evolution_mode=evolution_mode, evolution_target=evolution_target,

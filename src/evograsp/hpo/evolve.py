@@ -88,6 +88,8 @@ class EvolveConfig:
             raise InputError(f"target must be one of {', '.join(TARGETS)}")
         if self.reference not in REFERENCES:
             raise InputError(f"reference must be one of {', '.join(REFERENCES)}")
+        if self.kl < 0:
+            raise InputError("kl (the weight of the KL penalty) must be 0 or more")
         if self.replay < 0:
             raise InputError("replay must be 0 or more rounds")
         if min(self.num, self.eval_num, self.n_ft) < 1:
