@@ -365,3 +365,22 @@ def test_adaptive_lr_follows_the_sources_goal(base, obj, tmp_path):
     assert [r["goal_rate"] for r in recs[1:]] == [0.25, 0.75] and [r["suc6"] for r in recs[1:]] == [1.0, 1.0]
     state = json.loads((tmp_path / "rounds" / "round_002" / "state.json").read_text())
     assert state["lr"] == pytest.approx(1e-3 * cfg.lr_down)  # success flat, goal up (beyond the band): lowered
+
+
+def test_command_line_defaults_are_the_settings_and_load_no_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, evograsp.cli, evograsp.hpo.config\n"
+            "from evograsp.commands import evolve_cmd\n"
+            "print('torch' in sys.modules)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False"]  # the settings and the CLI's option table import without torch
+    import inspect
+
+    from evograsp.commands.evolve_cmd import evolve
+
+    params = inspect.signature(evolve).parameters
+    cfg = EvolveConfig()
+    for opt in ("rounds", "steps", "num", "beta", "n_ft", "lr", "loss", "target", "reference", "kl", "replay", "eval_num", "seed"):
+        assert params[opt].default.default == getattr(cfg, opt), opt

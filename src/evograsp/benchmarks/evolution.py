@@ -18,7 +18,8 @@ from evograsp.benchmarks.common import Table, machine, save_result
 from evograsp.benchmarks.plots import plot_evolution, plot_hyper
 from evograsp.console import progress
 from evograsp.hpo import EvolveConfig, Evolver, Region, RegionPreference, SimPreference, sim_evaluator, touches_region
-from evograsp.hpo.evolve import MODES, read_log
+from evograsp.hpo.config import MODES
+from evograsp.hpo.evolve import read_log
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler

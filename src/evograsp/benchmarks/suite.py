@@ -14,11 +14,12 @@ from pathlib import Path
 from evograsp.benchmarks import evolution, generation
 from evograsp.benchmarks.common import machine, test_objects
 from evograsp.console import write_json
-from evograsp.hpo import EvolveConfig
+from evograsp.hpo.config import MODES, EvolveConfig
 
 BENCHMARKS = ("table1", "table2", "steps", "evolution", "degraded", "region", "hyper", "round_timing", "cross_dataset")
 #: the paper's Fig. 3 / Fig. 6 use 6 MultiDex test objects
 EVOLUTION_OBJECTS = 6
+_D = EvolveConfig()  # the evolution benchmarks' defaults are the settings' own
 
 
 @dataclass(frozen=True)
@@ -48,8 +49,8 @@ class Sizes:
 
 def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
         dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
-        evolution_steps: int = 4, evolution_seed: int = 0, evolution_mode: str = "per-object",
-        evolution_target: str = "next", evolution_reference: str = "base", evolution_kl: float = 0.25) -> dict:  # fmt: skip
+        evolution_steps: int = _D.steps, evolution_seed: int = _D.seed, evolution_mode: str = MODES[0],
+        evolution_target: str = _D.target, evolution_reference: str = _D.reference, evolution_kl: float = _D.kl) -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:

@@ -7,6 +7,10 @@ from typing import Optional
 
 import typer
 
+from evograsp.hpo.config import MODES, EvolveConfig
+
+_D = EvolveConfig()  # the evolution benchmarks' option defaults are the settings' own
+
 
 def register(app: typer.Typer) -> None:
     app.command("bench", help="Run the benchmarks (Table 1, Table 2, steps curve, evolution, degraded model, "
@@ -25,16 +29,16 @@ def bench(
     cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6)"),
     workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
     rounds: Optional[int] = typer.Option(None, "--rounds", help="evolution rounds (default: 10; --quick: 2)"),
-    evolution_steps: int = typer.Option(4, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
-    evolution_seed: int = typer.Option(0, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
+    evolution_steps: int = typer.Option(_D.steps, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
+    evolution_seed: int = typer.Option(_D.seed, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
                                                                    "(the held-out seeds stay the same)"),
-    evolution_mode: str = typer.Option("per-object", "--evolution-mode", help="per-object (one adapter each) or dataset "
+    evolution_mode: str = typer.Option(MODES[0], "--evolution-mode", help="per-object (one adapter each) or dataset "
                                        "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks"),
-    evolution_target: str = typer.Option("next", "--evolution-target", help="what each scored step's Gaussian is evaluated at "
+    evolution_target: str = typer.Option(_D.target, "--evolution-target", help="what each scored step's Gaussian is evaluated at "
                                          "in the evolution benchmarks: next (the paper's HPO) or endpoint"),
-    evolution_reference: str = typer.Option("base", "--evolution-reference", help="the evolution benchmarks' reference "
+    evolution_reference: str = typer.Option(_D.reference, "--evolution-reference", help="the evolution benchmarks' reference "
                                             "policy: base (adapter disabled, the paper's) or previous (the policy at each round's start)"),
-    evolution_kl: float = typer.Option(0.25, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks "
+    evolution_kl: float = typer.Option(_D.kl, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks "
                                        "(EvolveConfig.kl)"),
 ) -> None:
     from evograsp.benchmarks import suite
@@ -56,9 +60,6 @@ def bench(
         raise InputError("--rounds must be at least 1")
     if evolution_steps < 2:
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
-    from evograsp.hpo import EvolveConfig
-    from evograsp.hpo.evolve import MODES
-
     if evolution_mode not in MODES:
         raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
     # the evolution settings are checked where they live, before any benchmark starts

@@ -7,6 +7,11 @@ from typing import Optional
 
 import typer
 
+from evograsp.hpo.config import MODES, EvolveConfig
+
+#: the option defaults are the settings' own (torch-free: ``evograsp --help`` stays fast)
+_D = EvolveConfig()
+
 
 def register(app: typer.Typer) -> None:
     app.command("evolve", help="Evolve the consistency model with preference labels (HPO + LoRA), resumable per round.")(evolve)
@@ -36,36 +41,35 @@ def evolve(
     root: Optional[Path] = typer.Option(None, "--root", help="dataset folder (with --dataset)"),
     split: str = typer.Option("test", "--split"),
     objects: Optional[int] = typer.Option(None, "--objects", help="use the first N objects of the dataset"),
-    mode: str = typer.Option("per-object", "--mode", help="per-object (one adapter each) or dataset (one adapter)"),
+    mode: str = typer.Option(MODES[0], "--mode", help="per-object (one adapter each) or dataset (one adapter)"),
     scale: float = typer.Option(1.0, "--scale", help="mesh scale (with --mesh)"),
-    rounds: int = typer.Option(10, "--rounds"),
-    steps: int = typer.Option(4, "--steps", help="K sampling steps (≥ 2)"),
-    num: int = typer.Option(32, "--num", help="grasps sampled per object per round"),
+    rounds: int = typer.Option(_D.rounds, "--rounds"),
+    steps: int = typer.Option(_D.steps, "--steps", help="K sampling steps (≥ 2)"),
+    num: int = typer.Option(_D.num, "--num", help="grasps sampled per object per round"),
     preference: str = typer.Option("sim", "--preference", help="sim, human or region:…"),
     store: Optional[Path] = typer.Option(None, "--store", help="labelling store (with --preference human)"),
     model: Optional[Path] = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
-    beta: float = typer.Option(1.0, "--beta"),
-    n_ft: int = typer.Option(3, "--n-ft", help="finetuning passes per round"),
-    lr: float = typer.Option(3e-4, "--lr"),
-    loss: str = typer.Option("hpo", "--loss", help="hpo or dpo (paired Diffusion-DPO)"),
-    target: str = typer.Option("next", "--target", help="what each step's Gaussian scores: next (the step's next sample, "
+    beta: float = typer.Option(_D.beta, "--beta"),
+    n_ft: int = typer.Option(_D.n_ft, "--n-ft", help="finetuning passes per round"),
+    lr: float = typer.Option(_D.lr, "--lr"),
+    loss: str = typer.Option(_D.loss, "--loss", help="hpo or dpo (paired Diffusion-DPO)"),
+    target: str = typer.Option(_D.target, "--target", help="what each step's Gaussian scores: next (the step's next sample, "
                                "the paper's HPO) or endpoint (the trajectory's final grasp)"),
-    reference: str = typer.Option("base", "--reference", help="what the log-ratios are taken against: base (the network "
+    reference: str = typer.Option(_D.reference, "--reference", help="what the log-ratios are taken against: base (the network "
                                   "with the adapter disabled, the paper's) or previous (the policy at the start of each round)"),
-    kl: float = typer.Option(0.25, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
+    kl: float = typer.Option(_D.kl, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
-    replay: int = typer.Option(9, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
+    replay: int = typer.Option(_D.replay, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
     explore: Optional[float] = typer.Option(None, "--explore", help="guidance strength λ (0–1) of the training rounds' sampling; "
                                             "λ < 1 keeps part of each step's noise as exploration (default: as the held-out sampling)"),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the held-out evaluation each round"),
-    eval_num: int = typer.Option(32, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"),
-    seed: int = typer.Option(0, "--seed"),
+    eval_num: int = typer.Option(_D.eval_num, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"),
+    seed: int = typer.Option(_D.seed, "--seed"),
 ) -> None:
     from evograsp.data import load_dataset
     from evograsp.errors import InputError
-    from evograsp.hpo import EvolveConfig, Evolver, sim_evaluator
-    from evograsp.hpo.evolve import MODES
+    from evograsp.hpo import Evolver, sim_evaluator
     from evograsp.models.shipped import shipped_model_path
     from evograsp.objects import load_object
 

@@ -7,6 +7,10 @@ from typing import Optional
 
 import typer
 
+from evograsp.hpo.config import EvolveConfig
+
+_D = EvolveConfig()  # the option defaults are the settings' own
+
 
 def register(app: typer.Typer) -> None:
     app.command("label", help="Label sampled grasps in the browser and evolve the model on the labels (HPO).")(label)
@@ -18,7 +22,6 @@ def build_session(mesh: Optional[Path], store: Optional[Path], out: Optional[Pat
     """The :class:`LabelSession` the options describe (a new run with --mesh, or the store's latest)."""
     from evograsp.app import LabelSession
     from evograsp.errors import InputError
-    from evograsp.hpo import EvolveConfig
     from evograsp.models.shipped import shipped_model_path
     from evograsp.objects import load_object
     from evograsp.store import Store
@@ -56,13 +59,13 @@ def label(
     out: Optional[Path] = typer.Option(None, "--out", help="evolve run folder (default: labelling/<object>)"),
     model: Optional[Path] = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
     num: int = typer.Option(16, "--num", help="grasps per batch"),
-    steps: int = typer.Option(4, "--steps", help="K sampling steps (≥ 2)"),
+    steps: int = typer.Option(_D.steps, "--steps", help="K sampling steps (≥ 2)"),
     scale: float = typer.Option(1.0, "--scale", help="mesh scale (with --mesh)"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(_D.seed, "--seed"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
-    beta: float = typer.Option(1.0, "--beta"),
-    lr: float = typer.Option(3e-4, "--lr"),
-    n_ft: int = typer.Option(3, "--n-ft", help="finetuning passes per round"),
+    beta: float = typer.Option(_D.beta, "--beta"),
+    lr: float = typer.Option(_D.lr, "--lr"),
+    n_ft: int = typer.Option(_D.n_ft, "--n-ft", help="finetuning passes per round"),
     sim: bool = typer.Option(False, "--sim", help="show the shake test's verdict on every grasp (slower batches)"),
     open_browser: bool = typer.Option(False, "--open", help="also open the app in a browser"),
 ) -> None:

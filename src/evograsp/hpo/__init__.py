@@ -1,14 +1,42 @@
-"""Evolution: Handpose-wise Preference Optimisation (HPO) with LoRA adapters."""
+"""Evolution: Handpose-wise Preference Optimisation (HPO) with LoRA adapters.
 
-from evograsp.hpo.evolve import EvolveConfig, Evolver, sim_evaluator
-from evograsp.hpo.lora import AdaptedModel, LoraSettings, load_adapter
-from evograsp.hpo.loss import diffusion_dpo_loss, gaussian_kl, gaussian_log_ratio, hpo_loss
-from evograsp.hpo.preferences import (
-    CallablePreference, Labels, Region, RegionPreference, SimPreference, top_k_preferred, touches_region,
-)  # fmt: skip
+``from evograsp.hpo import EvolveConfig, Evolver, SimPreference, …``. The names are imported on first
+use, so reading the settings (:mod:`evograsp.hpo.config`, e.g. the command line's option defaults)
+does not load torch.
+"""
 
-__all__ = [
-    "AdaptedModel", "CallablePreference", "EvolveConfig", "Evolver", "Labels", "LoraSettings", "Region",
-    "RegionPreference", "SimPreference", "diffusion_dpo_loss", "gaussian_kl", "gaussian_log_ratio", "hpo_loss", "load_adapter",
-    "sim_evaluator", "top_k_preferred", "touches_region",
-]  # fmt: skip
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "EvolveConfig": "evograsp.hpo.config",
+    "LoraSettings": "evograsp.hpo.config",
+    "Evolver": "evograsp.hpo.evolve",
+    "sim_evaluator": "evograsp.hpo.evolve",
+    "AdaptedModel": "evograsp.hpo.lora",
+    "load_adapter": "evograsp.hpo.lora",
+    "diffusion_dpo_loss": "evograsp.hpo.loss",
+    "gaussian_kl": "evograsp.hpo.loss",
+    "gaussian_log_ratio": "evograsp.hpo.loss",
+    "hpo_loss": "evograsp.hpo.loss",
+    "CallablePreference": "evograsp.hpo.preferences",
+    "Labels": "evograsp.hpo.preferences",
+    "Region": "evograsp.hpo.preferences",
+    "RegionPreference": "evograsp.hpo.preferences",
+    "SimPreference": "evograsp.hpo.preferences",
+    "top_k_preferred": "evograsp.hpo.preferences",
+    "touches_region": "evograsp.hpo.preferences",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'evograsp.hpo' has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__

@@ -11,13 +11,14 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 from peft import LoraConfig, PeftModel, get_peft_model
 
 from evograsp.errors import InputError
+from evograsp.hpo.config import LoraSettings
 from evograsp.models import GraspModel
 from evograsp.models.grasp_model import WEIGHTS_NAME
 from evograsp.paths import atomic_write_text
@@ -25,15 +26,6 @@ from evograsp.paths import atomic_write_text
 #: the denoiser's cross-attention projections
 TARGET_MODULES = r".*denoiser\.cross\.\d+\.attn\.(to_q|to_k|to_v|to_out)"
 RECORD = "evograsp_adapter.json"
-
-
-@dataclass(frozen=True)
-class LoraSettings:
-    """Anchor values: rank 16, dropout 0.01 (α = rank: scaling 1)."""
-
-    rank: int = 16
-    alpha: int = 16
-    dropout: float = 0.01
 
 
 def weights_digest(model_dir: str | Path) -> str:

@@ -6,17 +6,12 @@ import contextlib
 
 import torch
 
+from evograsp.hpo.config import REFERENCES, TARGETS  # noqa: F401  (re-exported)
 from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
 from evograsp.hpo.lora import AdaptedModel
 from evograsp.schedulers import ConsistencyScheduler
 
 
-#: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or
-#: the trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`transition_terms`
-TARGETS = ("next", "endpoint")
-#: which policy the log-ratios are taken against: the base network (adapter disabled, the paper's), or
-#: the policy as it was at the start of the round ("previous": the trust region moves with the policy)
-REFERENCES = ("base", "previous")
 
 
 def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor,

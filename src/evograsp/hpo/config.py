@@ -1,0 +1,96 @@
+"""The evolve loop's settings, with no torch import: the command line reads its option defaults here
+(``EvolveConfig()``), so that ``evograsp --help`` stays fast and the defaults are written once."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from evograsp.errors import InputError
+
+#: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or
+#: the trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`evograsp.hpo.scoring.transition_terms`
+TARGETS = ("next", "endpoint")
+#: which policy the log-ratios are taken against: the base network (adapter disabled, the paper's), or
+#: the policy as it was at the start of the round ("previous": the trust region moves with the policy)
+REFERENCES = ("base", "previous")
+
+
+@dataclass(frozen=True)
+class LoraSettings:
+    """Anchor values: rank 16, dropout 0.01 (α = rank: scaling 1)."""
+
+    rank: int = 16
+    alpha: int = 16
+    dropout: float = 0.01
+
+
+#: one adapter per object, or one adapter on all the objects together
+MODES = ("per-object", "dataset")
+
+
+@dataclass(frozen=True)
+class EvolveConfig:
+    rounds: int = 10
+    steps: int = 4
+    num: int = 32
+    beta: float = 1.0
+    n_ft: int = 3
+    lr: float = 3e-4
+    lr_min: float = 1e-5
+    lr_max: float = 1e-3
+    #: adaptive learning rate: ×lr_down when the success rate improves, ×lr_up when it drops
+    lr_down: float = 0.7
+    lr_up: float = 1.4
+    #: ... but only for a change beyond this many standard errors of the difference (0: any change)
+    lr_band: float = 1.0
+    loss: str = "hpo"  # or "dpo" (paired Diffusion-DPO)
+    balance: bool = True
+    clip: float | None = 2.0
+    #: weight of the KL(πθ ‖ πref) penalty of each scored step: keeps the policy near the reference
+    kl: float = 0.25
+    guided: bool = True
+    #: what each scored step's Gaussian is evaluated at: "next" (the step's next sample, the paper's HPO)
+    #: or "endpoint" (the trajectory's final grasp; see :func:`evograsp.hpo.scoring.transition_terms`)
+    target: str = "next"
+    #: what the log-ratios (and the clip and KL of the trust region) are taken against: "base" (the
+    #: network with the adapter disabled, the paper's) or "previous" (the policy at the start of each
+    #: round, as it was before that round's finetuning: each round is one trust-region step from the
+    #: last, so the policy can keep moving round after round instead of settling at a fixed distance
+    #: from the base). Either way no second copy of the network: the reference's means are computed
+    #: once per round, before the first update.
+    reference: str = "base"
+    #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
+    #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
+    #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
+    #: information on what was preferred. λ < 1 keeps √(1−λ²) of the noise as exploration.
+    explore: float | None = None
+    seed: int = 0
+    #: also finetune on the labelled batches of up to this many earlier rounds: the log-ratio is taken
+    #: against the fixed reference, so an old round's labels stay valid (DPO is off-policy)
+    replay: int = 9
+    eval_num: int = 32
+    #: held-out seeds: the same ones every round (False: round-to-round changes are the model's, not the
+    #: draw's) or new ones each round (True); never a training seed either way
+    eval_reseed: bool = False
+    lora: LoraSettings = field(default_factory=LoraSettings)
+
+    def __post_init__(self):
+        if self.steps < 2:
+            raise InputError("HPO scores the stochastic sampling transitions: use --steps 2 or more")
+        if self.loss not in ("hpo", "dpo"):
+            raise InputError("loss must be hpo or dpo")
+        if self.target not in TARGETS:
+            raise InputError(f"target must be one of {', '.join(TARGETS)}")
+        if self.reference not in REFERENCES:
+            raise InputError(f"reference must be one of {', '.join(REFERENCES)}")
+        if self.kl < 0:
+            raise InputError("kl (the weight of the KL penalty) must be 0 or more")
+        if self.replay < 0:
+            raise InputError("replay must be 0 or more rounds")
+        if min(self.num, self.eval_num, self.n_ft) < 1:
+            raise InputError("num, eval_num and n_ft must be at least 1")
+        if self.explore is not None and not 0.0 <= self.explore <= 1.0:
+            raise InputError("explore (the training rounds' guidance strength) must be within [0, 1]")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
