@@ -15,7 +15,7 @@ from evograsp.hpo import (
     gaussian_kl, gaussian_log_ratio, hpo_loss, load_adapter, top_k_preferred,
 )  # fmt: skip
 from evograsp.hpo.evolve import adapt_lr
-from evograsp.hpo.scoring import reference_means, transition_log_ratios, transition_terms
+from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
 from evograsp.objects import object_from_mesh
 from evograsp.sampling import GraspSampler
 
@@ -169,12 +169,12 @@ def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, ob
     res = GraspSampler(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
     tokens = adapted.model.encode(GraspSampler(adapted.model).objects([obj]))
     args = (adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
-    base_r, base_kl = transition_terms(*args)
+    base_r, base_kl, _ = transition_terms(*args)
     assert base_kl.min() > 0 and not torch.allclose(base_r, torch.zeros_like(base_r))
     prev = reference_means(*args, adapted=True)
-    r, kl = transition_terms(*args, "next", prev)
+    r, kl, _ = transition_terms(*args, "next", prev)
     assert torch.allclose(r, torch.zeros_like(r), atol=1e-6) and torch.allclose(kl, torch.zeros_like(kl), atol=1e-9)
-    assert torch.allclose(transition_terms(*args, "next", reference_means(*args))[0], base_r)
+    assert torch.allclose(transition_terms(*args, "next", reference_means(*args)).log_ratio, base_r)
     # in the loop: each round starts at zero KL from its reference, so the logged KL is that round's step
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     cfg = EvolveConfig(rounds=2, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, reference="previous", kl=0.0)
@@ -384,3 +384,40 @@ def test_command_line_defaults_are_the_settings_and_load_no_torch():
     cfg = EvolveConfig()
     for opt in ("rounds", "steps", "num", "beta", "n_ft", "lr", "loss", "target", "reference", "kl", "replay", "eval_num", "seed"):
         assert params[opt].default.default == getattr(cfg, opt), opt
+
+
+def test_pull_targets_are_own_or_nearest_preferred_grasp_of_the_same_object():
+    final = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.9, 0.1], [5.0, 5.0], [0.0, 0.1], [3.0, 3.0], [7.0, 7.0]])
+    obj_index = torch.tensor([0, 0, 0, 0, 0, 1, 1])
+    labels = torch.tensor([1, 1, -1, -1, 0, -1, -1])
+    to = pull_targets(final, obj_index, labels)
+    assert torch.equal(to[0], final[0]) and torch.equal(to[1], final[1])  # preferred: their own grasp
+    assert torch.equal(to[2], final[1])  # not preferred: the nearest preferred one
+    assert torch.equal(to[3], final[1])
+    assert to[4].isnan().all()  # unlabelled
+    assert to[5:].isnan().all()  # object 1 has no preferred grasp: nothing to pull towards
+    est = torch.zeros(7, 2, requires_grad=True)
+    d = pull_distance(est, to)
+    assert d.item() == pytest.approx((0 + 1 + 1 + 1) / 4)
+    d.backward()
+    assert est.grad[4:].abs().sum() == 0 and est.grad[1, 0] < 0  # gradient descent moves row 1 towards its target
+    assert pull_distance(est, torch.full((7, 2), float("nan"))).item() == 0.0
+
+
+def test_pull_moves_the_consistency_estimates_towards_the_preferred_grasps(base, obj, tmp_path):
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > p[:, 0].median(), 1, -1))
+    cfg = EvolveConfig(rounds=1, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, kl=0.0, beta=0.0, pull=1.0)
+    ev = Evolver(base, [obj], pref, cfg, tmp_path / "pull")
+    res = ev.propose(1)
+    labels = ev.label(res)
+    tokens = ev.model.model.encode(ev.sampler.objects([obj]))
+    to = pull_targets(res.trajectory[-1], res.obj_index, labels.labels)
+    with torch.no_grad():
+        before = pull_distance(transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate, to)
+    rec = ev.learn(1, res, labels)
+    with torch.no_grad():
+        after = pull_distance(transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate, to)
+    assert after < before  # β = 0: only the pull acts, and it pulls
+    assert rec["pull"] == pytest.approx(float(after), rel=0.5)
+    with pytest.raises(InputError):
+        EvolveConfig(pull=-1.0)

@@ -40,6 +40,8 @@ def bench(
                                             "policy: base (adapter disabled, the paper's) or previous (the policy at each round's start)"),
     evolution_kl: float = typer.Option(_D.kl, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks "
                                        "(EvolveConfig.kl)"),
+    evolution_pull: float = typer.Option(_D.pull, "--evolution-pull", help="weight of the pull towards preferred grasps in "
+                                         "the evolution benchmarks (EvolveConfig.pull; 0: off)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -63,11 +65,12 @@ def bench(
     if evolution_mode not in MODES:
         raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
     # the evolution settings are checked where they live, before any benchmark starts
-    EvolveConfig(target=evolution_target, reference=evolution_reference, kl=evolution_kl)
+    EvolveConfig(target=evolution_target, reference=evolution_reference, kl=evolution_kl, pull=evolution_pull)
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
                         evolution_mode=evolution_mode, evolution_target=evolution_target,
-                        evolution_reference=evolution_reference, evolution_kl=evolution_kl)  # fmt: skip
+                        evolution_reference=evolution_reference, evolution_kl=evolution_kl,
+                        evolution_pull=evolution_pull)  # fmt: skip
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:

@@ -58,6 +58,8 @@ def evolve(
     reference: str = typer.Option(_D.reference, "--reference", help="what the log-ratios are taken against: base (the network "
                                   "with the adapter disabled, the paper's) or previous (the policy at the start of each round)"),
     kl: float = typer.Option(_D.kl, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
+    pull: float = typer.Option(_D.pull, "--pull", help="weight of the pull of each step's consistency estimate towards "
+                               "a preferred grasp (its own, or the nearest one for a non-preferred trajectory; 0: off)"),
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
     replay: int = typer.Option(_D.replay, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
@@ -78,7 +80,7 @@ def evolve(
     if mode not in MODES:
         raise InputError(f"--mode must be {' or '.join(MODES)}")
     cfg = EvolveConfig(rounds=rounds, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, loss=loss,
-                       kl=kl, replay=replay, eval_num=eval_num, guided=not no_guidance, explore=explore, target=target,
+                       kl=kl, pull=pull, replay=replay, eval_num=eval_num, guided=not no_guidance, explore=explore, target=target,
                        reference=reference, seed=seed)  # fmt: skip
     if mesh is not None:
         objs = [load_object(mesh, scale)]

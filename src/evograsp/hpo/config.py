@@ -59,6 +59,12 @@ class EvolveConfig:
     #: from the base). Either way no second copy of the network: the reference's means are computed
     #: once per round, before the first update.
     reference: str = "base"
+    #: weight of the pull (0: off, the paper's HPO): each scored step's consistency estimate f_θ(x_n) of a
+    #: labelled trajectory is pulled (squared distance, model space) towards a final grasp — its own if
+    #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
+    #: mean only along the offset that step took, and pushes non-preferred grasps away from where they
+    #: went without saying where to go instead; the pull gives them a direction: the nearest success.
+    pull: float = 0.0
     #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
     #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
     #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
@@ -83,6 +89,8 @@ class EvolveConfig:
             raise InputError(f"target must be one of {', '.join(TARGETS)}")
         if self.reference not in REFERENCES:
             raise InputError(f"reference must be one of {', '.join(REFERENCES)}")
+        if self.pull < 0:
+            raise InputError("pull (the weight of the pull towards preferred grasps) must be 0 or more")
         if self.kl < 0:
             raise InputError("kl (the weight of the KL penalty) must be 0 or more")
         if self.replay < 0:

@@ -22,7 +22,7 @@ from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.lora import AdaptedModel, load_adapter
 from evograsp.hpo.preferences import Labels
-from evograsp.hpo.scoring import reference_means, transition_log_ratios, transition_terms
+from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.paths import atomic_write_text
@@ -124,8 +124,8 @@ class Evolver:
     def _finetune(self, batches: list[Batch], gen: torch.Generator) -> dict:
         """N_ft passes over the K-1 scored transitions of this round's batch (the last) and the replayed
         ones; one Adam step per transition on the mean of the batches' losses. Returns the mean loss, the
-        implicit preference accuracy on this round's batch, the largest mean |log-ratio| and the mean KL
-        to the reference of the last update."""
+        implicit preference accuracy on this round's batch, the largest mean |log-ratio|, the mean KL
+        to the reference of the last update and, with a pull, its mean squared distance."""
         cfg = self.cfg
         n_steps = len(batches[-1].timesteps) - 1
         self.model.eval()
@@ -134,21 +134,26 @@ class Evolver:
             # the reference is fixed during the round: its means once, before the first update
             refs = [[reference_means(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.reference == "previous")
                      for n in range(n_steps)] for b in batches]  # fmt: skip
+        pulls_to = [pull_targets(b.trajectory[-1], b.obj_index, b.labels) if cfg.pull else None for b in batches]
         self.model.train()
         for g in self.opt.param_groups:
             g["lr"] = self.state["lr"]
-        losses, ratios, kls = [], [], []
+        losses, ratios, kls, pulls = [], [], [], []
         for _ in range(cfg.n_ft):
             for n in range(n_steps):
                 loss = 0.0
-                for b, ref in zip(batches, refs):
-                    r, kl = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
+                for b, ref, to in zip(batches, refs, pulls_to):
+                    r, kl, estimate = transition_terms(self.model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
                     if cfg.loss == "hpo":
                         loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
                     else:
                         loss = loss + diffusion_dpo_loss(r, b.labels, cfg.beta, cfg.clip, gen)
                     if cfg.kl:
                         loss = loss + cfg.kl * kl.mean()
+                    if cfg.pull:
+                        pull = pull_distance(estimate, to)
+                        loss = loss + cfg.pull * pull
+                        pulls.append(float(pull.detach()))
                     ratios.append(float(r.detach().abs().mean()))
                     kls.append(float(kl.detach().mean()))
                 loss = loss / len(batches)
@@ -167,7 +172,8 @@ class Evolver:
         acc = float((pos[:, None] > neg[None, :]).float().mean()) if len(pos) and len(neg) else float("nan")
         last = len(batches) * n_steps  # the KL terms of the last pass
         return {"loss": sum(losses) / max(len(losses), 1), "pref_accuracy": acc, "max_abs_log_ratio": max(ratios, default=0.0),
-                "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1)}  # fmt: skip
+                "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1),
+                **({"pull": sum(pulls[-last:]) / max(len(pulls[-last:]), 1)} if cfg.pull else {})}  # fmt: skip
 
     def propose(self, r: int) -> SampleResult:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""

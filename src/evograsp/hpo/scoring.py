@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+from typing import NamedTuple
 
 import torch
 
@@ -12,6 +13,13 @@ from evograsp.hpo.lora import AdaptedModel
 from evograsp.schedulers import ConsistencyScheduler
 
 
+class StepTerms(NamedTuple):
+    """One scored transition's terms: log-ratio (N,), KL to the reference (N,), and the consistency
+    estimate f_θ(x_n, τ_n) (N, D) its mean is made of."""
+
+    log_ratio: torch.Tensor
+    kl: torch.Tensor
+    estimate: torch.Tensor
 
 
 def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor,
@@ -22,20 +30,20 @@ def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: 
     trajectory (K + 1, N, D): x at τ_K (initial noise), …, the final sample; ``step`` in 0 … K − 2.
     Differentiable in the adapter's parameters; the reference pass runs without gradients.
     """
-    return transition_terms(model, tokens, obj_index, trajectory, timesteps, step, target, mean_ref)[0]
+    return transition_terms(model, tokens, obj_index, trajectory, timesteps, step, target, mean_ref).log_ratio
 
 
-def _consistency_mean(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
-                      timesteps: list[int], step: int) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
-    """(√ᾱ_s f(x_n, τ_n), ᾱ_s) of the ``step``-th transition under the network as it is called."""
+def _consistency_estimate(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
+                          timesteps: list[int], step: int) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """(f(x_n, τ_n), ᾱ_s) of the ``step``-th transition under the network as it is called: the
+    consistency estimate of the final grasp; the step's mean is √ᾱ_s f."""
     cfg = model.model.config
     sch = ConsistencyScheduler(cfg.schedule, cfg.consistency)
     sch.timesteps = torch.tensor(timesteps)
     t, s = timesteps[step], timesteps[step + 1]
     x_t = trajectory[step]
     tt = torch.full((len(x_t),), t, dtype=torch.long)
-    a_s = sch.alpha_bar(s, x_t)
-    return a_s.sqrt() * sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t), a_s
+    return sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t), sch.alpha_bar(s, x_t)
 
 
 def reference_means(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
@@ -44,13 +52,15 @@ def reference_means(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.
     network (adapter disabled), or with ``adapted=True`` the adapted network as it is now — a reference
     that moves with the policy (see ``EvolveConfig.reference``)."""
     with torch.no_grad(), (contextlib.nullcontext() if adapted else model.reference()):
-        return _consistency_mean(model, tokens, obj_index, trajectory, timesteps, step)[0]
+        f, a_s = _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)
+        return a_s.sqrt() * f
 
 
 def transition_terms(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
                      timesteps: list[int], step: int, target: str = "next",
-                     mean_ref: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
-    """(log-ratio, KL(πθ ‖ πref)) of the ``step``-th stochastic transition, each (N,).
+                     mean_ref: torch.Tensor | None = None) -> StepTerms:  # fmt: skip
+    """(log-ratio (N,), KL(πθ ‖ πref) (N,), consistency estimate f_θ(x_n, τ_n) (N, D)) of the
+    ``step``-th stochastic transition.
 
     ``target="next"`` scores the next sample x_{n-1}. ``"endpoint"`` scores, under the same Gaussian,
     √ᾱ_s x_0 — where the trajectory actually ended, without the noise: the step's consistency estimate
@@ -62,12 +72,43 @@ def transition_terms(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch
     """
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}")
-    mean, a_s = _consistency_mean(model, tokens, obj_index, trajectory, timesteps, step)
+    f, a_s = _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)
+    mean = a_s.sqrt() * f
     if mean_ref is None:
         mean_ref = reference_means(model, tokens, obj_index, trajectory, timesteps, step)
     x_s = a_s.sqrt() * trajectory[-1] if target == "endpoint" else trajectory[step + 1]
     std = (1 - a_s).sqrt().expand_as(mean)
-    return gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std)
+    return StepTerms(gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std), f)
+
+
+def pull_targets(final: torch.Tensor, obj_index: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Where each labelled trajectory's consistency estimates are pulled (``EvolveConfig.pull``):
+    final (N, D) the trajectories' final samples (model space), obj_index (N,), labels (N,) → (N, D).
+
+    A preferred trajectory: its own final grasp. A non-preferred one: the nearest (Euclidean, model
+    space) preferred final grasp of the same object in the batch. NaN rows: unlabelled trajectories,
+    and those of an object with no preferred grasp in the batch (nothing to pull towards).
+    """
+    out = torch.full_like(final, float("nan"))
+    for k in obj_index.unique():
+        idx = torch.nonzero(obj_index == k).flatten()
+        lab = labels[idx]
+        pos = idx[lab > 0]
+        if len(pos) == 0:
+            continue
+        nearest = pos[torch.cdist(final[idx], final[pos]).argmin(1)]
+        nearest = torch.where(lab > 0, idx, nearest)
+        use = lab != 0
+        out[idx[use]] = final[nearest[use]]
+    return out
+
+
+def pull_distance(estimate: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """Mean over the rows with a target of ‖f_θ(x_n) − target‖² (0 when no row has one)."""
+    ok = ~targets.isnan().any(-1)
+    if not ok.any():
+        return estimate.sum() * 0.0
+    return (estimate[ok] - targets[ok]).pow(2).sum(-1).mean()
 
 
 def num_scored_steps(timesteps: list[int]) -> int:
