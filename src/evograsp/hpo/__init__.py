@@ -7,7 +7,7 @@ does not load torch.
 
 from __future__ import annotations
 
-import importlib
+from evograsp.lazy import lazy_exports
 
 _EXPORTS = {
     "EvolveConfig": "evograsp.hpo.config",
@@ -30,13 +30,4 @@ _EXPORTS = {
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'evograsp.hpo' has no attribute {name!r}")
-
-
-def __dir__():
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import torch
 
-from evograsp.hpo.config import REFERENCES, TARGETS  # noqa: F401  (re-exported)
+from evograsp.hpo.config import TARGETS
 from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
 from evograsp.hpo.lora import AdaptedModel
 from evograsp.schedulers import ConsistencyScheduler
