@@ -147,3 +147,14 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
     centre, radius = reg["regions"][objs[0].name]["centre"], reg["regions"][objs[0].name]["radius"]
     assert len(centre) == 3 and radius == pytest.approx(0.025)
     assert (tmp_path / "region.png").is_file()
+
+
+def test_hyperparameter_rows_record_the_settings_they_share(models, objects, tmp_path):
+    from evograsp.benchmarks.evolution import hyperparameter_table
+    from evograsp.hpo import EvolveConfig
+
+    base = EvolveConfig(rounds=1, num=4, eval_num=4, pull=0.0, kl=0.5)
+    data = hyperparameter_table(str(models / "cm"), objects[:1], tmp_path, base, grid=((2, 0.1, 1),), workers=1)
+    assert [(r["K"], r["beta"], r["n_ft"]) for r in data["rows"]] == [(2, 0.1, 1)]
+    stored = json.loads((tmp_path / "hyperparameters.json").read_text())
+    assert stored["config"]["pull"] == 0.0 and stored["config"]["kl"] == 0.5  # what a row does not say

@@ -234,6 +234,10 @@ def test_evolve_loop_learns_a_preference_and_resumes(base, obj, tmp_path):
     assert [r["round"] for r in lines] == [0, 1, 2, 3]
     # after the first update (θ = reference before it) the implicit reward ranks preferred grasps first
     assert lines[1]["pref_accuracy"] > 0.8
+    # resuming with other settings would mix two configurations in one run: refused, nothing touched
+    with pytest.raises(InputError, match="pull 0.2 → 0.0"):
+        Evolver(base, [obj], pref, EvolveConfig(rounds=4, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, pull=0.0), tmp_path)
+    assert len((tmp_path / "evolve.jsonl").read_text().splitlines()) == 4
 
 
 def test_region_preference_never_prefers_touching_grasps(obj):

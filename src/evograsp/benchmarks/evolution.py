@@ -163,8 +163,9 @@ def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: E
         suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
         results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
                         "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
+    # config: what the rows share (kl, pull, …); each row replaces K, β and N_ft
     data = {"benchmark": "hyperparameters", "rounds": base.rounds, "mode": mode, "objects": [o.name for o in objects], "rows": results,
-            "machine": machine()}  # fmt: skip
+            "config": base.to_dict(), "machine": machine()}  # fmt: skip
     rows = [[r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results]
     save_result(out, "hyperparameters", data, [Table(f"Hyperparameters ({base.rounds} rounds, {len(objects)} objects)",
                                                      ["K", "β", "N_ft", "Suc.6 start", "Suc.6 end", "gain", "Pen. end (mm)"], rows)])  # fmt: skip

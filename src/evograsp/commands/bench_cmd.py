@@ -41,7 +41,7 @@ def bench(
     evolution_kl: float = typer.Option(_D.kl, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks "
                                        "(EvolveConfig.kl)"),
     evolution_pull: float = typer.Option(_D.pull, "--evolution-pull", help="weight of the pull towards preferred grasps in "
-                                         "the evolution benchmarks (EvolveConfig.pull; 0: off)"),
+                                         "the evolution benchmarks (EvolveConfig.pull; 0: off, the paper's loss alone)"),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError

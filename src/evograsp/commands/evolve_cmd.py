@@ -59,7 +59,7 @@ def evolve(
                                   "with the adapter disabled, the paper's) or previous (the policy at the start of each round)"),
     kl: float = typer.Option(_D.kl, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
     pull: float = typer.Option(_D.pull, "--pull", help="weight of the pull of each step's consistency estimate towards "
-                               "a preferred grasp (its own, or the nearest one for a non-preferred trajectory; 0: off)"),
+                               "a preferred grasp (its own, or the nearest one for a non-preferred trajectory; 0: off, the paper's loss alone)"),
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
     replay: int = typer.Option(_D.replay, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
     no_guidance: bool = typer.Option(False, "--no-guidance"),

@@ -64,7 +64,9 @@ class EvolveConfig:
     #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
     #: mean only along the offset that step took, and pushes non-preferred grasps away from where they
     #: went without saying where to go instead; the pull gives them a direction: the nearest success.
-    pull: float = 0.0
+    #: 0.2: the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds with it, +3.0
+    #: with the paper's loss alone (docs/RESULTS.md).
+    pull: float = 0.2
     #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
     #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
     #: from the step's mean is set by its state, not drawn: the transitions then carry almost no

@@ -18,6 +18,7 @@ import torch
 
 from evograsp.console import progress
 from evograsp.data.safe_torch import load_pt
+from evograsp.errors import InputError
 from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.lora import AdaptedModel, load_adapter
@@ -86,6 +87,7 @@ class Evolver:
         self.state = {"round": 0, "lr": cfg.lr, "prev_success": None}
         last = self._last_round()
         if last is not None:
+            self._check_resumable()
             self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
             self.state = json.loads((last / "state.json").read_text())
         else:
@@ -95,6 +97,26 @@ class Evolver:
             self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
         self.sampler = GraspSampler(self.model.model)
         self.explorer = self.sampler if cfg.explore is None else GraspSampler(self.model.model, self.sampler.hand, strength=cfg.explore)
+        # every way of running rounds (run, learn from the label store) records what the run is
+        self.out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.out / "evolve_config.json", json.dumps(self._settings(), indent=2))
+
+    def _settings(self) -> dict:
+        return {"base": str(self.base_path), **self.cfg.to_dict(), "objects": [o.name for o in self.objects],
+                "preference": getattr(self.source, "name", "custom")}  # fmt: skip
+
+    def _check_resumable(self) -> None:
+        """A run resumes only with the settings it was started with (more rounds allowed): otherwise the
+        rounds already in ``out`` would silently mix into a run of another configuration."""
+        path = self.out / "evolve_config.json"
+        if not path.is_file():
+            return
+        stored, now = json.loads(path.read_text()), json.loads(json.dumps(self._settings()))
+        differ = [k for k in sorted(set(stored) | set(now)) if k != "rounds" and stored.get(k) != now.get(k)]
+        if differ:
+            shown = ", ".join(f"{k} {stored.get(k)!r} → {now.get(k)!r}" for k in differ[:3])
+            raise InputError(f"{self.out} holds a run with other settings ({shown}{', …' if len(differ) > 3 else ''}): "
+                             "resume it with the same options or choose another --out")  # fmt: skip
 
     def _last_round(self) -> Path | None:
         rounds = sorted((self.out / "rounds").glob("round_*/state.json")) if (self.out / "rounds").is_dir() else []
@@ -266,10 +288,6 @@ class Evolver:
 
     def run(self) -> list[dict]:
         """Round 0 (held-out evaluation of the starting model, once) and rounds 1 … R; resumable."""
-        self.out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.out / "evolve_config.json", json.dumps({"base": str(self.base_path), **self.cfg.to_dict(),
-                                                                       "objects": [o.name for o in self.objects],
-                                                                       "preference": getattr(self.source, "name", "custom")}, indent=2))  # fmt: skip
         log = self.out / "evolve.jsonl"
         if self.state["round"] == 0 and not log.exists():
             with open(log, "a") as f:
