@@ -112,9 +112,10 @@ class Evolver:
         if not path.is_file():
             return
         stored, now = json.loads(path.read_text()), json.loads(json.dumps(self._settings()))
-        differ = [k for k in sorted(set(stored) | set(now)) if k != "rounds" and stored.get(k) != now.get(k)]
+        # a setting the stored record lacks (a run older than that setting) cannot be compared
+        differ = [k for k in sorted(stored) if k != "rounds" and k in now and stored[k] != now[k]]
         if differ:
-            shown = ", ".join(f"{k} {stored.get(k)!r} → {now.get(k)!r}" for k in differ[:3])
+            shown = ", ".join(f"{k} {stored[k]!r} → {now[k]!r}" for k in differ[:3])
             raise InputError(f"{self.out} holds a run with other settings ({shown}{', …' if len(differ) > 3 else ''}): "
                              "resume it with the same options or choose another --out")  # fmt: skip
 
