@@ -238,6 +238,10 @@ def test_evolve_loop_learns_a_preference_and_resumes(base, obj, tmp_path):
     with pytest.raises(InputError, match="pull 0.2 → 0.0"):
         Evolver(base, [obj], pref, EvolveConfig(rounds=4, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, pull=0.0), tmp_path)
     assert len((tmp_path / "evolve.jsonl").read_text().splitlines()) == 4
+    # a run stopped after its round-0 evaluation, before any round finished, is held to its settings too
+    Evolver(base, [obj], pref, EvolveConfig(rounds=0, num=16, steps=2, guided=False), tmp_path / "r0").run()
+    with pytest.raises(InputError, match="eval_num 32 → 8"):
+        Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=16, steps=2, guided=False, eval_num=8), tmp_path / "r0")
 
 
 def test_region_preference_never_prefers_touching_grasps(obj):

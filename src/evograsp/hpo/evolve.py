@@ -86,8 +86,9 @@ class Evolver:
         self.evaluator = evaluator  # (obj, poses) -> {metric: (N,) per-grasp values} for held-out rounds
         self.state = {"round": 0, "lr": cfg.lr, "prev_success": None}
         last = self._last_round()
-        if last is not None:
+        if last is not None or (self.out / "evolve.jsonl").is_file():  # round 0's evaluation counts too
             self._check_resumable()
+        if last is not None:
             self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
             self.state = json.loads((last / "state.json").read_text())
         else:
