@@ -24,7 +24,7 @@ def eval_grasps(
     limit: Optional[int] = typer.Option(None, "--limit", help="at most N grasps per object"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="also write the results as JSON"),
     workers: Optional[int] = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
-    protocol: str = typer.Option("v1", "--protocol", help="v1 (the benchmark) or v1-strict (model selection)"),
+    protocol: Optional[str] = typer.Option(None, "--protocol", help="protocol version (default: the current one; see docs/EVAL.md)", show_default=False),
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
 ) -> None:
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""

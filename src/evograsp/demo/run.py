@@ -34,9 +34,9 @@ class DemoConfig:
 
 
 def _judge(obj, poses, workers):
-    from evograsp.sim import PROTOCOL_V1, evaluate_object
+    from evograsp.sim import evaluate_object, get_protocol
 
-    return evaluate_object(obj, poses, protocol=PROTOCOL_V1, workers=workers, progress=False)
+    return evaluate_object(obj, poses, protocol=get_protocol(), workers=workers, progress=False)
 
 
 def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_path=None) -> Path:

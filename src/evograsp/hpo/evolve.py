@@ -336,9 +336,9 @@ def plot_evolution(log: Path, out: Path) -> Path | None:
 
 def sim_evaluator(protocol=None, workers: int | None = None):
     """Held-out evaluator for :class:`Evolver`: the shake test's Suc.6 verdicts and Pen. (mm)."""
-    from evograsp.sim import PROTOCOL_V1, evaluate_object
+    from evograsp.sim import evaluate_object, get_protocol
 
-    protocol = protocol or PROTOCOL_V1
+    protocol = get_protocol(protocol)
 
     def evaluate(obj: GraspObject, poses: torch.Tensor) -> dict:
         res = evaluate_object(obj, poses, protocol=protocol, workers=workers, progress=False)

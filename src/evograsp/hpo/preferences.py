@@ -62,18 +62,18 @@ def top_k_preferred(success: torch.Tensor, penetration: torch.Tensor, k: int, re
 
 
 class SimPreference:
-    """Labels from the MuJoCo shake test (protocol v1 by default)."""
+    """Labels from the MuJoCo shake test (the default protocol unless given)."""
 
     name = "sim"
 
     def __init__(self, top_k: int = 5, protocol=None, workers: int | None = None, rest: int = NOT_PREFERRED):
-        from evograsp.sim import PROTOCOL_V1
+        from evograsp.sim import get_protocol
 
         if rest not in (NOT_PREFERRED, UNLABELLED):
             raise InputError("the successful grasps outside the top k are either not preferred (-1) or left out (0)")
         self.top_k = top_k
         self.rest = rest
-        self.protocol = protocol or PROTOCOL_V1
+        self.protocol = get_protocol(protocol)
         self.workers = workers
 
     def __call__(self, obj: GraspObject, poses: torch.Tensor) -> Labels:

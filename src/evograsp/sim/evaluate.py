@@ -289,7 +289,7 @@ def _run(items: list[tuple], protocol: Protocol | str, workers: int | None, prog
     return SetResult(protocol, merged, time.perf_counter() - t0, workers)
 
 
-def evaluate_object(obj: GraspObject | ObjectRef | str | Path, poses: torch.Tensor, protocol: Protocol | str = PROTOCOL_V1,
+def evaluate_object(obj: GraspObject | ObjectRef | str | Path, poses: torch.Tensor, protocol: Protocol | str | None = None,
                     workers: int | None = None, progress: bool = True, backend: str = "process") -> ObjectResult:  # fmt: skip
     """Shake-test canonical ``poses`` (N, 33) of one object. ``workers=None``: one per core.
 
@@ -302,7 +302,7 @@ def evaluate_object(obj: GraspObject | ObjectRef | str | Path, poses: torch.Tens
     return out
 
 
-def evaluate_set(grasps: GraspSet, protocol: Protocol | str = PROTOCOL_V1, workers: int | None = None,
+def evaluate_set(grasps: GraspSet, protocol: Protocol | str | None = None, workers: int | None = None,
                  progress: bool = True, backend: str = "process") -> SetResult:  # fmt: skip
     """Shake-test every grasp of a :class:`GraspSet`, all objects sharing one pool of workers."""
     items = [(ref, grasps.poses[grasps.indices_of(k)]) for k, ref in enumerate(grasps.objects)]

@@ -106,8 +106,14 @@ PROTOCOL_V1_STRICT = Protocol(
 
 PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT)}
 
+#: The protocol every command, label and benchmark uses unless told otherwise.
+DEFAULT_PROTOCOL = PROTOCOL_V1
 
-def get_protocol(name: str | Protocol) -> Protocol:
+
+def get_protocol(name: str | Protocol | None = None) -> Protocol:
+    """A protocol by version string (``None``: :data:`DEFAULT_PROTOCOL`)."""
+    if name is None:
+        return DEFAULT_PROTOCOL
     if isinstance(name, Protocol):
         return name
     if name not in PROTOCOLS:
