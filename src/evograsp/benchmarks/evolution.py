@@ -1,4 +1,4 @@
-"""Evolution benchmarks (protocol v1): the evolution curve (paper Fig. 3), the degraded model
+"""Evolution benchmarks (default protocol unless ``protocol=``): the evolution curve (paper Fig. 3), the degraded model
 (Fig. 6), a region preference, the hyperparameter table in small, and one round's time split.
 
 Each object evolves its own adapter (per-object mode) or all share one (dataset mode); every round is
@@ -23,6 +23,12 @@ from evograsp.hpo.evolve import read_log
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
+
+
+def _version(protocol) -> str:
+    from evograsp.sim import get_protocol
+
+    return get_protocol(protocol).version
 
 
 def _evolve_objects(base: str, objects: list[GraspObject], cfg: EvolveConfig, out: Path, source_for, evaluator_for,
@@ -58,11 +64,12 @@ def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
 
 
 def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
-                    name: str = "evolution", workers: int | None = None, mode: str = "per-object") -> dict:  # fmt: skip
-    logs = _evolve_objects(cm, objects, cfg, Path(out) / name, lambda o: SimPreference(workers=workers),
-                           lambda o: sim_evaluator(workers=workers), desc=name, mode=mode)  # fmt: skip
+                    name: str = "evolution", workers: int | None = None, mode: str = "per-object",
+                    protocol=None) -> dict:  # fmt: skip
+    logs = _evolve_objects(cm, objects, cfg, Path(out) / name, lambda o: SimPreference(protocol=protocol, workers=workers),
+                           lambda o: sim_evaluator(protocol, workers=workers), desc=name, mode=mode)  # fmt: skip
     suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
-    data = {"benchmark": name, "model": cm, "config": cfg.to_dict(), "mode": mode, "objects": list(logs), "suc6": suc, "pen_mm": pen,
+    data = {"benchmark": name, "protocol": _version(protocol), "model": cm, "config": cfg.to_dict(), "mode": mode, "objects": list(logs), "suc6": suc, "pen_mm": pen,
             "suc6_gain": suc[-1] - suc[0], "pen_change_mm": pen[-1] - pen[0], "per_object": logs, "machine": machine()}  # fmt: skip
     rows = [[r, suc[r], pen[r]] for r in range(len(suc))]
     save_result(out, name, data, [Table(f"{name}: held-out Suc.6 and Pen. per round (mean over {len(objects)} objects)",
@@ -123,11 +130,11 @@ def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int 
 
 
 def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
-                     workers: int | None = None) -> dict:  # fmt: skip
+                     workers: int | None = None, protocol=None) -> dict:  # fmt: skip
     regions = {o.name: forbidden_region(cm, o) for o in objects}
 
     def evaluator_for(obj):
-        sim = sim_evaluator(workers=workers)
+        sim = sim_evaluator(protocol, workers=workers)
         region = regions[obj.name]
 
         def evaluate(o, poses):
@@ -135,10 +142,10 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
 
         return evaluate
 
-    logs = _evolve_objects(cm, objects, cfg, Path(out) / "region", lambda o: RegionPreference(regions[o.name], SimPreference(workers=workers)),
+    logs = _evolve_objects(cm, objects, cfg, Path(out) / "region", lambda o: RegionPreference(regions[o.name], SimPreference(protocol=protocol, workers=workers)),
                            evaluator_for, desc="region preference")  # fmt: skip
     touch, suc = _mean_curve(logs, "eval_touching"), _mean_curve(logs, "eval_suc6")
-    data = {"benchmark": "region", "config": cfg.to_dict(), "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
+    data = {"benchmark": "region", "protocol": _version(protocol), "config": cfg.to_dict(), "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
             "touching": touch, "suc6": suc, "touching_drop_relative": 1 - touch[-1] / max(touch[0], 1e-9),
             "suc6_change": suc[-1] - suc[0], "per_object": logs, "machine": machine()}  # fmt: skip
     rows = [[r, touch[r], suc[r]] for r in range(len(touch))]
@@ -153,18 +160,19 @@ HYPER_GRID = tuple((k, b, n) for k in (2, 4) for b in (0.1, 1.0, 2.0) for n in (
 
 
 def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig,
-                         grid=HYPER_GRID, workers: int | None = None, mode: str = "per-object") -> dict:  # fmt: skip
+                         grid=HYPER_GRID, workers: int | None = None, mode: str = "per-object", protocol=None) -> dict:  # fmt: skip
     results = []
     for k, beta, n_ft in grid:
         cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
         tag = f"K{k}_beta{beta:g}_nft{n_ft}"
-        logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag, lambda o: SimPreference(workers=workers),
-                               lambda o: sim_evaluator(workers=workers), desc=tag, mode=mode)  # fmt: skip
+        logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag,
+                               lambda o: SimPreference(protocol=protocol, workers=workers),
+                               lambda o: sim_evaluator(protocol, workers=workers), desc=tag, mode=mode)  # fmt: skip
         suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
         results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
                         "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
     # config: what the rows share (kl, pull, …); each row replaces K, β and N_ft
-    data = {"benchmark": "hyperparameters", "rounds": base.rounds, "mode": mode, "objects": [o.name for o in objects], "rows": results,
+    data = {"benchmark": "hyperparameters", "protocol": _version(protocol), "rounds": base.rounds, "mode": mode, "objects": [o.name for o in objects], "rows": results,
             "config": base.to_dict(), "machine": machine()}  # fmt: skip
     rows = [[r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results]
     save_result(out, "hyperparameters", data, [Table(f"Hyperparameters ({base.rounds} rounds, {len(objects)} objects)",
@@ -173,7 +181,8 @@ def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: E
     return data
 
 
-def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject], mode: str = "per-object") -> dict | None:
+def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject], mode: str = "per-object",
+                 protocol=None) -> dict | None:  # fmt: skip
     """A finished curve benchmark in ``out`` run with this configuration on these objects, else None."""
     import json
 
@@ -182,22 +191,22 @@ def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObj
         return None
     data = json.loads(path.read_text())
     same = (data.get("config") == json.loads(json.dumps(cfg.to_dict())) and data.get("objects") == [o.name for o in objects]
-            and data.get("mode", "per-object") == mode)  # fmt: skip
+            and data.get("mode", "per-object") == mode and data.get("protocol", "v1") == _version(protocol))  # fmt: skip
     return data if same else None
 
 
-def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3) -> dict:
+def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3, protocol=None) -> dict:
     """One round: 32 grasps, K = 4, sim labels, N_ft = 1 — split between sampling, simulation, finetuning."""
     cfg = EvolveConfig(rounds=repeats, num=32, steps=4, n_ft=1)
     run = Path(out) / "round_timing"
     if run.exists():
         shutil.rmtree(run)
-    ev = Evolver(cm, [obj], SimPreference(), cfg, run, evaluator=None)
+    ev = Evolver(cm, [obj], SimPreference(protocol=protocol), cfg, run, evaluator=None)
     recs = [ev.run_round(r) for r in range(1, repeats + 1)]
     keys = ("time_sampling_s", "time_labelling_s", "time_finetuning_s")
     split = {k: float(np.median([r[k] for r in recs])) for k in keys}
     split["time_round_s"] = sum(split.values())
-    data = {"benchmark": "round_timing", "object": obj.name, "repeats": repeats, **split, "machine": machine()}
+    data = {"benchmark": "round_timing", "protocol": _version(protocol), "object": obj.name, "repeats": repeats, **split, "machine": machine()}
     save_result(out, "round_timing", data, [Table("One evolution round (32 grasps, K = 4, sim labels, N_ft = 1), median",
                                                   ["sampling (s)", "simulation (s)", "finetuning (s)", "round (s)"],
                                                   [[split[k] for k in (*keys, "time_round_s")]])])  # fmt: skip

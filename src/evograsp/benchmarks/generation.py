@@ -1,5 +1,6 @@
 """Generation benchmarks: the paper's Table 1 (MultiDex column + time), Table 2 (ablation) and
-Fig. 7 (steps vs success and time), on the MultiDex test objects × 32 grasps, protocol v1."""
+Fig. 7 (steps vs success and time), on the MultiDex test objects × 32 grasps, under the default
+protocol unless one is given (``protocol=``; ``evograsp bench --protocol``)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,12 @@ from evograsp.objects import GraspObject
 from evograsp.sampling import DEFAULT_REFINE_STEPS, GraspSampler
 
 
+def _version(protocol) -> str:
+    from evograsp.sim import get_protocol
+
+    return get_protocol(protocol).version
+
+
 @dataclass(frozen=True)
 class Row:
     name: str
@@ -26,9 +33,9 @@ class Row:
     refine: int = 0  # physics descent steps after guided sampling (0: the anchors' rule only)
 
 
-def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, workers: int | None) -> dict:
+def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, workers: int | None, protocol=None) -> dict:
     """Sample ``num`` grasps per object (timed, one object at a time), judge them, aggregate."""
-    from evograsp.sim import PROTOCOL_V1, evaluate_object
+    from evograsp.sim import evaluate_object
 
     sampler = GraspSampler(GraspModel.from_pretrained(row.model), refine_steps=row.refine)
     sampler.sample(objects[0], 2, steps=min(row.steps, 2), guided=row.guided, seed=seed)  # warm-up
@@ -38,7 +45,7 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
         t0 = time.perf_counter()
         res = sampler.sample(obj, num, steps=row.steps, guided=row.guided, seed=seed + k)
         times.append(time.perf_counter() - t0)
-        results.append(evaluate_object(obj, res.poses, protocol=PROTOCOL_V1, workers=workers, progress=False))
+        results.append(evaluate_object(obj, res.poses, protocol=protocol, workers=workers, progress=False))
     suc6 = np.concatenate([r.suc6 for r in results])
     per_obj = {o.name: {"suc6": float(r.suc6.mean()), "suc1": float(r.suc1.mean()), "pen_mm": float(r.pen_mm.mean()),
                         "time_s": t} for o, r, t in zip(objects, results, times)}  # fmt: skip
@@ -51,8 +58,8 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
     }  # fmt: skip
 
 
-def run_rows(rows: list[Row], objects, num: int, seed: int, workers: int | None, desc: str) -> list[dict]:
-    return [measure_row(r, objects, num, seed, workers) for r in progress(rows, desc=desc, unit="row")]
+def run_rows(rows: list[Row], objects, num: int, seed: int, workers: int | None, desc: str, protocol=None) -> list[dict]:
+    return [measure_row(r, objects, num, seed, workers, protocol) for r in progress(rows, desc=desc, unit="row")]
 
 
 def table1_rows(teacher: str, cm: str, teacher_steps: int = 100) -> list[Row]:
@@ -77,34 +84,38 @@ def _table(title: str, results: list[dict], ref: str | None) -> Table:
     return Table(title, cols, rows)
 
 
-def table1(teacher: str, cm: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, teacher_steps=100) -> dict:
-    results = run_rows(table1_rows(teacher, cm, teacher_steps), objects, num, seed, workers, "table 1")
+def table1(teacher: str, cm: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, teacher_steps=100,
+           protocol=None) -> dict:  # fmt: skip
+    version = _version(protocol)
+    results = run_rows(table1_rows(teacher, cm, teacher_steps), objects, num, seed, workers, "table 1", protocol)
     ref = results[0]["name"]
-    data = {"benchmark": "table1", "num_objects": len(objects), "grasps_per_object": num, "rows": results,
-            "machine": machine(), "reference_row": ref}  # fmt: skip
-    save_result(out, "table1", data, [_table("Table 1 — MultiDex test objects, protocol v1", results, ref)])
+    data = {"benchmark": "table1", "protocol": version, "num_objects": len(objects), "grasps_per_object": num,
+            "rows": results, "machine": machine(), "reference_row": ref}  # fmt: skip
+    save_result(out, "table1", data, [_table(f"Table 1 — MultiDex test objects, protocol {version}", results, ref)])
     plot_methods(data, Path(out) / "table1.png")
     return data
 
 
-def table2(cm_plain: str, cm_pgd: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4) -> dict:
+def table2(cm_plain: str, cm_pgd: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4,
+           protocol=None) -> dict:  # fmt: skip
     rows = [Row("CM only", cm_plain, steps, False), Row("+ PGD (physics in distillation)", cm_pgd, steps, False),
             Row("+ PGS (physics-guided sampling)", cm_plain, steps, True), Row("+ PGD + PGS", cm_pgd, steps, True),
             Row(f"+ PGD + PGS + refine {DEFAULT_REFINE_STEPS} (beyond the paper)", cm_pgd, steps, True, DEFAULT_REFINE_STEPS)]  # fmt: skip
-    results = run_rows(rows, objects, num, seed, workers, "table 2")
-    data = {"benchmark": "table2", "steps": steps, "num_objects": len(objects), "grasps_per_object": num,
+    results = run_rows(rows, objects, num, seed, workers, "table 2", protocol)
+    data = {"benchmark": "table2", "protocol": _version(protocol), "steps": steps, "num_objects": len(objects), "grasps_per_object": num,
             "rows": results, "machine": machine()}  # fmt: skip
-    save_result(out, "table2", data, [_table(f"Table 2 — ablation (CM-{steps})", results, None)])
+    save_result(out, "table2", data, [_table(f"Table 2 — ablation (CM-{steps}), protocol {_version(protocol)}", results, None)])
     plot_methods(data, Path(out) / "table2.png")
     return data
 
 
 def steps_curve(cm: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, steps=(1, 2, 4, 8, 16),
-                guided: bool = True) -> dict:  # fmt: skip
+                guided: bool = True, protocol=None) -> dict:  # fmt: skip
     rows = [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in steps]
-    results = run_rows(rows, objects, num, seed, workers, "steps curve")
-    data = {"benchmark": "steps_curve", "rows": results, "machine": machine()}
-    save_result(out, "steps_curve", data, [_table("Fig. 7 — sampling steps vs success and time", results, None)])
+    results = run_rows(rows, objects, num, seed, workers, "steps curve", protocol)
+    data = {"benchmark": "steps_curve", "protocol": _version(protocol), "rows": results, "machine": machine()}
+    title = f"Fig. 7 — sampling steps vs success and time, protocol {_version(protocol)}"
+    save_result(out, "steps_curve", data, [_table(title, results, None)])
     plot_steps(results, Path(out) / "steps_curve.png")
     return data
 
@@ -132,19 +143,20 @@ def plot_steps(results: list[dict], path: Path) -> Path:
     return path
 
 
-def cross_dataset(cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4) -> dict:
+def cross_dataset(cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4,
+                  protocol=None) -> dict:  # fmt: skip
     """The shipped model on an unseen dataset's objects (the DexGraspNet sample, each scale an object),
     next to that dataset's own grasps as the reference."""
     from evograsp.data import load_dataset
     from evograsp.objects import load_object
-    from evograsp.sim import PROTOCOL_V1, evaluate_object
+    from evograsp.sim import evaluate_object
 
     gs = load_dataset("dexgraspnet", dexgraspnet_root)
     objects = [load_object(o.mesh, o.scale, name=o.name) for o in gs.objects]
     model_rows = run_rows([Row(f"CM-{steps} guided + refine {DEFAULT_REFINE_STEPS}", cm, steps, True, DEFAULT_REFINE_STEPS),
                            Row(f"CM-{steps} guided", cm, steps, True), Row(f"CM-{steps} unguided", cm, steps, False)],
-                          objects, num, seed, workers, "cross-dataset")  # fmt: skip
-    gt = [evaluate_object(o, gs.poses[gs.indices_of(k)][:num], protocol=PROTOCOL_V1, workers=workers, progress=False)
+                          objects, num, seed, workers, "cross-dataset", protocol)  # fmt: skip
+    gt = [evaluate_object(o, gs.poses[gs.indices_of(k)][:num], protocol=protocol, workers=workers, progress=False)
           for k, o in enumerate(objects)]  # fmt: skip
     gt_row = {"name": "dataset grasps (reference)", "suc6": float(np.concatenate([r.suc6 for r in gt]).mean()),
               "suc1": float(np.concatenate([r.suc1 for r in gt]).mean()),
@@ -152,7 +164,8 @@ def cross_dataset(cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int
               "diversity": float(np.mean([r.summary()["diversity"] for r in gt if r.suc6.any()] or [np.nan])),
               "time_per_object_s": float("nan")}  # fmt: skip
     results = [gt_row, *model_rows]
-    data = {"benchmark": "cross_dataset", "dataset": "dexgraspnet sample", "objects": [o.name for o in objects],
+    data = {"benchmark": "cross_dataset", "protocol": _version(protocol), "dataset": "dexgraspnet sample", "objects": [o.name for o in objects],
             "rows": results, "machine": machine()}  # fmt: skip
-    save_result(out, "cross_dataset", data, [_table("Cross-dataset: unseen DexGraspNet objects", results, None)])
+    title = f"Cross-dataset: unseen DexGraspNet objects, protocol {_version(protocol)}"
+    save_result(out, "cross_dataset", data, [_table(title, results, None)])
     return data

@@ -51,7 +51,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
         evolution_steps: int = _D.steps, evolution_seed: int = _D.seed, evolution_mode: str = MODES[0],
         evolution_target: str = _D.target, evolution_reference: str = _D.reference, evolution_kl: float = _D.kl,
-        evolution_pull: float = _D.pull) -> dict:  # fmt: skip
+        evolution_pull: float = _D.pull, protocol: str | None = None) -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
@@ -66,33 +66,37 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         t0 = time.perf_counter()
         if name == "table1":
             done[name] = generation.table1(models.teacher, models.cm, objs, out, sz.grasps, workers=workers,
-                                           teacher_steps=sz.teacher_steps)  # fmt: skip
+                                           teacher_steps=sz.teacher_steps, protocol=protocol)  # fmt: skip
         elif name == "table2" and models.cm_plain:
-            done[name] = generation.table2(models.cm_plain, models.cm, objs, out, sz.grasps, workers=workers)
+            done[name] = generation.table2(models.cm_plain, models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
         elif name == "steps":
-            done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers)
+            done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
         elif name == "evolution":
-            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode)
+            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode,
+                                                   protocol=protocol)  # fmt: skip
         elif name == "degraded" and models.cm_degraded:
             done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded", workers=workers,
-                                                   mode=evolution_mode)  # fmt: skip
+                                                   mode=evolution_mode, protocol=protocol)  # fmt: skip
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
-            base = (done.get("evolution") or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode)
-                    or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode))  # fmt: skip
+            base = (done.get("evolution") or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode, protocol)
+                    or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode,
+                                                 protocol=protocol))  # fmt: skip
             done[name] = evolution.compare_degraded(done[name], base, out)
         elif name == "region":
             done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg,
-                                                     workers=workers)  # fmt: skip
+                                                     workers=workers, protocol=protocol)  # fmt: skip
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)
             done[name] = evolution.hyperparameter_table(models.cm, hyper_objects(objs, sz.hyper_objects, done, out), out, base,
-                                                         workers=workers, mode=evolution_mode)  # fmt: skip
+                                                         workers=workers, mode=evolution_mode, protocol=protocol)  # fmt: skip
         elif name == "round_timing":
-            done[name] = evolution.round_timing(models.cm, objs[0], out)
+            done[name] = evolution.round_timing(models.cm, objs[0], out, protocol=protocol)
         elif name == "cross_dataset" and dexgraspnet_root:
-            done[name] = generation.cross_dataset(models.cm, dexgraspnet_root, out, sz.grasps, workers=workers)
+            done[name] = generation.cross_dataset(models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol)
         timings[name] = time.perf_counter() - t0
-    summary = {"quick": quick, "sizes": sz.__dict__, "models": models.__dict__, "benchmarks": list(done), "seconds": timings, "machine": machine()}
+    from evograsp.sim import get_protocol
+
+    summary = {"protocol": get_protocol(protocol).version, "quick": quick, "sizes": sz.__dict__, "models": models.__dict__, "benchmarks": list(done), "seconds": timings, "machine": machine()}
     runs = out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
     with runs.open("a") as f:
         f.write(json.dumps(summary) + "\n")

@@ -28,6 +28,8 @@ def bench(
     cm_plain: Optional[Path] = typer.Option(None, "--cm-plain", help="CM distilled without physics (Table 2)"),
     cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6)"),
     workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
+    protocol: Optional[str] = typer.Option(None, "--protocol", help="shake-test protocol of every benchmark "
+                                           "(default: the current one; v1 for the paper-shaped rows)", show_default=False),
     rounds: Optional[int] = typer.Option(None, "--rounds", help="evolution rounds (default: 10; --quick: 2)"),
     evolution_steps: int = typer.Option(_D.steps, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
     evolution_seed: int = typer.Option(_D.seed, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
@@ -47,6 +49,7 @@ def bench(
     from evograsp.errors import InputError
     from evograsp.models.shipped import shipped_model_path
     from evograsp.paths import find_data
+    from evograsp.sim import get_protocol
 
     names = tuple(n.strip() for n in only.split(",")) if only else suite.BENCHMARKS
     unknown = [n for n in names if n not in suite.BENCHMARKS]
@@ -64,13 +67,14 @@ def bench(
         raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
     if evolution_mode not in MODES:
         raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
+    protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
     # the evolution settings are checked where they live, before any benchmark starts
     EvolveConfig(target=evolution_target, reference=evolution_reference, kl=evolution_kl, pull=evolution_pull)
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
                         evolution_mode=evolution_mode, evolution_target=evolution_target,
                         evolution_reference=evolution_reference, evolution_kl=evolution_kl,
-                        evolution_pull=evolution_pull)  # fmt: skip
+                        evolution_pull=evolution_pull, protocol=protocol)  # fmt: skip
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:
