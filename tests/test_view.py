@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import io
 import json
+import shutil
+import subprocess
 import sys
+import tomllib
+from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -22,7 +26,9 @@ from evograsp.hand.assets import canonical_hand_xml  # noqa: E402
 from evograsp.objects.mesh import load_mesh  # noqa: E402
 from evograsp.pose import matrix_to_quat, rot6d_to_matrix  # noqa: E402
 from evograsp.view import build_glb_scene, grasp_scene, hand_parts, scene_html, write_glb, write_html  # noqa: E402
+from evograsp.view.page import render_page  # noqa: E402
 
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +108,23 @@ def test_html_is_one_self_contained_file(scenes, tmp_path):
     assert text.count('id="evograsp-scene"') == 1 and "EvograspViewer" in text
     evil = grasp_scene(trimesh.creation.box((0.05, 0.05, 0.05)), torch.zeros(1, 33), titles=["</script><script>alert(1)"])
     assert "</script><script>alert(1)" not in scene_html(evil)
+
+
+def test_the_page_css_and_js_are_package_files_inlined_into_every_page():
+    static = resources.files("evograsp.view") / "static"
+    files = {f.name: f.read_text(encoding="utf-8") for f in static.iterdir() if f.is_file()}
+    assert {"page.css", "renderer.js", "page.js"} <= set(files)
+    pages = [render_page("app", "t"), render_page("static", "t", {"hand": [], "scenes": []})]
+    for name, text in files.items():
+        assert len(text) > 1000 and all(text in page for page in pages), name
+        assert "</script" not in text.lower(), name  # it would end the inline script element early
+        if name.endswith(".js") and shutil.which("node"):
+            subprocess.run(["node", "--check", str(static / name)], check=True)  # parses as JavaScript
+    # an install carries them: every file is matched by the package-data patterns setuptools globs
+    patterns = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["evograsp"]
+    package = Path(str(resources.files("evograsp")))
+    shipped = {p for pattern in patterns for p in package.glob(pattern)}
+    assert {package / "view" / "static" / name for name in files} <= shipped
 
 
 def test_view_command_writes_files_and_says_what_is_missing(grasp_file, tmp_path):
