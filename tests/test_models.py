@@ -1,4 +1,4 @@
-"""Networks and checkpoints: save/load, fp16 storage, bad checkpoints, attention grouping."""
+"""Networks and checkpoints: save/load, fp16 storage, bad checkpoints, attention grouping, encoder cost."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import json
 
 import pytest
 import torch
+import trimesh
 from tiny import tiny_config, tiny_model
 
 from evograsp.errors import InputError
@@ -14,6 +15,8 @@ from evograsp.models.denoiser import is_grouped
 from evograsp.models.encoder import build_point_index, farthest_point_indices, knn_indices
 from evograsp.models.grasp_model import ObjectBatch
 from evograsp.models.encoder import PointIndex
+from evograsp.objects import object_from_mesh
+from evograsp.sampling import GraspSampler
 
 
 def _inputs(cfg: ModelConfig, n_obj: int = 2, per: int = 3, seed: int = 0):
@@ -104,12 +107,15 @@ def test_point_index_is_rotation_invariant_and_fps_spreads():
     assert torch.equal(nn[:, 0], torch.arange(5))  # each point is its own nearest neighbour
 
 
-def test_encoder_encodes_each_object_once():
-    m = tiny_model()
-    batch, x, t, idx = _inputs(m.config, n_obj=2, per=5)
-    calls = []
-    h = m.encoder.register_forward_hook(lambda mod, inp, out: calls.append(out.shape[0]))
-    with torch.no_grad():
-        m(x, t, m.encode(batch), idx)
-    h.remove()
-    assert calls == [2]
+def test_sampling_encodes_each_object_once_however_many_grasps_and_steps():
+    # The object encoder is the costly part of conditioning: the real sampling path must run it once per
+    # object per call, not once per grasp or per step; the denoiser runs once per step over all grasps.
+    model = tiny_model("consistency")
+    encoded, denoised = [], []
+    model.encoder.register_forward_hook(lambda mod, inp, out: encoded.append(out.shape[0]))
+    model.denoiser.register_forward_hook(lambda mod, inp, out: denoised.append(out.shape[0]))
+    objs = [object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box"),
+            object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]  # fmt: skip
+    result = GraspSampler(model).sample(objs, 5, steps=4, guided=True, seed=0)
+    assert len(result.poses) == 10
+    assert sum(encoded) == 2 and denoised == [10] * 4
