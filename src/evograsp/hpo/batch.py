@@ -1,0 +1,32 @@
+"""One round's labelled trajectories, as finetuning reads them and as a run folder keeps them for replay."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+
+@dataclass
+class Batch:
+    """One round's labelled trajectories: ``trajectory`` (K + 1, N, D), ``obj_index`` (N,), ``labels`` (N,)."""
+
+    trajectory: torch.Tensor
+    obj_index: torch.Tensor
+    labels: torch.Tensor
+    timesteps: list[int]
+
+    def save(self, path: Path) -> None:
+        from safetensors.torch import save_file
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_file({"trajectory": self.trajectory.contiguous(), "obj_index": self.obj_index.contiguous(),
+                   "labels": self.labels.contiguous(), "timesteps": torch.tensor(self.timesteps)}, str(path))  # fmt: skip
+
+    @staticmethod
+    def load(path: Path) -> "Batch":
+        from safetensors.torch import load_file
+
+        t = load_file(str(path))
+        return Batch(t["trajectory"], t["obj_index"], t["labels"], t["timesteps"].tolist())

@@ -1,0 +1,88 @@
+"""One round's learning: N_ft passes of the HPO (or Diffusion-DPO) loss over the scored transitions of
+the labelled batches, and the paper's adaptive learning rate between rounds."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from evograsp.hpo.batch import Batch
+from evograsp.hpo.config import EvolveConfig
+from evograsp.hpo.lora import AdaptedModel
+from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
+from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
+
+
+def adapt_lr(lr: float, success: float | None, previous: float | None, cfg: EvolveConfig, n: int | None = None) -> float:
+    """The paper's adaptive learning rate: smaller steps once it improves, larger when it regresses.
+
+    With ``n`` (grasps behind each rate), a change within ``cfg.lr_band`` standard errors of the
+    difference of two such rates counts as no change: on 32 grasps a rate moves by ±12 points between
+    two draws of the same model, and reacting to that is a random walk of the learning rate.
+    """
+    if success is None or previous is None or success == previous:
+        return lr
+    if n:
+        p = (success + previous) / 2
+        if abs(success - previous) <= cfg.lr_band * math.sqrt(2 * p * (1 - p) / n):
+            return lr
+    lr = lr * (cfg.lr_down if success > previous else cfg.lr_up)
+    return min(max(lr, cfg.lr_min), cfg.lr_max)
+
+
+def finetune(model: AdaptedModel, tokens, optimizer: torch.optim.Optimizer, batches: list[Batch], cfg: EvolveConfig,
+             lr: float, generator: torch.Generator) -> dict:  # fmt: skip
+    """N_ft passes over the K-1 scored transitions of this round's batch (the last) and the replayed
+    ones; one Adam step per transition on the mean of the batches' losses. ``tokens``: the objects'
+    encoding. Returns the mean loss, the implicit preference accuracy on this round's batch, the largest
+    mean |log-ratio|, the mean KL to the reference of the last update and, with a pull, its mean
+    squared distance."""
+    n_steps = len(batches[-1].timesteps) - 1
+    model.eval()
+    with torch.no_grad():
+        # the reference is fixed during the round: its means once, before the first update
+        refs = [[reference_means(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.reference == "previous")
+                 for n in range(n_steps)] for b in batches]  # fmt: skip
+    pulls_to = [pull_targets(b.trajectory[-1], b.obj_index, b.labels) if cfg.pull else None for b in batches]
+    model.train()
+    for g in optimizer.param_groups:
+        g["lr"] = lr
+    losses, ratios, kls, pulls = [], [], [], []
+    for _ in range(cfg.n_ft):
+        for n in range(n_steps):
+            loss = 0.0
+            for b, ref, to in zip(batches, refs, pulls_to):
+                r, kl, estimate = transition_terms(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
+                if cfg.loss == "hpo":
+                    loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
+                else:
+                    loss = loss + diffusion_dpo_loss(r, b.labels, cfg.beta, cfg.clip, generator)
+                if cfg.kl:
+                    loss = loss + cfg.kl * kl.mean()
+                if cfg.pull:
+                    pull = pull_distance(estimate, to)
+                    loss = loss + cfg.pull * pull
+                    pulls.append(float(pull.detach()))
+                ratios.append(float(r.detach().abs().mean()))
+                kls.append(float(kl.detach().mean()))
+            loss = loss / len(batches)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            losses.append(float(loss.detach()))
+    last = len(batches) * n_steps  # the KL terms of the last pass
+    return {"loss": sum(losses) / max(len(losses), 1), "pref_accuracy": preference_accuracy(model, tokens, batches[-1], refs[-1], cfg),
+            "max_abs_log_ratio": max(ratios, default=0.0), "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1),
+            **({"pull": sum(pulls[-last:]) / max(len(pulls[-last:]), 1)} if cfg.pull else {})}  # fmt: skip
+
+
+def preference_accuracy(model: AdaptedModel, tokens, batch: Batch, refs: list[torch.Tensor], cfg: EvolveConfig) -> float:
+    """Share of (preferred, not preferred) pairs whose implicit reward (Σ_n log-ratio) ranks the preferred
+    grasp higher, after the update (NaN without both kinds)."""
+    model.eval()
+    with torch.no_grad():
+        reward = sum(transition_log_ratios(model, tokens, batch.obj_index, batch.trajectory, batch.timesteps, n, cfg.target, refs[n])
+                     for n in range(len(batch.timesteps) - 1))  # fmt: skip
+    pos, neg = reward[batch.labels > 0], reward[batch.labels < 0]
+    return float((pos[:, None] > neg[None, :]).float().mean()) if len(pos) and len(neg) else float("nan")

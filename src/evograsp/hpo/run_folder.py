@@ -1,0 +1,98 @@
+"""The files of one evolution run, and the rule that a run resumes only with its own settings.
+
+``<out>/evolve_config.json`` — the settings the run was started with;
+``<out>/evolve.jsonl`` — one record per round (round 0: the starting model's held-out evaluation);
+``<out>/rounds/round_XXX/`` — per finished round: the adapter (peft format), the optimiser state, the
+labelled batch (``batch.safetensors``, replayed by later rounds), the round's record and the loop state
+(``state.json``, written last: a round without it was killed and is redone).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import torch
+
+from evograsp.errors import InputError
+from evograsp.hpo.batch import Batch
+from evograsp.paths import atomic_write_text
+
+SETTINGS = "evolve_config.json"
+LOG = "evolve.jsonl"
+
+
+def read_log(path: str | Path) -> list[dict]:
+    """The records of an ``evolve.jsonl`` (none if it does not exist)."""
+    path = Path(path)
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+class RunFolder:
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.log = self.path / LOG
+
+    def round_dir(self, r: int) -> Path:
+        return self.path / "rounds" / f"round_{r:03d}"
+
+    def last_round(self) -> Path | None:
+        """The folder of the last finished round, if any."""
+        rounds = self.path / "rounds"
+        done = sorted(rounds.glob("round_*/state.json")) if rounds.is_dir() else []
+        return done[-1].parent if done else None
+
+    def started(self) -> bool:
+        """Whether a run is here: a finished round, or only round 0's evaluation in the log."""
+        return self.last_round() is not None or self.log.is_file()
+
+    def check_settings(self, settings: dict) -> None:
+        """A run resumes only with the settings it was started with (more rounds allowed): otherwise the
+        rounds already here would silently mix into a run of another configuration."""
+        path = self.path / SETTINGS
+        if not path.is_file():
+            return
+        stored, now = json.loads(path.read_text()), json.loads(json.dumps(settings))
+        # a setting the stored record lacks (a run older than that setting) cannot be compared
+        differ = [k for k in sorted(stored) if k != "rounds" and k in now and stored[k] != now[k]]
+        if differ:
+            shown = ", ".join(f"{k} {stored[k]!r} → {now[k]!r}" for k in differ[:3])
+            raise InputError(f"{self.path} holds a run with other settings ({shown}{', …' if len(differ) > 3 else ''}): "
+                             "resume it with the same options or choose another --out")  # fmt: skip
+
+    def write_settings(self, settings: dict) -> None:
+        self.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.path / SETTINGS, json.dumps(settings, indent=2))
+
+    def replayed(self, r: int, replay: int, steps: int) -> list[Batch]:
+        """The labelled batches of the ``replay`` rounds before r saved here (same K only)."""
+        out = []
+        for q in range(max(1, r - replay), r):
+            f = self.round_dir(q) / "batch.safetensors"
+            if f.is_file():
+                b = Batch.load(f)
+                if len(b.timesteps) == steps:
+                    out.append(b)
+        return out
+
+    def save_round(self, r: int, model, optimizer: torch.optim.Optimizer, record: dict, state: dict, batch: Batch) -> None:
+        """Round r's folder, complete or not at all (written aside, then renamed), and its log record."""
+        d = self.round_dir(r)
+        tmp = d.with_name(d.name + ".tmp")
+        model.save(tmp / "adapter", {"round": r})
+        batch.save(tmp / "batch.safetensors")
+        torch.save(optimizer.state_dict(), tmp / "optimizer.pt")
+        atomic_write_text(tmp / "record.json", json.dumps(record, indent=2) + "\n")
+        atomic_write_text(tmp / "state.json", json.dumps(state) + "\n")  # written last: marks the round done
+        if d.exists():
+            shutil.rmtree(d)
+        tmp.rename(d)
+        self.append_log(record)
+
+    def append_log(self, record: dict) -> None:
+        with open(self.log, "a") as f:
+            f.write(json.dumps(record) + "\n")
+
+    def read_log(self) -> list[dict]:
+        return read_log(self.log)
