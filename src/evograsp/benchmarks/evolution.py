@@ -16,10 +16,9 @@ import torch
 
 from evograsp.benchmarks.common import Table, machine, save_result
 from evograsp.benchmarks.plots import plot_evolution, plot_hyper
-from evograsp.console import progress
-from evograsp.hpo import EvolveConfig, Evolver, Region, RegionPreference, SimPreference, sim_evaluator, touches_region
-from evograsp.hpo.config import MODES
-from evograsp.hpo.evolve import read_log
+from evograsp.hpo import (
+    EvolveConfig, Evolver, Region, RegionPreference, SimPreference, evolve_runs, plan_runs, sim_evaluator, touches_region,
+)  # fmt: skip
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
@@ -35,27 +34,19 @@ def _evolve_objects(base: str, objects: list[GraspObject], cfg: EvolveConfig, ou
                     fresh: bool = True, desc: str = "", mode: str = "per-object") -> dict[str, list[dict]]:  # fmt: skip
     """Per-round logs per object name. In dataset mode (an object-independent source and evaluator)
     each object's log is the shared run's with that object's held-out means as ``eval_*``."""
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}")
-    if mode == "dataset":
-        run = Path(out) / "dataset"
-        if fresh and run.exists():
-            shutil.rmtree(run)
-        log = Evolver(base, objects, source_for(objects[0]), cfg, run, evaluator_for(objects[0])).run()
+    cfg = replace(cfg, mode=mode)  # the mode is checked where every setting is
+    plans = plan_runs(objects, cfg.mode, out, nested=True)
+    results = evolve_runs(base, plans, cfg, lambda plan: source_for(plan.objects[0]), lambda plan: evaluator_for(plan.objects[0]),
+                          fresh=fresh, desc=desc or "evolving objects")  # fmt: skip
+    if cfg.mode == "dataset":
+        (log,) = (res.records for res in results)
 
         def of(r: dict, name: str) -> dict:
             own = r.get("eval_objects", {}).get(name) or {k[5:]: v for k, v in r.items() if k.startswith("eval_")}
             return {**{k: v for k, v in r.items() if not k.startswith("eval_")}, **{f"eval_{k}": v for k, v in own.items()}}
 
         return {o.name: [of(r, o.name) for r in log] for o in objects}
-    logs = {}
-    for obj in progress(objects, desc=desc or "evolving objects", unit="obj"):
-        run = Path(out) / obj.name
-        if fresh and run.exists():
-            shutil.rmtree(run)
-        Evolver(base, [obj], source_for(obj), cfg, run, evaluator_for(obj)).run()
-        logs[obj.name] = read_log(run / "evolve.jsonl")
-    return logs
+    return {res.plan.objects[0].name: res.records for res in results}
 
 
 def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:

@@ -7,9 +7,16 @@ from typing import Optional
 
 import typer
 
-from evograsp.hpo.config import MODES, EvolveConfig
+from evograsp.hpo.config import EvolveConfig
 
 _D = EvolveConfig()  # the evolution benchmarks' option defaults are the settings' own
+
+#: where the extra models of Table 2 and Fig. 6 are looked for when not given: relative to the current
+#: directory (a source checkout's root), never to this file, which in an installed wheel has no bench/ beside it
+EXTRA_CHECKPOINTS = Path("bench") / "checkpoints"
+#: benchmark → (option, default folder name under EXTRA_CHECKPOINTS, what the model is)
+EXTRA_MODELS = {"table2": ("--cm-plain", "cm_no_pgd", "the consistency model distilled without physics"),
+                "degraded": ("--cm-degraded", "cm_degraded", "the consistency model of the degraded teacher")}  # fmt: skip
 
 
 def register(app: typer.Typer) -> None:
@@ -25,16 +32,18 @@ def bench(
     dexgraspnet_root: Optional[Path] = typer.Option(None, "--dexgraspnet-root", help="DexGraspNet sample for the cross-dataset check"),
     teacher: Optional[Path] = typer.Option(None, "--teacher", help="teacher model (default: shipped)"),
     cm: Optional[Path] = typer.Option(None, "--cm", help="consistency model (default: shipped)"),
-    cm_plain: Optional[Path] = typer.Option(None, "--cm-plain", help="CM distilled without physics (Table 2)"),
-    cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6)"),
-    workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
+    cm_plain: Optional[Path] = typer.Option(None, "--cm-plain", help="CM distilled without physics (Table 2; default: "
+                                            "bench/checkpoints/cm_no_pgd of the current directory, if there)"),
+    cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6; default: "
+                                               "bench/checkpoints/cm_degraded of the current directory, if there)"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
     protocol: Optional[str] = typer.Option(None, "--protocol", help="shake-test protocol of every benchmark "
                                            "(default: the current one; v1 for the paper-shaped rows)", show_default=False),
-    rounds: Optional[int] = typer.Option(None, "--rounds", help="evolution rounds (default: 10; --quick: 2)"),
+    rounds: Optional[int] = typer.Option(None, "--rounds", min=1, help="evolution rounds (default: 10; --quick: 2)"),
     evolution_steps: int = typer.Option(_D.steps, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
     evolution_seed: int = typer.Option(_D.seed, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
                                                                    "(the held-out seeds stay the same)"),
-    evolution_mode: str = typer.Option(MODES[0], "--evolution-mode", help="per-object (one adapter each) or dataset "
+    evolution_mode: str = typer.Option(_D.mode, "--evolution-mode", help="per-object (one adapter each) or dataset "
                                        "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks"),
     evolution_target: str = typer.Option(_D.target, "--evolution-target", help="what each scored step's Gaussian is evaluated at "
                                          "in the evolution benchmarks: next (the paper's HPO) or endpoint"),
@@ -55,21 +64,17 @@ def bench(
     unknown = [n for n in names if n not in suite.BENCHMARKS]
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {', '.join(suite.BENCHMARKS)}")
-    extra = Path(__file__).resolve().parents[3] / "bench" / "checkpoints"
-    plain = cm_plain or (extra / "cm_no_pgd" if (extra / "cm_no_pgd").is_dir() else None)
-    degraded = cm_degraded or (extra / "cm_degraded" if (extra / "cm_degraded").is_dir() else None)
+    protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
+    # the evolution settings are checked where they live, before any benchmark starts
+    EvolveConfig(steps=evolution_steps, seed=evolution_seed, mode=evolution_mode, target=evolution_target,
+                 reference=evolution_reference, kl=evolution_kl, pull=evolution_pull)  # fmt: skip
+    plain = _extra_model("table2", cm_plain, names)
+    degraded = _extra_model("degraded", cm_degraded, names)
     models = suite.Models(str(teacher or shipped_model_path("teacher")), str(cm or shipped_model_path("consistency")),
                           str(plain) if plain else None, str(degraded) if degraded else None)  # fmt: skip
     dgn = dexgraspnet_root or find_data("dexgraspnet_sample")
-    if rounds is not None and rounds < 1:
-        raise InputError("--rounds must be at least 1")
-    if evolution_steps < 2:
-        raise InputError("--evolution-steps must be 2 or more (HPO scores the stochastic steps)")
-    if evolution_mode not in MODES:
-        raise InputError(f"--evolution-mode must be {' or '.join(MODES)}")
-    protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
-    # the evolution settings are checked where they live, before any benchmark starts
-    EvolveConfig(target=evolution_target, reference=evolution_reference, kl=evolution_kl, pull=evolution_pull)
+    if dgn is None and "cross_dataset" in names:
+        print("cross_dataset skipped: no dexgraspnet_sample (pass --dexgraspnet-root or set EVOGRASP_DATA)")
     summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
                         rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
                         evolution_mode=evolution_mode, evolution_target=evolution_target,
@@ -80,3 +85,21 @@ def bench(
     if skipped:
         print(f"skipped (model or data missing): {', '.join(skipped)}")
     print(f"results in {out}")
+
+
+def _extra_model(benchmark: str, given: Optional[Path], names: tuple[str, ...]) -> Optional[Path]:
+    """The extra model of ``benchmark``: the one given (it must exist), else the default folder when it
+    is there; when it is not and the benchmark was asked for, one line says the benchmark is skipped."""
+    from evograsp.errors import InputError
+
+    option, folder, what = EXTRA_MODELS[benchmark]
+    if given is not None:
+        if not given.is_dir():
+            raise InputError(f"{option} {given}: no such model folder")
+        return given
+    default = EXTRA_CHECKPOINTS / folder
+    if default.is_dir():
+        return default
+    if benchmark in names:
+        print(f"{benchmark} skipped: needs {what} (pass {option} DIR; {default} is not in the current directory)")
+    return None

@@ -30,6 +30,10 @@ MODES = ("per-object", "dataset")
 
 @dataclass(frozen=True)
 class EvolveConfig:
+    """Every setting of an evolution run, checked here and nowhere else: a bad value raises
+    :class:`~evograsp.errors.InputError` (one line, exit 2 on the command line) before anything is written."""
+
+    #: rounds after round 0 (the starting model's held-out evaluation); 0 evaluates the starting model only
     rounds: int = 10
     steps: int = 4
     num: int = 32
@@ -81,19 +85,38 @@ class EvolveConfig:
     #: draw's) or new ones each round (True); never a training seed either way
     eval_reseed: bool = False
     lora: LoraSettings = field(default_factory=LoraSettings)
+    #: how a set of objects is evolved: one adapter per object ("per-object") or one adapter on all of them
+    #: ("dataset"); see :func:`evograsp.hpo.runs.plan_runs`. One object: the same either way.
+    mode: str = MODES[0]
 
     def __post_init__(self):
+        if self.rounds < 0:
+            raise InputError(f"rounds must be 0 or more (0: only the starting model's held-out evaluation), got {self.rounds}")
+        if self.mode not in MODES:
+            raise InputError(f"mode must be {' or '.join(MODES)}, got {self.mode!r}")
+        if self.seed < 0:
+            raise InputError(f"seed must be 0 or more, got {self.seed}")
         if self.steps < 2:
-            raise InputError("HPO scores the stochastic sampling transitions: use --steps 2 or more")
+            raise InputError(f"HPO scores the stochastic sampling transitions: steps must be 2 or more, got {self.steps}")
         if self.loss not in ("hpo", "dpo"):
-            raise InputError("loss must be hpo or dpo")
+            raise InputError(f"loss must be hpo or dpo, got {self.loss!r}")
+        if not self.beta >= 0:  # `not ≥` also refuses NaN
+            raise InputError(f"beta must be 0 or more, got {self.beta}")
+        if not 0 <= self.lr_min <= self.lr_max:
+            raise InputError(f"the learning rate's bounds must satisfy 0 ≤ lr_min ≤ lr_max, got {self.lr_min} and {self.lr_max}")
+        if not self.lr >= 0:
+            raise InputError(f"lr must be 0 or more, got {self.lr}")
+        if not (self.lr_down > 0 and self.lr_up > 0 and self.lr_band >= 0):
+            raise InputError("lr_down and lr_up must be positive, lr_band 0 or more")
+        if self.clip is not None and not self.clip > 0:
+            raise InputError(f"clip must be positive (None: no clip), got {self.clip}")
         if self.target not in TARGETS:
-            raise InputError(f"target must be one of {', '.join(TARGETS)}")
+            raise InputError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
         if self.reference not in REFERENCES:
-            raise InputError(f"reference must be one of {', '.join(REFERENCES)}")
-        if self.pull < 0:
+            raise InputError(f"reference must be one of {', '.join(REFERENCES)}, got {self.reference!r}")
+        if not self.pull >= 0:
             raise InputError("pull (the weight of the pull towards preferred grasps) must be 0 or more")
-        if self.kl < 0:
+        if not self.kl >= 0:
             raise InputError("kl (the weight of the KL penalty) must be 0 or more")
         if self.replay < 0:
             raise InputError("replay must be 0 or more rounds")

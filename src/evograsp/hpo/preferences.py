@@ -6,12 +6,15 @@
   paper's camera-lens example) on top of a base source: grasps touching the region are never preferred.
 * :class:`CallablePreference` — any user function ``(obj, poses) -> labels``.
 * Human labels come from the labelling store (:mod:`evograsp.store`) through :class:`StoredPreference`.
+
+:func:`parse_preference` turns the command line's ``--preference`` into one of them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import torch
 
@@ -71,6 +74,8 @@ class SimPreference:
 
         if rest not in (NOT_PREFERRED, UNLABELLED):
             raise InputError("the successful grasps outside the top k are either not preferred (-1) or left out (0)")
+        if top_k < 1:
+            raise InputError(f"top_k (the most grasps preferred per batch) must be at least 1, got {top_k}")
         self.top_k = top_k
         self.rest = rest
         self.protocol = get_protocol(protocol)
@@ -170,3 +175,25 @@ class CallablePreference:
         if labels.shape != (len(poses),) or not torch.isin(labels, torch.tensor([-1, 0, 1])).all():
             raise InputError(f"a preference function must return {len(poses)} labels in {{+1, -1, 0}}")
         return Labels(labels)
+
+
+#: what ``--preference`` accepts
+PREFERENCE_SPECS = "sim, human or region:sphere:x,y,z,r / region:box:x0,y0,z0,x1,y1,z1"
+
+
+def parse_preference(spec: str, store: str | Path | None = None, top_k: int = 5):
+    """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
+    within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``)."""
+    if store is not None and spec != "human":
+        raise InputError(f"--store (a labelling store) is read with --preference human only, not with '{spec}'")
+    if spec == "sim":
+        return SimPreference(top_k=top_k)
+    if spec.startswith("region:"):
+        return RegionPreference(Region.parse(spec[len("region:") :]), SimPreference(top_k=top_k))
+    if spec == "human":
+        if store is None:
+            raise InputError("--preference human reads labels from a labelling store: pass --store DB")
+        from evograsp.store.preference import StoredPreference
+
+        return StoredPreference(store)
+    raise InputError(f"unknown preference '{spec}' ({PREFERENCE_SPECS})")
