@@ -337,6 +337,35 @@ def test_held_out_seeds_are_fixed_unless_reseeded(base, obj, tmp_path):
         assert torch.allclose(seen[0], seen[1]) != reseed  # lr 0: only the seeds can change the sample
 
 
+def test_seeds_never_collide_and_the_held_out_ones_ignore_the_run_seed():
+    from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
+
+    # the arithmetic this replaced gave run seed 1's round 1 the seed of run seed 0's round 8
+    drawn = [seed_for(s, d, r) for s in range(4) for d in Draw for r in range(12)]
+    assert len(set(drawn)) == len(drawn) and all(0 <= x < 2**63 for x in drawn)
+    assert seed_for(3, Draw.PROPOSAL, 2) == seed_for(3, Draw.PROPOSAL, 2)  # a function of (seed, draw, round) alone
+    assert HELD_OUT_SEED not in drawn
+    assert held_out_seed(0) == held_out_seed(5) == HELD_OUT_SEED  # fixed: the same every round and every run
+    reseeded = [held_out_seed(r, reseed=True) for r in range(12)]
+    assert len(set(reseeded)) == 12 and not set(reseeded) & set(drawn)
+
+
+def test_held_out_sample_is_the_same_whatever_the_run_seed(base, obj, tmp_path):
+    seen = []
+
+    def evaluator(o, poses):
+        seen.append(poses.clone())
+        return {"suc6": torch.zeros(len(poses))}
+
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
+    for seed in (0, 1):
+        cfg = EvolveConfig(rounds=0, num=4, eval_num=4, steps=2, guided=False, seed=seed)
+        Evolver(base, [obj], pref, cfg, tmp_path / str(seed), evaluator).run()
+    assert len(seen) == 2 and torch.equal(seen[0], seen[1])  # round 0: the base model (B = 0) on the held-out seed, whatever --seed
+    ev = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, seed=1), tmp_path / "p")
+    assert ev.proposal_seed(1) != Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, seed=0), tmp_path / "q").proposal_seed(8)
+
+
 def test_exploration_changes_only_the_training_rounds_sampling(base, obj, tmp_path):
     from evograsp.models import GraspModel
     from evograsp.sampling import GraspSampler
@@ -344,10 +373,11 @@ def test_exploration_changes_only_the_training_rounds_sampling(base, obj, tmp_pa
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     ev = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, explore=0.0), tmp_path / "e")
     plain = GraspSampler(GraspModel.from_pretrained(base))
-    proposal = ev.propose(1).poses  # round 1's seed with seed 0: 1
+    proposal = ev.propose(1).poses
+    seed = ev.proposal_seed(1)
     # λ = 0 keeps all of each step's noise: the unguided sample of the same seed, not the guided one
-    assert torch.equal(proposal, plain.sample(obj, 4, 2, guided=False, seed=1).poses)
-    assert not torch.allclose(proposal, plain.sample(obj, 4, 2, guided=True, seed=1).poses)
+    assert torch.equal(proposal, plain.sample(obj, 4, 2, guided=False, seed=seed).poses)
+    assert not torch.allclose(proposal, plain.sample(obj, 4, 2, guided=True, seed=seed).poses)
     assert ev.sampler.guidance.strength == 1.0  # the held-out sampling stays guided as configured
     same = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, explore=None), tmp_path / "g")
     assert same.explorer is same.sampler

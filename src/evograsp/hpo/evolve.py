@@ -4,8 +4,8 @@
 (:class:`~evograsp.hpo.run_folder.RunFolder`: settings, ``evolve.jsonl``, one folder per finished round,
 so a killed run resumes at the next round). The pieces it strings together live beside it: labelling
 (:mod:`evograsp.hpo.sources`), learning (:mod:`evograsp.hpo.finetune`), the held-out evaluation
-(:mod:`evograsp.hpo.evaluation`) and the plot (:mod:`evograsp.hpo.plots`). Several objects or run
-folders at once: :mod:`evograsp.hpo.runs`.
+(:mod:`evograsp.hpo.evaluation`) and the plot (:mod:`evograsp.hpo.plots`); every seed comes from
+:mod:`evograsp.hpo.seeds`. Several objects or run folders at once: :mod:`evograsp.hpo.runs`.
 """
 
 from __future__ import annotations
@@ -26,12 +26,11 @@ from evograsp.hpo.lora import AdaptedModel, load_adapter
 from evograsp.hpo.plots import plot_evolution
 from evograsp.hpo.preferences import Labels
 from evograsp.hpo.run_folder import RunFolder, read_log
+from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
 from evograsp.hpo.sources import BatchSource, PreferenceSource, label_sample
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler, SampleResult
-
-HELD_OUT_SEED = 1_000_003
 
 # the names this module has always offered, now defined beside it
 __all__ = ["HELD_OUT_SEED", "Batch", "Evolver", "adapt_lr", "plot_evolution", "read_log", "sim_evaluator"]
@@ -63,7 +62,8 @@ class Evolver:
             self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
             self.state = json.loads((last / "state.json").read_text())
         else:
-            self.model = AdaptedModel(GraspModel.from_pretrained(self.base_path), self.base_path, cfg.lora, seed=cfg.seed)
+            self.model = AdaptedModel(GraspModel.from_pretrained(self.base_path), self.base_path, cfg.lora,
+                                      seed=seed_for(cfg.seed, Draw.ADAPTER))  # fmt: skip
         self.opt = torch.optim.Adam(self.model.trainable_parameters(), lr=self.state["lr"])
         if last is not None and (last / "optimizer.pt").is_file():
             self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
@@ -81,10 +81,14 @@ class Evolver:
         return self.state["round"] + 1
 
     # ---- one round ----------------------------------------------------------------------------
+    def proposal_seed(self, r: int) -> int:
+        """The seed of round r's training sample (:meth:`propose`)."""
+        return seed_for(self.cfg.seed, Draw.PROPOSAL, r)
+
     def propose(self, r: int) -> SampleResult:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""
         self.model.eval()
-        return self.explorer.sample(self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.cfg.seed * 100_003 + r)
+        return self.explorer.sample(self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.proposal_seed(r))
 
     def label(self, res: SampleResult) -> Labels:
         """Labels of a batch from the preference source, object by object."""
@@ -93,13 +97,13 @@ class Evolver:
     def learn(self, r: int, res: SampleResult, labels: Labels, timing: dict | None = None) -> dict:
         """Finetune on a labelled batch, evaluate on held-out seeds, save round r; returns its record."""
         t0 = time.perf_counter()
-        gen = torch.Generator().manual_seed(self.cfg.seed * 7 + r)
+        gen = torch.Generator().manual_seed(seed_for(self.cfg.seed, Draw.PAIRING, r))
         batch = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps))
         batches = [*self.folder.replayed(r, self.cfg.replay, self.cfg.steps), batch]
         # LoRA dropout draws from torch's global generator: seed it per round (and restore it after), so a
         # round learns the same whether the run was resumed or not and whatever ran before in the process
         with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(self.cfg.seed * 7919 + r)
+            torch.manual_seed(seed_for(self.cfg.seed, Draw.DROPOUT, r))
             fit = self._finetune(batches, gen)
         t1 = time.perf_counter()
         succ, goal = labels.success_rate, labels.goal_rate
@@ -129,8 +133,8 @@ class Evolver:
         """Round r's held-out evaluation (nothing without an evaluator)."""
         if self.evaluator is None:
             return {}
-        seed = HELD_OUT_SEED + (7919 * r if self.cfg.eval_reseed else 0)
-        return held_out(self.sampler, self.objects, self.evaluator, self.cfg.eval_num, self.cfg.steps, self.cfg.guided, seed)
+        return held_out(self.sampler, self.objects, self.evaluator, self.cfg.eval_num, self.cfg.steps, self.cfg.guided,
+                        held_out_seed(r, self.cfg.eval_reseed))  # fmt: skip
 
     def run_round(self, r: int) -> dict:
         t0 = time.perf_counter()
