@@ -20,16 +20,16 @@ def cache_dir(sub: str = "") -> Path:
 
 
 def data_roots() -> list[Path]:
-    """Candidate data roots: ``$EVOGRASP_DATA`` (``os.pathsep``-separated), then ``../shared/data``
-    beside the current directory, if they exist."""
-    roots: list[Path] = []
-    for part in os.environ.get("EVOGRASP_DATA", "").split(os.pathsep):
-        if part:
-            roots.append(Path(part))
-    roots.append(Path.cwd().parent / "shared" / "data")
+    """The data roots of ``$EVOGRASP_DATA`` (``os.pathsep``-separated) that exist, in order.
+
+    Nothing else: no folder relative to the current directory is searched, so what a command finds
+    does not depend on where it is started from (``--root`` or ``EVOGRASP_DATA`` say where the data is).
+    """
     seen, out = set(), []
-    for r in roots:
-        r = r.resolve()
+    for part in os.environ.get("EVOGRASP_DATA", "").split(os.pathsep):
+        if not part:
+            continue
+        r = Path(part).resolve()
         if r.is_dir() and r not in seen:
             seen.add(r)
             out.append(r)
