@@ -15,30 +15,25 @@ def register(app: typer.Typer) -> None:
 def grasp(
     mesh: Path = typer.Option(..., "--mesh", help="object mesh (obj, stl, ply, glb, gltf, off), metres"),
     out: Path = typer.Option(..., "--out", help="grasp file to write (.safetensors)"),
-    num: int = typer.Option(32, "--num", help="number of grasps"),
-    steps: int = typer.Option(4, "--steps", help="sampling steps (consistency model: 1, 2, 4, 8; teacher: up to 100)"),
+    num: int = typer.Option(32, "--num", min=1, help="number of grasps"),
+    steps: int = typer.Option(4, "--steps", help="sampling steps (consistency model: 1, 2, 4, 8 are its trained ones; "
+                              "up to the model's 100 training timesteps)"),
     no_guidance: bool = typer.Option(False, "--no-guidance", help="real-time mode: no physics guidance"),
     model: Optional[Path] = typer.Option(None, "--model", help="model folder (default: the shipped consistency model)"),
     scale: float = typer.Option(1.0, "--scale", help="multiply mesh vertices by this (e.g. 0.001 for millimetres)"),
     seed: int = typer.Option(0, "--seed"),
-    solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim"),
-    refine: int = typer.Option(10, "--refine", help="physics descent steps on the final guided sample (0: the anchors' rule only)"),
+    solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
+    refine: int = typer.Option(10, "--refine", min=0, help="physics descent steps on the final guided sample (0: the anchors' rule only)"),
 ) -> None:
     from evograsp.data import GraspSet, ObjectRef
-    from evograsp.errors import InputError
     from evograsp.models.shipped import load_model
     from evograsp.objects import load_object
-    from evograsp.sampling import GraspSampler
+    from evograsp.sampling import GraspSampler, check_sampling
 
-    if num < 1:
-        raise InputError("--num must be at least 1")
-    if steps < 1:
-        raise InputError("--steps must be at least 1")
-    if refine < 0:
-        raise InputError("--refine must be 0 or more")
     refine_steps = 0 if no_guidance else refine  # refinement polishes guided samples only
-    obj = load_object(mesh, scale)
     net = load_model(model)
+    check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
+    obj = load_object(mesh, scale)
     res = GraspSampler(net, refine_steps=refine_steps).sample(obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver)
     gs = GraspSet(
         res.poses, res.obj_index, [ObjectRef(obj.name, str(mesh.resolve()), scale)],

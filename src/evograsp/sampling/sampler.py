@@ -7,8 +7,9 @@ from dataclasses import dataclass, field
 
 import torch
 
+from evograsp.errors import InputError
 from evograsp.hand import HandModel, load_hand
-from evograsp.models import GraspModel, ObjectBatch, batch_objects
+from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.pose import JOINTS
@@ -36,17 +37,33 @@ class SampleResult:
     info: dict = field(default_factory=dict)
 
 
+#: the teacher's solvers ("auto": DDPM); a consistency model has one sampler of its own
+SOLVERS = ("auto", "ddpm", "ddim")
+
+
+def check_sampling(config: ModelConfig, steps: int, solver: str = "auto") -> None:
+    """Raise :class:`InputError` for sampling settings the model cannot use: a step count outside
+    1 … its training timesteps, an unknown solver, or a solver for a consistency model (it would be
+    silently ignored: a consistency model always samples with its multistep scheduler)."""
+    if solver not in SOLVERS:
+        raise InputError(f"unknown solver '{solver}' (one of {', '.join(SOLVERS)})")
+    if config.kind == "consistency" and solver != "auto":
+        raise InputError(f"the {solver} solver is the teacher's: a consistency model samples with its own multistep scheduler")
+    limit = config.schedule.num_train_timesteps
+    if not 1 <= steps <= limit:
+        raise InputError(f"sampling steps must be between 1 and {limit} (this model's training timesteps), got {steps}")
+
+
 def make_scheduler(model: GraspModel, steps: int, solver: str = "auto"):
     """The sampler for a model: consistency multistep for a consistency model; DDPM (or DDIM) for a teacher."""
     cfg = model.config
+    check_sampling(cfg, steps, solver)
     if cfg.kind == "consistency":
         sch = ConsistencyScheduler(cfg.schedule, cfg.consistency)
-    elif solver in ("auto", "ddpm"):
-        sch = DDPMScheduler(cfg.schedule)
     elif solver == "ddim":
         sch = DDIMScheduler(cfg.schedule)
     else:
-        raise ValueError(f"unknown solver {solver!r}")
+        sch = DDPMScheduler(cfg.schedule)
     sch.set_timesteps(steps)
     return sch
 
