@@ -526,6 +526,7 @@ def test_acceptance_fails_for_grasps_moved_away(multidex_test_check):
     assert res["contact_ratio"] < 0.2 and res["penetration_mm_median"] == 0.0
 
 
+@pytest.mark.slow
 def test_acceptance_dexgraspnet(dexgraspnet_root):
     """Two of the sample's five scales (their SDF grids take most of the time; all five: docs/FORMAT.md)."""
     grasps = load_dataset("dexgraspnet", dexgraspnet_root)

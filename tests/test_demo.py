@@ -18,6 +18,7 @@ def report(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_quick_demo_writes_tables_plots_and_views(report):
     page = (report / "index.html").read_text()
     tables = re.findall(r"<table>.*?</table>", page, flags=re.S)
@@ -50,6 +51,7 @@ def test_quick_demo_writes_tables_plots_and_views(report):
         assert "best 1" in view and "worst 1" in view
 
 
+@pytest.mark.slow
 def test_demo_report_renders_in_a_browser(report, browser, tmp_path):
     page = browser.new_page(viewport={"width": 1100, "height": 900})
     errors: list[str] = []

@@ -43,6 +43,7 @@ def test_shipped_models_load_and_are_what_their_cards_say():
         assert (path / "model.safetensors").stat().st_size < 15e6  # fp16, both together ≤ 30 MB
 
 
+@pytest.mark.slow
 def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
     a, b, c = (tmp_path / f"{n}.safetensors" for n in "abc")
     assert main(["grasp", "--mesh", str(mug), "--num", "6", "--steps", "4", "--seed", "1", "--out", str(a)]) == 0

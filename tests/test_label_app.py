@@ -183,6 +183,7 @@ def wait_progress(page, text: str) -> None:
     page.wait_for_function(f"document.getElementById('progress').textContent.startsWith({json.dumps(text)})", timeout=30_000)
 
 
+@pytest.mark.slow
 def test_label_a_batch_in_the_browser_then_evolve_to_the_next(browser, app, tmp_path):
     from PIL import Image
 
@@ -218,6 +219,7 @@ def test_label_a_batch_in_the_browser_then_evolve_to_the_next(browser, app, tmp_
     ctx.close()
 
 
+@pytest.mark.slow
 def test_two_browsers_label_the_same_batch_and_every_click_is_stored_once(browser, app):
     ctx_a, a, errors_a = open_app(browser, app.url, "ann")
     ctx_b, b, errors_b = open_app(browser, app.url, "bob")

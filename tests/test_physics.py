@@ -74,6 +74,7 @@ def test_gradcheck_sdf_grid(ball):
     assert torch.autograd.gradcheck(ball, (far,), eps=1e-7, atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("term", ["spf", "erf", "srf"])
 def test_gradcheck_terms(hand, ball, grasping, term):
     fn = {

@@ -283,6 +283,7 @@ def test_learn_batch_records_a_round_and_recover_settles_a_crash(tiny_run, tmp_p
     assert store.batch(bid2).status == "used" and store.batch(bid3).status == "open"
 
 
+@pytest.mark.slow
 def test_evolve_preference_human_learns_the_stores_labelled_batches(tiny_run, tmp_path):
     from evograsp.cli import main
     from evograsp.hpo import EvolveConfig, Evolver

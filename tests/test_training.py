@@ -78,6 +78,7 @@ def _script(data, out, steps) -> str:
     return RUN.format(tests=str(TESTS), data=str(data), out=str(out), steps=steps)
 
 
+@pytest.mark.slow
 def test_killed_training_resumes_exactly(data, tmp_path):
     steps = 60
     ref_out, out = tmp_path / "ref", tmp_path / "killed"
@@ -120,6 +121,7 @@ DDP = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_ddp_two_cpu_processes_stay_in_sync_and_only_rank0_writes(data, tmp_path):
     out = tmp_path / "ddp"
     script = tmp_path / "ddp_train.py"

@@ -165,6 +165,7 @@ def hand_pixels(px: np.ndarray, rgb) -> int:
     return int(((np.abs(flat / s - want).max(1) < 0.03) & (flat.sum(1) < 600)).sum())
 
 
+@pytest.mark.slow
 def test_static_html_opens_offline_draws_and_requests_nothing(browser, scenes, tmp_path):
     path = write_html(scenes, tmp_path / "v.html")
     ctx = browser.new_context(viewport={"width": 900, "height": 600})
