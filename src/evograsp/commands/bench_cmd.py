@@ -68,6 +68,9 @@ def bench(
     # the evolution settings are checked where they live, before any benchmark starts
     EvolveConfig(steps=evolution_steps, seed=evolution_seed, mode=evolution_mode, target=evolution_target,
                  reference=evolution_reference, kl=evolution_kl, pull=evolution_pull)  # fmt: skip
+    for option, given in (("--teacher", teacher), ("--cm", cm), ("--cm-plain", cm_plain), ("--cm-degraded", cm_degraded),
+                          ("--root", root), ("--dexgraspnet-root", dexgraspnet_root)):  # fmt: skip
+        _must_exist(option, given)  # here, not once a benchmark has written its first results
     plain = _extra_model("table2", cm_plain, names)
     degraded = _extra_model("degraded", cm_degraded, names)
     models = suite.Models(str(teacher or shipped_model_path("teacher")), str(cm or shipped_model_path("consistency")),
@@ -87,15 +90,18 @@ def bench(
     print(f"results in {out}")
 
 
-def _extra_model(benchmark: str, given: Optional[Path], names: tuple[str, ...]) -> Optional[Path]:
-    """The extra model of ``benchmark``: the one given (it must exist), else the default folder when it
-    is there; when it is not and the benchmark was asked for, one line says the benchmark is skipped."""
+def _must_exist(option: str, given: Optional[Path]) -> None:
     from evograsp.errors import InputError
 
+    if given is not None and not given.is_dir():
+        raise InputError(f"{option} {given}: no such folder")
+
+
+def _extra_model(benchmark: str, given: Optional[Path], names: tuple[str, ...]) -> Optional[Path]:
+    """The extra model of ``benchmark``: the one given, else the default folder when it is there; when
+    it is not and the benchmark was asked for, one line says the benchmark is skipped."""
     option, folder, what = EXTRA_MODELS[benchmark]
     if given is not None:
-        if not given.is_dir():
-            raise InputError(f"{option} {given}: no such model folder")
         return given
     default = EXTRA_CHECKPOINTS / folder
     if default.is_dir():

@@ -21,7 +21,7 @@ def check(
     format: str = typer.Option(..., "--format", help=FORMAT_HELP),
     root: Path = typer.Option(..., "--root", help="dataset folder"),
     split: str = typer.Option("all", "--split", help="all, train or test"),
-    limit: Optional[int] = typer.Option(None, "--limit", help="at most N grasps per object"),
+    limit: Optional[int] = typer.Option(None, "--limit", min=1, help="at most N grasps per object"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="also write the statistics as JSON"),
 ) -> None:
     """Convert a dataset and print per-object penetration, contact and joint-limit statistics."""
@@ -50,7 +50,7 @@ def convert(
     root: Path = typer.Option(..., "--root", help="dataset folder"),
     out: Path = typer.Option(..., "--out", help="canonical grasp file to write (.safetensors)"),
     split: str = typer.Option("all", "--split", help="all, train or test"),
-    limit: Optional[int] = typer.Option(None, "--limit", help="at most N grasps per object"),
+    limit: Optional[int] = typer.Option(None, "--limit", min=1, help="at most N grasps per object"),
 ) -> None:
     """Convert a dataset into one canonical grasp file."""
     from evograsp.data import load_dataset

@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from evograsp.hpo.config import MAX_SEED
+
 
 def register(app: typer.Typer) -> None:
     app.command("demo", help="Generate grasps for built-in objects, judge them in MuJoCo, evolve, and write a report.")(demo)
@@ -15,9 +17,9 @@ def register(app: typer.Typer) -> None:
 def demo(
     out: Path = typer.Option(Path("demo_out"), "--out", help="report folder (index.html)"),
     quick: bool = typer.Option(False, "--quick", help="a reduced run (2 objects, 8 grasps, 1 round)"),
-    rounds: Optional[int] = typer.Option(None, "--rounds", help="HPO rounds"),
-    workers: Optional[int] = typer.Option(None, "--workers", help="simulation processes (default: cores)"),
-    seed: int = typer.Option(0, "--seed"),
+    rounds: Optional[int] = typer.Option(None, "--rounds", min=0, help="HPO rounds (default: 3; --quick: 1)"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
 ) -> None:
     from dataclasses import replace
 

@@ -51,7 +51,8 @@ def evolve(
                                             "λ < 1 keeps part of each step's noise as exploration (default: as the held-out sampling)"),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the held-out evaluation each round"),
     eval_num: int = typer.Option(_D.eval_num, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"),
-    seed: int = typer.Option(_D.seed, "--seed"),
+    seed: int = typer.Option(_D.seed, "--seed", help="seed of the training samples, the adapter and its dropout (0 … 2^63 − 1; "
+                              "the held-out sample is the same whatever it is)"),
 ) -> None:
     from evograsp.errors import InputError
     from evograsp.hpo import evolve_runs, plan_runs, sim_evaluator

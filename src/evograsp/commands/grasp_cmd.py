@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from evograsp.hpo.config import MAX_SEED
+
 
 def register(app: typer.Typer) -> None:
     app.command("grasp", help="Generate grasps for a mesh and write a canonical grasp file.")(grasp)
@@ -21,7 +23,7 @@ def grasp(
     no_guidance: bool = typer.Option(False, "--no-guidance", help="real-time mode: no physics guidance"),
     model: Optional[Path] = typer.Option(None, "--model", help="model folder (default: the shipped consistency model)"),
     scale: float = typer.Option(1.0, "--scale", help="multiply mesh vertices by this (e.g. 0.001 for millimetres)"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
     solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
     refine: int = typer.Option(10, "--refine", min=0, help="physics descent steps on the final guided sample (0: the anchors' rule only)"),
 ) -> None:

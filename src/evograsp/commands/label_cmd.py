@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from evograsp.commands.serving import PORTS, check_address
 from evograsp.hpo.config import EvolveConfig
 
 _D = EvolveConfig()  # the option defaults are the settings' own
@@ -30,6 +31,8 @@ def build_session(mesh: Optional[Path], store: Optional[Path], out: Optional[Pat
         raise InputError("give --mesh FILE (a new labelling run) or --store DB (carry on with its latest batch)")
     if num < 2:
         raise InputError("--num must be at least 2")
+    # the settings first: a bad one is refused before the store is created
+    cfg = EvolveConfig(rounds=1, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, guided=guided, seed=seed)
     latest = None
     if mesh is None:
         db = Store(store, create=False)
@@ -47,7 +50,6 @@ def build_session(mesh: Optional[Path], store: Optional[Path], out: Optional[Pat
             raise InputError("give --out DIR, the evolve run folder")
         out = Path(latest.run_dir)
     base = model or (Path(latest.model_path) if latest is not None else shipped_model_path())
-    cfg = EvolveConfig(rounds=1, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, guided=guided, seed=seed)
     return LabelSession(db, obj, base, cfg, out, sim=sim)
 
 
@@ -55,7 +57,7 @@ def label(
     mesh: Optional[Path] = typer.Option(None, "--mesh", help="object mesh to label grasps of (a new run)"),
     store: Optional[Path] = typer.Option(None, "--store", help="labelling store (default with --mesh: OUT/labels.sqlite)"),
     host: str = typer.Option("127.0.0.1", "--host", help="address to serve on (0.0.0.0: every interface)"),
-    port: int = typer.Option(8765, "--port", help="port (0: any free one)"),
+    port: int = typer.Option(8765, "--port", min=PORTS[0], max=PORTS[1], help="port (0: any free one)"),
     out: Optional[Path] = typer.Option(None, "--out", help="evolve run folder (default: labelling/<object>)"),
     model: Optional[Path] = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
     num: int = typer.Option(16, "--num", help="grasps per batch"),
@@ -71,6 +73,7 @@ def label(
 ) -> None:
     from evograsp.app import label_server
 
+    check_address(host, port)  # before the session writes its store and first batch
     session = build_session(mesh, store, out, model, num, steps, scale, seed, not no_guidance, beta, lr, n_ft, sim)
     server = label_server(session, host, port, quiet=True)
     print(f"labelling {session.obj.name}: batch {session.batch_id} (round {session.store.batch(session.batch_id).round}),"

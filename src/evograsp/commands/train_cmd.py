@@ -7,8 +7,14 @@ from typing import Optional
 
 import typer
 
+from evograsp.hpo.config import MAX_SEED
+
 train_app = typer.Typer(help="Train the teacher and distil the consistency model (resumable; torchrun for DDP).",
                         no_args_is_help=True)  # fmt: skip
+
+
+#: the noise schedules of :func:`evograsp.schedulers.base.make_betas`
+BETA_SCHEDULES = ("linear", "cosine")
 
 
 def register(app: typer.Typer) -> None:
@@ -25,6 +31,25 @@ def _data_root(root: Optional[Path]) -> str:
     if found is None:
         raise InputError("no --root given and no MultiDex_UR under the data roots (set EVOGRASP_DATA)")
     return str(found)
+
+
+def _check_learning_rate(lr: float) -> None:
+    from evograsp.errors import InputError
+
+    if not lr > 0:
+        raise InputError(f"--lr must be positive, got {lr}")
+
+
+def _check_architecture(width: int, encoder_width: int, beta_schedule: str) -> None:
+    """What the networks and the schedule would otherwise refuse with a traceback, once the data is loaded."""
+    from evograsp.errors import InputError
+    from evograsp.models.config import DenoiserConfig, EncoderConfig
+
+    for option, value, heads in (("--width", width, DenoiserConfig().heads), ("--encoder-width", encoder_width, EncoderConfig().heads)):
+        if value % heads:
+            raise InputError(f"{option} must be a multiple of the {heads} attention heads, got {value}")
+    if beta_schedule not in BETA_SCHEDULES:
+        raise InputError(f"--beta-schedule must be {' or '.join(BETA_SCHEDULES)}, got '{beta_schedule}'")
 
 
 def _run(cfg, threads: Optional[int], fresh: bool) -> None:
@@ -44,23 +69,26 @@ def teacher(
     root: Optional[Path] = typer.Option(None, "--root", help="dataset folder (default: MultiDex_UR under the data roots)"),
     format: str = typer.Option("multidex", "--format", help="multidex, dexgraspnet, dga, or grasps (a canonical grasp file as --root)"),
     split: str = typer.Option("train", "--split"),
-    steps: int = typer.Option(30000, "--steps"),
-    lr: float = typer.Option(5e-4, "--lr"),
-    width: int = typer.Option(256, "--width", help="denoiser width"),
-    blocks: int = typer.Option(4, "--blocks"),
-    encoder_width: int = typer.Option(256, "--encoder-width"),
+    steps: int = typer.Option(30000, "--steps", min=1),
+    lr: float = typer.Option(5e-4, "--lr", help="peak learning rate (> 0)"),
+    width: int = typer.Option(256, "--width", min=1, help="denoiser width (a multiple of its attention heads, 4)"),
+    blocks: int = typer.Option(4, "--blocks", min=1),
+    encoder_width: int = typer.Option(256, "--encoder-width", min=1, help="encoder width (a multiple of its attention heads, 4)"),
     beta_schedule: str = typer.Option("linear", "--beta-schedule", help="linear (anchors) or cosine"),
     no_physics: bool = typer.Option(False, "--no-physics", help="train on the noise loss alone"),
     no_augment: bool = typer.Option(False, "--no-augment", help="no random object rotations"),
-    pose_noise: float = typer.Option(0.0, "--pose-noise", help="σ of noise added to training poses (degraded model)"),
-    seed: int = typer.Option(0, "--seed"),
-    checkpoint_every: int = typer.Option(1000, "--checkpoint-every"),
-    threads: Optional[int] = typer.Option(None, "--threads", help="torch CPU threads"),
+    pose_noise: float = typer.Option(0.0, "--pose-noise", min=0.0, help="σ of noise added to training poses (degraded model)"),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
+    checkpoint_every: int = typer.Option(1000, "--checkpoint-every", min=1),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="torch CPU threads"),
     fresh: bool = typer.Option(False, "--fresh", help="ignore an existing checkpoint in --out"),
 ) -> None:
     """Train the DDPM teacher (noise loss + physics terms)."""
     from evograsp.models.config import DenoiserConfig, EncoderConfig, ModelConfig, ScheduleConfig
     from evograsp.training import PhysicsWeights, TrainConfig
+
+    _check_learning_rate(lr)
+    _check_architecture(width, encoder_width, beta_schedule)
 
     model = ModelConfig(encoder=EncoderConfig(width=encoder_width), denoiser=DenoiserConfig(width=width, blocks=blocks),
                         schedule=ScheduleConfig(beta_schedule=beta_schedule))  # fmt: skip
@@ -80,21 +108,26 @@ def distill(
     root: Optional[Path] = typer.Option(None, "--root"),
     format: str = typer.Option("multidex", "--format"),
     split: str = typer.Option("train", "--split"),
-    steps: int = typer.Option(10000, "--steps"),
-    lr: float = typer.Option(1e-4, "--lr"),
-    ema_decay: float = typer.Option(0.95, "--ema-decay"),
-    skip: int = typer.Option(1, "--skip", help="teacher solver from t to t-skip"),
+    steps: int = typer.Option(10000, "--steps", min=1),
+    lr: float = typer.Option(1e-4, "--lr", help="peak learning rate (> 0)"),
+    ema_decay: float = typer.Option(0.95, "--ema-decay", help="EMA decay of the target network, within [0, 1)"),
+    skip: int = typer.Option(1, "--skip", min=1, help="teacher solver from t to t-skip"),
     no_physics: bool = typer.Option(False, "--no-physics", help="plain consistency distillation (no PGD)"),
-    physics_scale: float = typer.Option(0.1, "--physics-scale", help="physics weights relative to the teacher's"),
+    physics_scale: float = typer.Option(0.1, "--physics-scale", min=0.0, help="physics weights relative to the teacher's"),
     no_augment: bool = typer.Option(False, "--no-augment"),
-    pose_noise: float = typer.Option(0.0, "--pose-noise"),
-    seed: int = typer.Option(0, "--seed"),
-    checkpoint_every: int = typer.Option(1000, "--checkpoint-every"),
-    threads: Optional[int] = typer.Option(None, "--threads"),
+    pose_noise: float = typer.Option(0.0, "--pose-noise", min=0.0),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
+    checkpoint_every: int = typer.Option(1000, "--checkpoint-every", min=1),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1),
     fresh: bool = typer.Option(False, "--fresh"),
 ) -> None:
     """Distil a consistency model from a teacher (L2 consistency + physics terms: L_PAD)."""
+    from evograsp.errors import InputError
     from evograsp.training import PhysicsWeights, TrainConfig
+
+    _check_learning_rate(lr)
+    if not 0.0 <= ema_decay < 1.0:
+        raise InputError(f"--ema-decay must be within [0, 1) (1 would freeze the target network), got {ema_decay}")
 
     cfg = TrainConfig(
         stage="distill", teacher=str(teacher), data_format=format, data_root=_data_root(root), split=split,

@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from evograsp.commands.serving import PORTS, check_address
+
 
 def register(app: typer.Typer) -> None:
     app.command("view", help="Write a grasp file as self-contained HTML (--html) and/or GLB (--glb), or serve the viewer (--serve).")(view)
@@ -46,20 +48,23 @@ def view(
     glb: Optional[Path] = typer.Option(None, "--glb", help="write a GLB scene"),
     serve: bool = typer.Option(False, "--serve", help="serve the interactive viewer over HTTP"),
     host: str = typer.Option("127.0.0.1", "--host", help="address to serve on (with --serve)"),
-    port: int = typer.Option(8765, "--port", help="port to serve on (0: any free one)"),
+    port: int = typer.Option(8765, "--port", min=PORTS[0], max=PORTS[1], help="port to serve on (0: any free one)"),
     open_browser: bool = typer.Option(False, "--open", help="also open the served viewer in a browser"),
     object_name: Optional[str] = typer.Option(None, "--object", help="only this object of the file"),
-    limit: Optional[int] = typer.Option(None, "--limit", help="at most this many grasps per object"),
+    limit: Optional[int] = typer.Option(None, "--limit", min=1, help="at most this many grasps per object"),
     layout: str = typer.Option("grid", "--layout", help="GLB: grid (one cell per grasp) or overlay"),
     title: Optional[str] = typer.Option(None, "--title", help="page title"),
 ) -> None:
     from evograsp.errors import InputError
     from evograsp.view import scene_html, write_glb, write_html
+    from evograsp.view.glb import LAYOUTS
 
     if html is None and glb is None and not serve:
         raise InputError("give --html FILE, --glb FILE and/or --serve")
-    if limit is not None and limit < 1:
-        raise InputError("--limit must be at least 1")
+    if glb is not None and layout not in LAYOUTS:  # checked here: the HTML would be written before the GLB fails
+        raise InputError(f"--layout must be one of {', '.join(LAYOUTS)}, got '{layout}'")
+    if serve:
+        check_address(host, port)
     scenes = load_scenes(grasps, object_name, limit)
     title = title or f"evograsp · {grasps.name}"
     count = sum(len(s.grasps) for s in scenes)

@@ -26,6 +26,8 @@ class LoraSettings:
 
 #: one adapter per object, or one adapter on all the objects together
 MODES = ("per-object", "dataset")
+#: the largest seed any command takes (seeds are 0 … MAX_SEED: torch generators take 64-bit seeds)
+MAX_SEED = 2**63 - 1
 
 
 @dataclass(frozen=True)
@@ -94,8 +96,8 @@ class EvolveConfig:
             raise InputError(f"rounds must be 0 or more (0: only the starting model's held-out evaluation), got {self.rounds}")
         if self.mode not in MODES:
             raise InputError(f"mode must be {' or '.join(MODES)}, got {self.mode!r}")
-        if self.seed < 0:
-            raise InputError(f"seed must be 0 or more, got {self.seed}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise InputError(f"seed must be within 0 … 2^63 − 1, got {self.seed}")
         if self.steps < 2:
             raise InputError(f"HPO scores the stochastic sampling transitions: steps must be 2 or more, got {self.steps}")
         if self.loss not in ("hpo", "dpo"):
