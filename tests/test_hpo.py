@@ -420,7 +420,7 @@ def test_command_line_defaults_are_the_settings_and_load_no_torch():
 
     params = inspect.signature(evolve).parameters
     cfg = EvolveConfig()
-    for opt in ("rounds", "steps", "num", "beta", "n_ft", "lr", "loss", "target", "reference", "kl", "replay", "eval_num", "seed"):
+    for opt in ("rounds", "steps", "num", "beta", "n_ft", "lr", "loss", "target", "reference", "kl", "replay", "eval_num", "seed", "mode"):
         assert params[opt].default.default == getattr(cfg, opt), opt
 
 
