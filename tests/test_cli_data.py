@@ -42,9 +42,16 @@ def dga_root(root: Path, per_object: int = 3, joints: int = 24) -> Path:
         root_pos = torch.randn(per_object, 3, generator=g) * 0.05 - (rot @ URDF_TO_CANONICAL_ROOT[:, None])[..., 0]
         for i in range(per_object):
             q = torch.rand(24, generator=g) * 0.3 * URDF_JOINT_SIGN
-            metadata.append({"translations": rot[i].T @ root_pos[i], "rotations": rot[i], "joint_positions": q[:joints],
-                             "scale": 0.1, "object_name": name})  # fmt: skip
-    torch.save({"info": {"num_per_object": {n: per_object for n in names}}, "metadata": metadata}, root / "grasps.pt")
+            metadata.append(
+                {
+                    "translations": rot[i].T @ root_pos[i],
+                    "rotations": rot[i],
+                    "joint_positions": q[:joints],
+                    "scale": 0.1,
+                    "object_name": name,
+                }
+            )
+    torch.save({"info": {"num_per_object": dict.fromkeys(names, per_object)}, "metadata": metadata}, root / "grasps.pt")
     split = {"_test_split": [n for n, s in names.items() if s == "test"], "_train_split": ["bar"]}
     (root / "grasp.json").write_text(json.dumps(split))
     return root
@@ -72,9 +79,9 @@ def test_data_check_prints_a_table_and_writes_json(tmp_path, capsys):
     assert code == 0, err
     assert "| object" in out and "| ALL" in out and "cube" in out and "bar" in out
     res = json.loads(out_json.read_text())
-    assert JSON_KEYS <= res.keys()
+    assert res.keys() >= JSON_KEYS
     assert res["num_grasps"] == 9 and res["num_objects"] == 3 and set(res["objects"]) == {"cube", "slab", "bar"}
-    assert all(OBJECT_KEYS <= o.keys() and o["num_grasps"] == 3 for o in res["objects"].values())
+    assert all(o.keys() >= OBJECT_KEYS and o["num_grasps"] == 3 for o in res["objects"].values())
     assert res["format"] == "dga" and res["split"] == "all"
     code, out, _ = run_main(capsys, "data", "check", "--format", "dga", "--root", str(root), "--split", "test")
     assert code == 0 and "dga test: 6 grasps, 2 objects" in out
@@ -113,8 +120,9 @@ def test_data_check_refuses_unsafe_or_malformed_files(tmp_path, capsys):
 def test_data_convert_writes_a_canonical_file(tmp_path, capsys):
     root = dga_root(tmp_path / "dga")
     out = tmp_path / "grasps.safetensors"
-    code, text, err = run_main(capsys, "data", "convert", "--format", "dga", "--root", str(root), "--out", str(out),
-                               "--split", "train")  # fmt: skip
+    code, text, err = run_main(
+        capsys, "data", "convert", "--format", "dga", "--root", str(root), "--out", str(out), "--split", "train"
+    )
     assert code == 0, err
     assert "wrote 3 grasps of 1 objects" in text
     g = GraspSet.load(out)
@@ -123,11 +131,24 @@ def test_data_convert_writes_a_canonical_file(tmp_path, capsys):
 
 def test_data_check_on_real_multidex(multidex_root, tmp_path, capsys):
     out_json = tmp_path / "multidex.json"
-    code, out, err = run_main(capsys, "data", "check", "--format", "multidex", "--root", str(multidex_root),
-                              "--split", "test", "--limit", "5", "--json", str(out_json))  # fmt: skip
+    code, out, err = run_main(
+        capsys,
+        "data",
+        "check",
+        "--format",
+        "multidex",
+        "--root",
+        str(multidex_root),
+        "--split",
+        "test",
+        "--limit",
+        "5",
+        "--json",
+        str(out_json),
+    )
     assert code == 0, err
     res = json.loads(out_json.read_text())
-    assert res["num_grasps"] == 50 and res["num_objects"] == 10 and JSON_KEYS <= res.keys()
+    assert res["num_grasps"] == 50 and res["num_objects"] == 10 and res.keys() >= JSON_KEYS
     assert res["penetration_mm_median"] < 3.0 and res["contact_ratio"] >= 0.9
     assert "contactdb+apple" in out
 
@@ -143,9 +164,23 @@ def test_real_process_bad_input_exits_2_without_traceback(tmp_path):
     """The installed entry point, in a real process: one line on stderr, exit status 2, nothing written."""
     out_json = tmp_path / "never.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "evograsp.cli", "data", "check", "--format", "dga", "--root", str(tmp_path / "nope"),
-         "--json", str(out_json)],
-        capture_output=True, text=True, timeout=120, env={**os.environ, "EVOGRASP_NO_PROGRESS": "1"},
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "evograsp.cli",
+            "data",
+            "check",
+            "--format",
+            "dga",
+            "--root",
+            str(tmp_path / "nope"),
+            "--json",
+            str(out_json),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "EVOGRASP_NO_PROGRESS": "1"},
+    )
     assert_one_line_error(proc.returncode, proc.stderr, "data root not found")
     assert proc.stdout == "" and not out_json.exists()

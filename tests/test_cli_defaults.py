@@ -35,9 +35,8 @@ def test_bench_extra_checkpoints_are_given_or_in_the_current_directory(tmp_path,
 
 
 def test_sampling_refuses_what_the_model_cannot_use():
-    from tiny import tiny_config
-
     from evograsp.sampling import check_sampling
+    from tiny import tiny_config
 
     teacher, cm = tiny_config("teacher"), tiny_config("consistency")
     for solver in ("auto", "ddpm", "ddim"):

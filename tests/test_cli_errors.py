@@ -70,7 +70,9 @@ GRASP = [
 
 @pytest.mark.parametrize("args,words", GRASP, ids=[" ".join(a) for a, _ in GRASP])
 def test_grasp(inputs, capsys, tmp_path, monkeypatch, args, words):
-    line = refused(capsys, tmp_path, monkeypatch, "grasp", "--mesh", str(inputs / "box.stl"), "--out", "g.safetensors", *args)
+    line = refused(
+        capsys, tmp_path, monkeypatch, "grasp", "--mesh", str(inputs / "box.stl"), "--out", "g.safetensors", *args
+    )
     assert words in line
 
 
@@ -109,11 +111,35 @@ def test_evolve(inputs, capsys, tmp_path, monkeypatch, args, words):
 
 
 def test_evolve_dataset_options(capsys, tmp_path, monkeypatch):
-    assert "--dataset needs --root" in refused(capsys, tmp_path, monkeypatch, "evolve", "--dataset", "multidex", "--out", "run")
-    assert "--objects" in refused(capsys, tmp_path, monkeypatch, "evolve", "--dataset", "multidex", "--root", str(tmp_path),
-                                  "--objects", "0", "--out", "run")  # fmt: skip
-    assert "data root not found" in refused(capsys, tmp_path, monkeypatch, "evolve", "--dataset", "multidex", "--root",
-                                            str(tmp_path / "nowhere"), "--out", "run")  # fmt: skip
+    assert "--dataset needs --root" in refused(
+        capsys, tmp_path, monkeypatch, "evolve", "--dataset", "multidex", "--out", "run"
+    )
+    assert "--objects" in refused(
+        capsys,
+        tmp_path,
+        monkeypatch,
+        "evolve",
+        "--dataset",
+        "multidex",
+        "--root",
+        str(tmp_path),
+        "--objects",
+        "0",
+        "--out",
+        "run",
+    )
+    assert "data root not found" in refused(
+        capsys,
+        tmp_path,
+        monkeypatch,
+        "evolve",
+        "--dataset",
+        "multidex",
+        "--root",
+        str(tmp_path / "nowhere"),
+        "--out",
+        "run",
+    )
 
 
 LABEL = [
@@ -137,21 +163,58 @@ def test_label_and_view_refuse_a_busy_port_before_writing(inputs, capsys, tmp_pa
     line = refused(capsys, tmp_path, monkeypatch, "label", "--mesh", str(inputs / "box.stl"), "--port", str(busy_port))
     assert f"cannot serve on 127.0.0.1:{busy_port}" in line  # and no labelling/<object>/labels.sqlite
     grasps = tmp_path / "g.safetensors"
-    assert main(["grasp", "--mesh", str(inputs / "box.stl"), "--num", "2", "--steps", "1", "--no-guidance", "--out", str(grasps)]) == 0
+    assert (
+        main(
+            [
+                "grasp",
+                "--mesh",
+                str(inputs / "box.stl"),
+                "--num",
+                "2",
+                "--steps",
+                "1",
+                "--no-guidance",
+                "--out",
+                str(grasps),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    line = refused(capsys, tmp_path, monkeypatch, "view", str(grasps), "--serve", "--port", str(busy_port), "--html", "v.html")
+    line = refused(
+        capsys, tmp_path, monkeypatch, "view", str(grasps), "--serve", "--port", str(busy_port), "--html", "v.html"
+    )
     assert "cannot serve" in line  # the HTML was not written first
 
 
 def test_view(inputs, capsys, tmp_path, monkeypatch):
     grasps = tmp_path / "g.safetensors"
-    assert main(["grasp", "--mesh", str(inputs / "box.stl"), "--num", "2", "--steps", "1", "--no-guidance", "--out", str(grasps)]) == 0
+    assert (
+        main(
+            [
+                "grasp",
+                "--mesh",
+                str(inputs / "box.stl"),
+                "--num",
+                "2",
+                "--steps",
+                "1",
+                "--no-guidance",
+                "--out",
+                str(grasps),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
-    assert "--layout" in refused(capsys, tmp_path, monkeypatch, "view", str(grasps), "--html", "v.html", "--glb", "v.glb",
-                                 "--layout", "diagonal")  # fmt: skip
+    assert "--layout" in refused(
+        capsys, tmp_path, monkeypatch, "view", str(grasps), "--html", "v.html", "--glb", "v.glb", "--layout", "diagonal"
+    )
     assert "--limit" in refused(capsys, tmp_path, monkeypatch, "view", str(grasps), "--html", "v.html", "--limit", "0")
     assert "--port" in refused(capsys, tmp_path, monkeypatch, "view", str(grasps), "--serve", "--port", "65536")
-    assert "no object 'teapot'" in refused(capsys, tmp_path, monkeypatch, "view", str(grasps), "--html", "v.html", "--object", "teapot")
+    assert "no object 'teapot'" in refused(
+        capsys, tmp_path, monkeypatch, "view", str(grasps), "--html", "v.html", "--object", "teapot"
+    )
 
 
 TRAIN = [
@@ -180,10 +243,12 @@ def test_train(capsys, tmp_path, monkeypatch, args, words):
 def test_data(capsys, tmp_path, monkeypatch):
     for sub in ("check", "convert"):
         out = ["--out", "g.safetensors"] if sub == "convert" else ["--json", "c.json"]
-        assert "--limit" in refused(capsys, tmp_path, monkeypatch, "data", sub, "--format", "dga", "--root", str(tmp_path),
-                                    "--limit", "0", *out)  # fmt: skip
-        assert "unknown dataset format" in refused(capsys, tmp_path, monkeypatch, "data", sub, "--format", "mano", "--root",
-                                                   str(tmp_path), *out)  # fmt: skip
+        assert "--limit" in refused(
+            capsys, tmp_path, monkeypatch, "data", sub, "--format", "dga", "--root", str(tmp_path), "--limit", "0", *out
+        )
+        assert "unknown dataset format" in refused(
+            capsys, tmp_path, monkeypatch, "data", sub, "--format", "mano", "--root", str(tmp_path), *out
+        )
 
 
 def test_demo(capsys, tmp_path, monkeypatch):
@@ -221,9 +286,16 @@ def test_usage_errors(capsys, tmp_path, monkeypatch):
 
 def test_usage_error_in_a_real_process_is_one_line(tmp_path):
     """The entry point itself: typer's own usage errors too end in one line, exit 2, no traceback."""
-    proc = subprocess.run([sys.executable, "-m", "evograsp.cli", "grasp", "--mesh", "m.obj", "--out", "g.safetensors", "--num", "abc"],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path,
-                          env={**os.environ, "EVOGRASP_NO_PROGRESS": "1"})  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "evograsp.cli", "grasp", "--mesh", "m.obj", "--out", "g.safetensors", "--num", "abc"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        env={**os.environ, "EVOGRASP_NO_PROGRESS": "1"},
+    )
     lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("evograsp: error:") and "--num" in lines[0], proc.stderr
+    assert (
+        proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("evograsp: error:") and "--num" in lines[0]
+    ), proc.stderr
     assert "Traceback" not in proc.stderr and not list(tmp_path.iterdir())

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -17,19 +16,17 @@ import trimesh
 from safetensors.torch import save_file
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, str(Path(__file__).parent))
-from urdf_reference import UrdfChain  # noqa: E402
-
-from evograsp.data import GraspSet, ObjectRef, load_dataset  # noqa: E402
-from evograsp.data.check import check_grasps  # noqa: E402
-from evograsp.data.conventions import URDF_JOINT_SIGN, urdf_to_canonical  # noqa: E402
-from evograsp.data.dexgraspnet import FINGER_JOINTS, read_npy  # noqa: E402
-from evograsp.data.safe_torch import load_pt  # noqa: E402
-from evograsp.data.splits import MULTIDEX_TEST  # noqa: E402
-from evograsp.errors import InputError  # noqa: E402
-from evograsp.hand import load_hand  # noqa: E402
-from evograsp.hand.assets import canonical_hand_xml  # noqa: E402
-from evograsp.pose import JOINT_NAMES, make_pose, random_rotations, rot6d_to_matrix, split_pose  # noqa: E402
+from evograsp.data import GraspSet, ObjectRef, load_dataset
+from evograsp.data.check import check_grasps
+from evograsp.data.conventions import URDF_JOINT_SIGN, urdf_to_canonical
+from evograsp.data.dexgraspnet import FINGER_JOINTS, read_npy
+from evograsp.data.safe_torch import load_pt
+from evograsp.data.splits import MULTIDEX_TEST
+from evograsp.errors import InputError
+from evograsp.hand import load_hand
+from evograsp.hand.assets import canonical_hand_xml
+from evograsp.pose import JOINT_NAMES, make_pose, random_rotations, rot6d_to_matrix, split_pose
+from urdf_reference import UrdfChain
 
 SIGN = URDF_JOINT_SIGN.double().numpy()
 FINGER_LINKS = [f"{f}{part}" for f in ("ff", "mf", "rf", "lf") for part in ("knuckle", "proximal", "middle", "distal")]
@@ -71,7 +68,9 @@ def link_errors(chain, hand, urdf_rot, urdf_pos, q_urdf, canonical_pose) -> dict
     ref = chain.link_frames(urdf_rot, urdf_pos, {n: q_urdf[:, i] for i, n in enumerate(JOINT_NAMES)})
     rot, pos = (x.numpy() for x in hand.link_frames(canonical_pose))
     names = hand.body_names
-    out = {link: np.linalg.norm(pos[:, names.index(f"robot0:{link}")] - ref[link][1], axis=-1) for link in COMPARED_LINKS}
+    out = {
+        link: np.linalg.norm(pos[:, names.index(f"robot0:{link}")] - ref[link][1], axis=-1) for link in COMPARED_LINKS
+    }
     model = _mj_model()
     for f in TIPS:  # MJCF fingertip sites vs URDF tip links
         site = model.site(f"robot0:S_{f}tip")
@@ -181,8 +180,10 @@ def test_multidex_train_and_all_splits(multidex_root):
 def test_multidex_refuses_malformed_tuples(tmp_path):
     (tmp_path / "shadowhand").mkdir()
     ok = (torch.zeros(33), torch.eye(3), "ycb+pear", "shadowhand")
-    for bad, words in [((torch.zeros(30), torch.eye(3), "ycb+pear", "shadowhand"), "qpos (30,)"),
-                       ((torch.zeros(33),), "is not a (qpos, R, object_name, robot) tuple")]:  # fmt: skip
+    for bad, words in [
+        ((torch.zeros(30), torch.eye(3), "ycb+pear", "shadowhand"), "qpos (30,)"),
+        ((torch.zeros(33),), "is not a (qpos, R, object_name, robot) tuple"),
+    ]:
         torch.save({"info": {}, "metadata": [ok, bad]}, tmp_path / "shadowhand" / "grasps.pt")
         with pytest.raises(InputError) as e:
             load_dataset("multidex", tmp_path)
@@ -213,7 +214,9 @@ def test_dexgraspnet_sample(dexgraspnet_root, hand64):
         joints = np.array([[d[n] for n in FINGER_JOINTS] for d in qpos])
         clamped = np.clip(joints, hand64.joint_lower[2:].numpy(), hand64.joint_upper[2:].numpy())
         assert np.abs(g.poses[idx, 11:].double().numpy() - clamped).max() < 1e-6
-        assert np.allclose(g.extras["limit_violation"][idx].double().numpy(), np.abs(joints - clamped).max(1), atol=1e-6)
+        assert np.allclose(
+            g.extras["limit_violation"][idx].double().numpy(), np.abs(joints - clamped).max(1), atol=1e-6
+        )
     assert (g.poses[:, 9:11] == 0).all()  # no wrist in DexGraspNet
     assert 0.1 < g.extras["limit_violation"].max() < 0.6
 
@@ -229,8 +232,8 @@ class _Evil:
 
 
 def dgn_qpos(**override) -> dict:
-    q = {n: 0.0 for n in ("WRJTx", "WRJTy", "WRJTz", "WRJRx", "WRJRy", "WRJRz")}
-    q.update({n: 0.1 for n in FINGER_JOINTS})
+    q = dict.fromkeys(("WRJTx", "WRJTy", "WRJTz", "WRJRx", "WRJRy", "WRJRz"), 0.0)
+    q.update(dict.fromkeys(FINGER_JOINTS, 0.1))
     q["WRJTz"] = 0.15
     q.update(override)
     return q
@@ -288,7 +291,11 @@ def test_dexgraspnet_validates_what_comes_out(tmp_path):
 
 # --- DexGrasp-Anything .pt ---------------------------------------------------------------------------
 
-DGA_OBJECTS = {"box_a": ("test", (0.5, 0.4, 0.3)), "box_b": ("test", (0.4, 0.4, 0.6)), "box_c": ("train", (0.6, 0.3, 0.3))}
+DGA_OBJECTS = {
+    "box_a": ("test", (0.5, 0.4, 0.3)),
+    "box_b": ("test", (0.4, 0.4, 0.6)),
+    "box_c": ("train", (0.6, 0.3, 0.3)),
+}
 
 
 def canonical_poses(hand, n: int, seed: int) -> torch.Tensor:
@@ -317,7 +324,9 @@ def to_dga(hand, chain, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
     return b, rot, torch.tensor(q_u)
 
 
-def write_dga(root: Path, hand, chain, per_object: int = 4, split_file: bool = True, extra=None) -> dict[str, torch.Tensor]:
+def write_dga(
+    root: Path, hand, chain, per_object: int = 4, split_file: bool = True, extra=None
+) -> dict[str, torch.Tensor]:
     root.mkdir(parents=True, exist_ok=True)
     (root / "meshes").mkdir(exist_ok=True)
     metadata, truth = [], {}
@@ -327,19 +336,37 @@ def write_dga(root: Path, hand, chain, per_object: int = 4, split_file: bool = T
         b, a, q_u = to_dga(hand, chain, pose)
         truth[name] = pose
         for i in range(per_object):
-            metadata.append({"translations": b[i].float(), "rotations": a[i].float(), "joint_positions": q_u[i].float(),
-                             "scale": 0.1, "object_name": name})  # fmt: skip
-    metadata.append({"translations": torch.zeros(3), "rotations": torch.eye(3), "joint_positions": torch.zeros(24),
-                     "scale": 0.1, "object_name": "no_mesh"})  # fmt: skip
+            metadata.append(
+                {
+                    "translations": b[i].float(),
+                    "rotations": a[i].float(),
+                    "joint_positions": q_u[i].float(),
+                    "scale": 0.1,
+                    "object_name": name,
+                }
+            )
+    metadata.append(
+        {
+            "translations": torch.zeros(3),
+            "rotations": torch.eye(3),
+            "joint_positions": torch.zeros(24),
+            "scale": 0.1,
+            "object_name": "no_mesh",
+        }
+    )
     metadata += extra or []
     counts = defaultdict(int)
     for m in metadata:
         counts[m["object_name"]] += 1
-    torch.save({"info": {"num_per_object": dict(counts), "num_total": len(metadata)}, "metadata": metadata},
-               root / "dga_shadowhand.pt")  # fmt: skip
+    torch.save(
+        {"info": {"num_per_object": dict(counts), "num_total": len(metadata)}, "metadata": metadata},
+        root / "dga_shadowhand.pt",
+    )
     if split_file:
-        split = {"_test_split": [n for n, (s, _) in DGA_OBJECTS.items() if s == "test"] + ["no_mesh"],
-                 "_train_split": [n for n, (s, _) in DGA_OBJECTS.items() if s == "train"]}  # fmt: skip
+        split = {
+            "_test_split": [n for n, (s, _) in DGA_OBJECTS.items() if s == "test"] + ["no_mesh"],
+            "_train_split": [n for n, (s, _) in DGA_OBJECTS.items() if s == "train"],
+        }
         (root / "grasp.json").write_text(json.dumps(split))
     return truth
 
@@ -372,8 +399,13 @@ def test_dga_splits(tmp_path, hand64, chain):
 
 
 def test_dga_refuses_a_grasp_array_of_the_wrong_shape(tmp_path, hand64, chain):
-    bad = {"translations": torch.zeros(3), "rotations": torch.eye(3), "joint_positions": torch.zeros(22),
-           "scale": 0.1, "object_name": "box_a"}  # fmt: skip
+    bad = {
+        "translations": torch.zeros(3),
+        "rotations": torch.eye(3),
+        "joint_positions": torch.zeros(22),
+        "scale": 0.1,
+        "object_name": "box_a",
+    }
     write_dga(tmp_path, hand64, chain, per_object=1, extra=[bad])
     with pytest.raises(InputError) as e:
         load_dataset("dga", tmp_path)
@@ -424,8 +456,13 @@ def small_set(n=6) -> GraspSet:
     hand = load_hand(dtype=torch.float64)
     poses = canonical_poses(hand, n, seed=7)
     objs = [ObjectRef("a", "/abs/a.stl", 1.0), ObjectRef("b", "meshes/b.obj", 0.08)]
-    return GraspSet(poses, torch.tensor([0, 1] * (n // 2)), objs,
-                    {"limit_violation": torch.rand(n), "label": torch.arange(n)}, {"source": "test", "n": n})  # fmt: skip
+    return GraspSet(
+        poses,
+        torch.tensor([0, 1] * (n // 2)),
+        objs,
+        {"limit_violation": torch.rand(n), "label": torch.arange(n)},
+        {"source": "test", "n": n},
+    )
 
 
 def test_grasp_file_round_trip(tmp_path):
@@ -437,7 +474,9 @@ def test_grasp_file_round_trip(tmp_path):
     assert h.extras.keys() == g.extras.keys() and all(torch.equal(h.extras[k], g.extras[k]) for k in g.extras)
     assert h.info == g.info
     assert h.objects[0] == g.objects[0]
-    assert h.objects[1].mesh == str(tmp_path / "meshes" / "b.obj") and h.objects[1].scale == 0.08  # relative to the file
+    assert (
+        h.objects[1].mesh == str(tmp_path / "meshes" / "b.obj") and h.objects[1].scale == 0.08
+    )  # relative to the file
     sub = h.subset(torch.tensor([1, 3]))
     assert len(sub) == 2 and sub.counts() == [0, 2]
 
@@ -455,10 +494,18 @@ def test_grasp_set_refuses_wrong_shapes():
 
 
 def test_grasp_file_with_wrong_shapes_or_foreign_content_is_refused(tmp_path):
-    meta = {"format": "evograsp.grasps", "version": 1, "joint_names": list(JOINT_NAMES),
-            "objects": [{"name": "a", "mesh": "a.stl", "scale": 1.0}], "info": {}}  # fmt: skip
-    save_file({"poses": torch.zeros(3, 30), "object_index": torch.zeros(3, dtype=torch.long)},
-              tmp_path / "bad.safetensors", metadata={"evograsp": json.dumps(meta)})  # fmt: skip
+    meta = {
+        "format": "evograsp.grasps",
+        "version": 1,
+        "joint_names": list(JOINT_NAMES),
+        "objects": [{"name": "a", "mesh": "a.stl", "scale": 1.0}],
+        "info": {},
+    }
+    save_file(
+        {"poses": torch.zeros(3, 30), "object_index": torch.zeros(3, dtype=torch.long)},
+        tmp_path / "bad.safetensors",
+        metadata={"evograsp": json.dumps(meta)},
+    )
     with pytest.raises(InputError) as e:
         GraspSet.load(tmp_path / "bad.safetensors")
     assert "(N, 33)" in one_line(e) and "bad.safetensors" in str(e.value)
@@ -469,8 +516,11 @@ def test_grasp_file_with_wrong_shapes_or_foreign_content_is_refused(tmp_path):
     with pytest.raises(InputError, match="not a valid evograsp grasp file"):
         GraspSet.load(tmp_path / "pickle.safetensors")
     meta["joint_names"] = list(reversed(JOINT_NAMES))
-    save_file({"poses": torch.zeros(3, 33), "object_index": torch.zeros(3, dtype=torch.long)},
-              tmp_path / "order.safetensors", metadata={"evograsp": json.dumps(meta)})  # fmt: skip
+    save_file(
+        {"poses": torch.zeros(3, 33), "object_index": torch.zeros(3, dtype=torch.long)},
+        tmp_path / "order.safetensors",
+        metadata={"evograsp": json.dumps(meta)},
+    )
     with pytest.raises(InputError, match="joint names"):
         GraspSet.load(tmp_path / "order.safetensors")
     with pytest.raises(InputError, match="not found"):

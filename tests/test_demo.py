@@ -11,6 +11,7 @@ import pytest
 
 from evograsp.cli import main
 
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("demo") / "demo_out"
@@ -34,7 +35,8 @@ def test_quick_demo_writes_tables_plots_and_views(report):
         assert f"<td>{r['object']}</td><td>{r['mode']}</td>" in tables[0]
     # the speed table puts the teacher first; the consistency model is the faster one
     speed = {s["method"]: s["time_s"] for s in summary["speed"]}
-    assert list(speed)[0].startswith("teacher") and speed["CM-4 real-time"] < speed[list(speed)[0]]
+    first = next(iter(speed))
+    assert first.startswith("teacher") and speed["CM-4 real-time"] < speed[first]
     # the evolution table has a row per round plus the round-0 baseline
     rounds = summary["evolution"]["rounds"]
     assert [r["round"] for r in rounds] == [0, 1] and tables[2].count("<tr>") == 1 + len(rounds)

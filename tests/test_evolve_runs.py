@@ -9,11 +9,11 @@ from types import SimpleNamespace
 import pytest
 import torch
 import trimesh
-from tiny import tiny_model
 
 from evograsp.errors import InputError
 from evograsp.hpo import CallablePreference, EvolveConfig, evolve_runs, plan_runs
 from evograsp.objects import object_from_mesh
+from tiny import tiny_model
 
 A, B = SimpleNamespace(name="a"), SimpleNamespace(name="b")
 
@@ -43,8 +43,10 @@ def test_the_mode_is_a_checked_setting():
 def test_evolve_runs_runs_every_plan_and_fresh_starts_over(tmp_path):
     base = tmp_path / "cm"
     tiny_model("consistency").save_pretrained(base)
-    objs = [object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box"),
-            object_from_mesh(trimesh.creation.box((0.05, 0.05, 0.05)), "cube")]  # fmt: skip
+    objs = [
+        object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box"),
+        object_from_mesh(trimesh.creation.box((0.05, 0.05, 0.05)), "cube"),
+    ]
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     cfg = EvolveConfig(rounds=1, num=4, steps=2, guided=False)
     plans = plan_runs(objs, cfg.mode, tmp_path / "runs")

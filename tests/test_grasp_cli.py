@@ -4,22 +4,18 @@ and one clear line (exit 2) for each kind of bad input."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 import trimesh
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from tiny import tiny_config, tiny_model  # noqa: E402
-
-from evograsp.cli import main  # noqa: E402
-from evograsp.data import GraspSet  # noqa: E402
-from evograsp.hand import load_hand  # noqa: E402
-from evograsp.models import GraspModel  # noqa: E402
-from evograsp.models.shipped import shipped_model_path  # noqa: E402
+from evograsp.cli import main
+from evograsp.data import GraspSet
+from evograsp.hand import load_hand
+from evograsp.models import GraspModel
+from evograsp.models.shipped import shipped_model_path
+from tiny import tiny_config, tiny_model
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +52,9 @@ def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
     q = ga.poses[:, 9:]
     assert (q >= hand.joint_lower - 1e-6).all() and (q <= hand.joint_upper + 1e-6).all()
     meta = ga.info
-    assert meta["guided"] and meta["refine_steps"] == 10 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
+    assert (
+        meta["guided"] and meta["refine_steps"] == 10 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
+    )
     meta_c = gc.info
     assert not meta_c["guided"] and meta_c["refine_steps"] == 0
 

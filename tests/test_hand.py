@@ -190,4 +190,6 @@ def test_fk_gradients_are_finite(hand64):
 
 def test_hand_moves_between_dtypes():
     h = load_hand().to(torch.float64)
-    assert h.dtype == torch.float64 and h.surface.local.dtype == torch.float64 and h.tree.offset_pos.dtype == torch.float64
+    assert (
+        h.dtype == torch.float64 and h.surface.local.dtype == torch.float64 and h.tree.offset_pos.dtype == torch.float64
+    )

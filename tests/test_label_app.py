@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import json
 import sqlite3
-import sys
 import threading
 import urllib.error
 import urllib.request
@@ -15,12 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from tiny import tiny_model, write_meshes  # noqa: E402
-
-from evograsp.app import LabelSession, label_server  # noqa: E402
-from evograsp.hpo import EvolveConfig  # noqa: E402
-from evograsp.store import Store, schema  # noqa: E402
+from evograsp.app import LabelSession, label_server
+from evograsp.hpo import EvolveConfig
+from evograsp.store import Store, schema
+from tiny import tiny_model, write_meshes
 
 NUM = 6
 
@@ -40,14 +37,17 @@ def app(assets, tmp_path):
     store = Store(tmp_path / "labels.sqlite")
     session = LabelSession(store, assets.obj, assets.model, EvolveConfig(steps=2, num=NUM), tmp_path / "run")
     server = label_server(session).start()
-    yield SimpleNamespace(url=server.url, session=session, store=store, db=tmp_path / "labels.sqlite", run=tmp_path / "run")
+    yield SimpleNamespace(
+        url=server.url, session=session, store=store, db=tmp_path / "labels.sqlite", run=tmp_path / "run"
+    )
     server.stop()
 
 
 def call(app, path: str, body=None, raw: bytes | None = None, content_type: str = "application/json"):
     data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-    req = urllib.request.Request(app.url.rstrip("/") + path, data=data,
-                                 headers={"Content-Type": content_type} if data is not None else {})  # fmt: skip
+    req = urllib.request.Request(
+        app.url.rstrip("/") + path, data=data, headers={"Content-Type": content_type} if data is not None else {}
+    )
     try:
         with urllib.request.urlopen(req, timeout=120) as r:
             return r.status, json.loads(r.read())
@@ -59,7 +59,11 @@ def rows(db: Path) -> list[tuple]:
     """(batch, idx, labeller, value) of every label row, straight from SQLite."""
     con = sqlite3.connect(db)
     try:
-        return sorted(con.execute("SELECT g.batch_id, g.idx, l.labeller, l.value FROM labels l JOIN grasps g ON g.id = l.grasp_id"))
+        return sorted(
+            con.execute(
+                "SELECT g.batch_id, g.idx, l.labeller, l.value FROM labels l JOIN grasps g ON g.id = l.grasp_id"
+            )
+        )
     finally:
         con.close()
 
@@ -132,12 +136,19 @@ def test_the_command_starts_a_run_from_a_mesh_and_carries_on_from_its_store(asse
     from evograsp.commands.label_cmd import build_session
     from evograsp.errors import InputError
 
-    opts = dict(model=assets.model, num=4, steps=2, scale=1.0, seed=0, guided=True, beta=1.0, lr=1e-4, n_ft=1, sim=False)
+    opts = dict(
+        model=assets.model, num=4, steps=2, scale=1.0, seed=0, guided=True, beta=1.0, lr=1e-4, n_ft=1, sim=False
+    )
     first = build_session(assets.mesh, None, tmp_path / "run", **opts)
     db = tmp_path / "run" / "labels.sqlite"
     assert first.store.path == db and first.batch_id == 1 and first.run_dir == (tmp_path / "run").resolve()
     again = build_session(None, db, None, **{**opts, "model": None})  # the store knows the object, model and run
-    assert (again.batch_id, again.run_dir, again.base_path, again.obj.key) == (1, first.run_dir, first.base_path, assets.obj.key)
+    assert (again.batch_id, again.run_dir, again.base_path, again.obj.key) == (
+        1,
+        first.run_dir,
+        first.base_path,
+        assets.obj.key,
+    )
     server = label_server(again)
     assert server.url.startswith("http://127.0.0.1:")  # this machine only, unless told otherwise
     server.httpd.server_close()
@@ -180,7 +191,9 @@ def open_app(browser, url: str, labeller: str):
 
 
 def wait_progress(page, text: str) -> None:
-    page.wait_for_function(f"document.getElementById('progress').textContent.startsWith({json.dumps(text)})", timeout=30_000)
+    page.wait_for_function(
+        f"document.getElementById('progress').textContent.startsWith({json.dumps(text)})", timeout=30_000
+    )
 
 
 @pytest.mark.slow
@@ -234,7 +247,9 @@ def test_two_browsers_label_the_same_batch_and_every_click_is_stored_once(browse
     b.wait_for_function("window.evograsp.state().grasps[0].mine === 1", timeout=30_000)
     got = rows(app.db)
     assert len(got) == 2 * NUM
-    assert got == sorted([(1, i, "ann", 1) for i in range(NUM)] + [(1, 0, "bob", 1)] + [(1, i, "bob", -1) for i in range(1, NUM)])
+    assert got == sorted(
+        [(1, i, "ann", 1) for i in range(NUM)] + [(1, 0, "bob", 1)] + [(1, i, "bob", -1) for i in range(1, NUM)]
+    )
     a.wait_for_function("document.querySelectorAll('#grasps .chip.pref').length === 1", timeout=30_000)
     assert a.locator("#grasps .chip.tie").count() == NUM - 1  # one vote each way: a tie, not a label
     assert app.store.resolved_labels(1).tolist() == [1] + [0] * (NUM - 1)

@@ -7,16 +7,15 @@ import json
 import pytest
 import torch
 import trimesh
-from tiny import tiny_config, tiny_model
 
 from evograsp.errors import InputError
 from evograsp.models import GraspModel, ModelConfig
 from evograsp.models.denoiser import is_grouped
-from evograsp.models.encoder import build_point_index, farthest_point_indices, knn_indices
+from evograsp.models.encoder import PointIndex, build_point_index, farthest_point_indices, knn_indices
 from evograsp.models.grasp_model import ObjectBatch
-from evograsp.models.encoder import PointIndex
 from evograsp.objects import object_from_mesh
 from evograsp.sampling import GraspSampler
+from tiny import tiny_config, tiny_model
 
 
 def _inputs(cfg: ModelConfig, n_obj: int = 2, per: int = 3, seed: int = 0):
@@ -63,7 +62,7 @@ def test_checkpoint_of_another_config_is_refused(tmp_path):
     other = tiny_config().to_dict()
     other["denoiser"]["width"] = 48
     (tmp_path / "m" / "config.json").write_text(json.dumps(other))
-    with pytest.raises(InputError, match="do not match config.json"):
+    with pytest.raises(InputError, match=r"do not match config\.json"):
         GraspModel.from_pretrained(tmp_path / "m")
 
 
@@ -114,8 +113,10 @@ def test_sampling_encodes_each_object_once_however_many_grasps_and_steps():
     encoded, denoised = [], []
     model.encoder.register_forward_hook(lambda mod, inp, out: encoded.append(out.shape[0]))
     model.denoiser.register_forward_hook(lambda mod, inp, out: denoised.append(out.shape[0]))
-    objs = [object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box"),
-            object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]  # fmt: skip
+    objs = [
+        object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box"),
+        object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball"),
+    ]
     result = GraspSampler(model).sample(objs, 5, steps=4, guided=True, seed=0)
     assert len(result.poses) == 10
     assert sum(encoded) == 2 and denoised == [10] * 4

@@ -154,7 +154,9 @@ def test_grid_values_are_the_exact_sdf(shape):
     if shape == "torus":  # the hole is outside, the ring inside: several regions
         mesh = trimesh.creation.torus(0.04, 0.012)
     elif shape == "overlapping boxes":  # like CoACD pieces: winding number 2 where they overlap
-        mesh = trimesh.util.concatenate([box((0.05, 0.05, 0.05)), box((0.06, 0.02, 0.02)).apply_translation((0.03, 0, 0))])
+        mesh = trimesh.util.concatenate(
+            [box((0.05, 0.05, 0.05)), box((0.06, 0.02, 0.02)).apply_translation((0.03, 0, 0))]
+        )
     else:
         c = trimesh.creation.cylinder(0.03, 0.08, sections=24)
         mesh = trimesh.Trimesh(c.vertices, c.faces[c.face_normals[:, 2] < 0.9])
@@ -295,6 +297,8 @@ def test_convex_parts_of_a_convex_and_a_concave_object(private_cache, monkeypatc
     assert vol == pytest.approx(concave.mesh.volume, rel=0.1)
     assert (private_cache / "objects" / f"{concave.key}.parts.npz").is_file()
 
-    monkeypatch.setattr(object_module, "convex_decomposition", lambda m: (_ for _ in ()).throw(AssertionError("recomputed")))
+    monkeypatch.setattr(
+        object_module, "convex_decomposition", lambda m: (_ for _ in ()).throw(AssertionError("recomputed"))
+    )
     again = object_from_mesh(l_prism(), "L")
     assert [len(v) for v, _ in again.convex_parts] == [len(v) for v, _ in parts]

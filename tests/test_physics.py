@@ -127,8 +127,11 @@ def test_erf_is_the_depth_of_the_deepest_point(hand, ball):
 
 def test_srf_is_positive_when_fingers_cross(hand):
     zero = make_pose(torch.zeros(1, 3, dtype=torch.float64), torch.eye(3, dtype=torch.float64)[None], joints()[None])
-    crossed = make_pose(torch.zeros(1, 3, dtype=torch.float64), torch.eye(3, dtype=torch.float64)[None],
-                        joints(FFJ4=-0.349, MFJ4=0.349)[None])  # fmt: skip
+    crossed = make_pose(
+        torch.zeros(1, 3, dtype=torch.float64),
+        torch.eye(3, dtype=torch.float64)[None],
+        joints(FFJ4=-0.349, MFJ4=0.349)[None],
+    )
     assert srf(hand, zero).item() == 0.0
     assert srf(hand, crossed).item() > 0.02
 
@@ -155,8 +158,11 @@ def test_erf_fast_path_equals_the_plain_max(hand, ball):
     """ERF's deepest-point shortcut (SDFGrid.deepest) against the textbook max over all points."""
     g = torch.Generator().manual_seed(5)
     rot = random_rotations(64, g, dtype=torch.float64)
-    poses = make_pose(torch.randn(64, 3, generator=g, dtype=torch.float64) * 0.06, rot,
-                      hand.joint_lower + torch.rand(64, 24, generator=g, dtype=torch.float64) * (hand.joint_upper - hand.joint_lower))  # fmt: skip
+    poses = make_pose(
+        torch.randn(64, 3, generator=g, dtype=torch.float64) * 0.06,
+        rot,
+        hand.joint_lower + torch.rand(64, 24, generator=g, dtype=torch.float64) * (hand.joint_upper - hand.joint_lower),
+    )
     fast, g_fast = _value_and_grad(lambda p: erf(hand, p, ball), poses)
     plain, g_plain = _value_and_grad(lambda p: torch.relu(-ball(hand.surface_points(p))).amax(-1), poses)
     assert (plain > 0).sum() > 10 and (plain == 0).sum() > 0
@@ -164,8 +170,10 @@ def test_erf_fast_path_equals_the_plain_max(hand, ball):
 
 
 def test_sdf_bank_groups_by_object(hand):
-    grids = [SDFGrid.from_mesh(trimesh.creation.box(s), voxel=0.005).to(torch.float64)
-             for s in [(0.05, 0.05, 0.05), (0.08, 0.03, 0.04), (0.03, 0.03, 0.1)]]  # fmt: skip
+    grids = [
+        SDFGrid.from_mesh(trimesh.creation.box(s), voxel=0.005).to(torch.float64)
+        for s in [(0.05, 0.05, 0.05), (0.08, 0.03, 0.04), (0.03, 0.03, 0.1)]
+    ]
     g = torch.Generator().manual_seed(2)
     index = torch.tensor([2, 0, 1, 0, 2, 2, 1])
     points = torch.randn(7, 50, 3, generator=g, dtype=torch.float64) * 0.04
@@ -175,6 +183,8 @@ def test_sdf_bank_groups_by_object(hand):
     deepest = bound.deepest(points)
     best = expected.min(-1).values
     assert torch.allclose(expected.gather(1, deepest[:, None])[:, 0].clamp(max=0), best.clamp(max=0))
-    poses = make_pose(points[:, 0], random_rotations(7, g, dtype=torch.float64), torch.zeros(7, 24, dtype=torch.float64))
+    poses = make_pose(
+        points[:, 0], random_rotations(7, g, dtype=torch.float64), torch.zeros(7, 24, dtype=torch.float64)
+    )
     per_grasp = torch.stack([erf(hand, poses[i : i + 1], grids[k])[0] for i, k in enumerate(index.tolist())])
     assert torch.allclose(erf(hand, poses, bound), per_grasp, atol=1e-12)

@@ -9,9 +9,17 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from evograsp.pose import (
-    JOINT_NAMES, POSE_DIM, axis_angle_to_matrix, make_pose, matrix_to_quat, matrix_to_rot6d, quat_to_matrix,
-    random_rotations, rot6d_to_matrix, split_pose,
-)  # fmt: skip
+    JOINT_NAMES,
+    POSE_DIM,
+    axis_angle_to_matrix,
+    make_pose,
+    matrix_to_quat,
+    matrix_to_rot6d,
+    quat_to_matrix,
+    random_rotations,
+    rot6d_to_matrix,
+    split_pose,
+)
 
 
 def rotations(n=256, seed=0):
@@ -82,7 +90,7 @@ def test_make_and_split_pose():
     t2, r2, q2 = split_pose(pose)
     assert torch.equal(t2, t) and torch.equal(q2, q) and torch.allclose(r2, r, atol=1e-12)
     # batch dimensions are free
-    t3, r3, q3 = split_pose(pose.reshape(2, 4, 33))
+    _, r3, _ = split_pose(pose.reshape(2, 4, 33))
     assert r3.shape == (2, 4, 3, 3)
 
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import torch
 import trimesh
-from tiny import tiny_model
 
 from evograsp.hand import load_hand
 from evograsp.objects import object_from_mesh
 from evograsp.sampling import GraspSampler, PhysicsGuidance
+from tiny import tiny_model
 
 
 def _obj():
@@ -50,7 +50,10 @@ def test_guided_noise_keeps_the_norm_and_descends_the_energy():
     hand = load_hand(n_surface=256)
     guide = PhysicsGuidance(hand)
     centroids = obj.points.mean(0).expand(8, 3)
-    to_pose = lambda x: model.normalizer.denormalize(x, centroids)  # noqa: E731
+
+    def to_pose(x):
+        return model.normalizer.denormalize(x, centroids)
+
     x0 = torch.randn(8, 33, generator=torch.Generator().manual_seed(0)) * 0.3
     z = torch.randn(8, 33, generator=torch.Generator().manual_seed(1))
     u = guide.noise(x0, z, to_pose, obj.sdf)

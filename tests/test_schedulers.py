@@ -3,6 +3,8 @@ noise prediction is known in closed form (so a wrong posterior, stride or re-noi
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import pytest
 import torch
 
@@ -57,7 +59,7 @@ def test_timesteps_run_evenly_down_from_the_noisiest_and_the_walk_ends_clean(kin
         sch.set_timesteps(n)
         ts = sch.timesteps.tolist()
         assert len(ts) == n and ts[0] == T - 1 and ts[-1] >= 0, (n, ts)
-        gaps = [a - b for a, b in zip(ts, ts[1:])]
+        gaps = [a - b for a, b in pairwise(ts)]
         if gaps:
             # strictly decreasing, evenly strided, and reaching to within two strides of t = 0
             assert min(gaps) > 0 and max(gaps) - min(gaps) <= 1 and ts[-1] < 2 * min(gaps), (n, ts)
@@ -78,7 +80,7 @@ def test_a_ddpm_step_takes_data_noised_to_t_to_data_noised_to_the_next_timestep(
     x0 = torch.linspace(-1, 1, 33).expand(8000, 33)
     eps = point_oracle(sch, x0)
     ts = sch.timesteps.tolist()
-    for t, s in list(zip(ts, ts[1:]))[::3]:
+    for t, s in list(pairwise(ts))[::3]:
         x_t = noised(sch, x0, t, gen)
         x_s = sch.step(eps(x_t, t), t, x_t, generator=gen).prev_sample
         mean, std = abar(sch, s) ** 0.5 * x0, (1 - abar(sch, s)) ** 0.5
@@ -93,8 +95,10 @@ def test_the_last_ddpm_step_adds_no_noise():
     a = sch.step(eps, 0, x, noise=torch.zeros(4, 33)).prev_sample
     b = sch.step(eps, 0, x, noise=torch.ones(4, 33)).prev_sample
     assert torch.equal(a, b)
-    assert not torch.equal(sch.step(eps, 33, x, noise=torch.zeros(4, 33)).prev_sample,
-                           sch.step(eps, 33, x, noise=torch.ones(4, 33)).prev_sample)  # fmt: skip
+    assert not torch.equal(
+        sch.step(eps, 33, x, noise=torch.zeros(4, 33)).prev_sample,
+        sch.step(eps, 33, x, noise=torch.ones(4, 33)).prev_sample,
+    )
 
 
 @pytest.mark.parametrize("kind", ["ddpm", "ddim"])

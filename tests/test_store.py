@@ -28,8 +28,15 @@ def fake_object(key: str = "k0", source: str = "/nonexistent/box.stl"):
 def sample(n: int = 5, seed: int = 0) -> SampleResult:
     g = torch.Generator().manual_seed(seed)
     traj = torch.randn(K + 1, n, 33, generator=g)
-    return SampleResult(traj[-1] * 0.1, torch.zeros(n, dtype=torch.long), traj, torch.randn(K, n, 33, generator=g),
-                        [99, 66, 33], 0.1, True)  # fmt: skip
+    return SampleResult(
+        traj[-1] * 0.1,
+        torch.zeros(n, dtype=torch.long),
+        traj,
+        torch.randn(K, n, 33, generator=g),
+        [99, 66, 33],
+        0.1,
+        True,
+    )
 
 
 def add_batch(store: Store, oid: int, n: int = 5, seed: int = 0) -> int:
@@ -47,7 +54,15 @@ def test_batch_round_trip_is_exact_and_feeds_hpo(store):
     res = sample(6)
     bid = store.add_batch(oid, res, model_path="/m", model_sha256="abc", adapter_round=2, seed=7, run_dir="/r")
     info = store.batch(bid)
-    assert (info.num, info.steps, info.timesteps, info.seed, info.guided, info.round, info.status) == (6, K, [99, 66, 33], 7, True, 3, "open")
+    assert (info.num, info.steps, info.timesteps, info.seed, info.guided, info.round, info.status) == (
+        6,
+        K,
+        [99, 66, 33],
+        7,
+        True,
+        3,
+        "open",
+    )
     store.set_label(store.grasps(bid)[1].id, 1, "ann")
     store.set_label(store.grasps(bid)[4].id, -1, "ann")
     got, labels = store.training_batch(bid, object_index=2)
@@ -76,8 +91,14 @@ def test_a_click_is_one_row_per_labeller_and_disagreement_is_a_tie(store):
     store.set_label(g[2], 0, "ann")  # cleared
     store.set_label(g[2], -1, "sim", source="sim")  # other sources do not count as human votes
     rows = {(r.grasp_id, r.labeller, r.source): r.value for r in store.labels(bid)}
-    assert rows == {(g[0], "ann", "human"): -1, (g[0], "bob", "human"): 1, (g[1], "ann", "human"): 1,
-                    (g[1], "bob", "human"): 1, (g[1], "cid", "human"): -1, (g[2], "sim", "sim"): -1}  # fmt: skip
+    assert rows == {
+        (g[0], "ann", "human"): -1,
+        (g[0], "bob", "human"): 1,
+        (g[1], "ann", "human"): 1,
+        (g[1], "bob", "human"): 1,
+        (g[1], "cid", "human"): -1,
+        (g[2], "sim", "sim"): -1,
+    }
     assert store.resolved_labels(bid).tolist() == [0, 1, 0]  # tie → unlabelled; majority wins
     assert store.resolved_labels(bid, ("sim",)).tolist() == [0, 0, -1]
 
@@ -104,8 +125,14 @@ def test_bad_requests_are_refused_with_clear_errors_and_change_nothing(store):
     with pytest.raises(StoreError, match="non-finite"):
         store.add_batch(oid, bad, model_path="/m", model_sha256="abc", adapter_round=0, seed=0)
     with pytest.raises(StoreError, match="timesteps"):
-        store.add_batch(oid, SampleResult(bad.poses, bad.obj_index, bad.trajectory[:2], bad.noises, [1, 2, 3], 0, True),
-                        model_path="/m", model_sha256="abc", adapter_round=0, seed=0)  # fmt: skip
+        store.add_batch(
+            oid,
+            SampleResult(bad.poses, bad.obj_index, bad.trajectory[:2], bad.noises, [1, 2, 3], 0, True),
+            model_path="/m",
+            model_sha256="abc",
+            adapter_round=0,
+            seed=0,
+        )
     with pytest.raises(StoreError, match="3 verdicts"):
         store.set_verdicts(b1, [True] * 3, [0.0] * 3)
     store.close_batch(b1, "/run")
@@ -125,7 +152,9 @@ def test_newer_schema_foreign_files_and_garbage_are_refused(tmp_path):
     con.close()
     with pytest.raises(NewerSchemaError, match=r"newer than this evograsp reads.*upgrade evograsp"):
         Store(path)
-    assert sqlite3.connect(path).execute("SELECT version FROM schema_version").fetchone()[0] == schema.latest_version() + 1
+    assert (
+        sqlite3.connect(path).execute("SELECT version FROM schema_version").fetchone()[0] == schema.latest_version() + 1
+    )
 
     other = tmp_path / "other.sqlite"
     sqlite3.connect(other).execute("CREATE TABLE t (x)").connection.commit()
@@ -146,8 +175,11 @@ def test_migrations_upgrade_old_files_and_a_failed_one_leaves_the_file_as_it_was
     path = tmp_path / "s.sqlite"
     s = Store(path)
     s.add_object(fake_object())
-    monkeypatch.setattr(schema, "MIGRATIONS", [*schema.MIGRATIONS, ("ALTER TABLE objects ADD COLUMN note TEXT",
-                                                                     "SELECT no_such_function()")])  # fmt: skip
+    monkeypatch.setattr(
+        schema,
+        "MIGRATIONS",
+        [*schema.MIGRATIONS, ("ALTER TABLE objects ADD COLUMN note TEXT", "SELECT no_such_function()")],
+    )
     with pytest.raises(StoreError):
         Store(path)
     con = sqlite3.connect(path)
@@ -227,10 +259,8 @@ def test_a_writer_killed_mid_write_loses_nothing_committed_and_leaves_no_half_ro
 # ---- HPO glue -------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    sys.path.insert(0, str(Path(__file__).parent))
-    from tiny import tiny_model, write_meshes
-
     from evograsp.objects import load_object
+    from tiny import tiny_model, write_meshes
 
     d = tmp_path_factory.mktemp("hpo")
     tiny_model("consistency").save_pretrained(d / "model")
@@ -243,8 +273,9 @@ def _labelled_batch(store: Store, run, evolver, run_dir) -> int:
 
     oid = store.add_object(run.obj)
     res = evolver.propose(evolver.next_round)
-    bid = store.add_batch(oid, res, model_path=run.model, model_sha256=weights_digest(run.model), adapter_round=0,
-                          seed=0, run_dir=run_dir)  # fmt: skip
+    bid = store.add_batch(
+        oid, res, model_path=run.model, model_sha256=weights_digest(run.model), adapter_round=0, seed=0, run_dir=run_dir
+    )
     for k, g in enumerate(store.grasps(bid)):
         store.set_label(g.id, 1 if k % 2 else -1, "ann")
     return bid
@@ -257,8 +288,14 @@ def test_learn_batch_records_a_round_and_recover_settles_a_crash(tiny_run, tmp_p
     store = Store(tmp_path / "s.sqlite")
     run_dir = (tmp_path / "run").resolve()
     ev = Evolver(tiny_run.model, [tiny_run.obj], None, EvolveConfig(steps=2, num=4), run_dir)
-    empty = store.add_batch(store.add_object(tiny_run.obj), ev.propose(1), model_path=tiny_run.model,
-                            model_sha256="x", adapter_round=0, seed=0)  # fmt: skip
+    empty = store.add_batch(
+        store.add_object(tiny_run.obj),
+        ev.propose(1),
+        model_path=tiny_run.model,
+        model_sha256="x",
+        adapter_round=0,
+        seed=0,
+    )
     with pytest.raises(StoreError, match="no preferred"):
         learn_batch(store, ev, empty)
     assert store.batch(empty).status == "open"  # reopened after the failed round
@@ -295,8 +332,22 @@ def test_evolve_preference_human_learns_the_stores_labelled_batches(tiny_run, tm
     b1 = _labelled_batch(store, tiny_run, ev, app_run)
     b2 = _labelled_batch(store, tiny_run, ev, app_run)
     out = tmp_path / "cli_run"
-    args = ["evolve", "--preference", "human", "--store", str(db), "--mesh", str(tiny_run.mesh), "--model",
-            str(tiny_run.model), "--out", str(out), "--steps", "2", "--no-eval"]  # fmt: skip
+    args = [
+        "evolve",
+        "--preference",
+        "human",
+        "--store",
+        str(db),
+        "--mesh",
+        str(tiny_run.mesh),
+        "--model",
+        str(tiny_run.model),
+        "--out",
+        str(out),
+        "--steps",
+        "2",
+        "--no-eval",
+    ]
     assert main(args) == 0
     assert [(r["batch_id"], r["round"]) for r in store.rounds(out.resolve())] == [(b1, 1), (b2, 2)]
     assert (out / "rounds" / "round_002" / "adapter").is_dir() and (out / "evolution.png").is_file()

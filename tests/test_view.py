@@ -6,7 +6,6 @@ import io
 import json
 import shutil
 import subprocess
-import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -17,16 +16,14 @@ import pytest
 import torch
 import trimesh
 
-sys.path.insert(0, str(Path(__file__).parent))
-from tiny import synthetic_grasps  # noqa: E402
-
-from evograsp.data import GraspSet  # noqa: E402
-from evograsp.errors import InputError  # noqa: E402
-from evograsp.hand.assets import canonical_hand_xml  # noqa: E402
-from evograsp.objects.mesh import load_mesh  # noqa: E402
-from evograsp.pose import matrix_to_quat, rot6d_to_matrix  # noqa: E402
-from evograsp.view import build_glb_scene, grasp_scene, hand_parts, scene_html, write_glb, write_html  # noqa: E402
-from evograsp.view.page import render_page  # noqa: E402
+from evograsp.data import GraspSet
+from evograsp.errors import InputError
+from evograsp.hand.assets import canonical_hand_xml
+from evograsp.objects.mesh import load_mesh
+from evograsp.pose import matrix_to_quat, rot6d_to_matrix
+from evograsp.view import build_glb_scene, grasp_scene, hand_parts, scene_html, write_glb, write_html
+from evograsp.view.page import render_page
+from tiny import synthetic_grasps
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -43,8 +40,11 @@ def scenes(grasp_file):
     for k, ref in enumerate(gs.objects):
         mesh, _ = load_mesh(ref.mesh, ref.scale)
         idx = gs.indices_of(k)
-        out.append(grasp_scene(mesh, gs.poses[idx], labels=[1, -1, 0], suc6=[True, False, None], pen_mm=[1.5, 3.0, None],
-                               name=ref.name))  # fmt: skip
+        out.append(
+            grasp_scene(
+                mesh, gs.poses[idx], labels=[1, -1, 0], suc6=[True, False, None], pen_mm=[1.5, 3.0, None], name=ref.name
+            )
+        )
     return out
 
 
@@ -91,8 +91,13 @@ def test_glb_holds_the_object_and_every_hand_where_the_scene_puts_it(scenes, tmp
     # grasp 0 of object 0 sits in cell (0, 0): its parts together are the scene's hand mesh
     hand = scenes[0].hand_mesh(0)
     nodes = [n for n in built.graph.nodes_geometry if n.startswith(f"{scenes[0].name}_0_grasp0_")]
-    verts = np.concatenate([built.graph[n][0][:3, :3] @ built.geometry[built.graph[n][1]].vertices.T
-                            + built.graph[n][0][:3, 3:] for n in nodes], 1).T  # fmt: skip
+    verts = np.concatenate(
+        [
+            built.graph[n][0][:3, :3] @ built.geometry[built.graph[n][1]].vertices.T + built.graph[n][0][:3, 3:]
+            for n in nodes
+        ],
+        1,
+    ).T
     assert verts.shape == hand.vertices.shape and np.allclose(np.sort(verts, 0), np.sort(hand.vertices, 0), atol=1e-6)
     overlay = trimesh.load(write_glb(scenes, tmp_path / "o.glb", layout="overlay"))
     assert len(overlay.graph.nodes_geometry) == 2 + 2 * 3 * parts
@@ -106,7 +111,9 @@ def test_html_is_one_self_contained_file(scenes, tmp_path):
     for ref in ("http://", "https://", "src=", "@import", "url("):
         assert ref not in text.replace("http://www.w3.org", ""), ref
     assert text.count('id="evograsp-scene"') == 1 and "EvograspViewer" in text
-    evil = grasp_scene(trimesh.creation.box((0.05, 0.05, 0.05)), torch.zeros(1, 33), titles=["</script><script>alert(1)"])
+    evil = grasp_scene(
+        trimesh.creation.box((0.05, 0.05, 0.05)), torch.zeros(1, 33), titles=["</script><script>alert(1)"]
+    )
     assert "</script><script>alert(1)" not in scene_html(evil)
 
 
@@ -142,7 +149,11 @@ def test_view_command_writes_files_and_says_what_is_missing(grasp_file, tmp_path
     payload = json.loads(text[start : text.index("</script>", start)])
     (scene,) = payload["scenes"]
     assert scene["name"] == "cylinder" and [g["title"] for g in scene["grasps"]] == ["grasp 3", "grasp 4", "grasp 5"]
-    assert [(g["label"], g["suc6"], g["pen_mm"]) for g in scene["grasps"]] == [(1, False, 3.0), (-1, True, 4.0), (0, False, 5.0)]
+    assert [(g["label"], g["suc6"], g["pen_mm"]) for g in scene["grasps"]] == [
+        (1, False, 3.0),
+        (-1, True, 4.0),
+        (0, False, 5.0),
+    ]
     assert main(["view", str(grasp_file)]) == 2
     assert main(["view", str(grasp_file), "--html", str(html), "--object", "teapot"]) == 2
     assert main(["view", str(tmp_path / "none.safetensors"), "--html", str(html)]) == 2
@@ -170,8 +181,13 @@ def test_static_html_opens_offline_draws_and_requests_nothing(browser, scenes, t
     path = write_html(scenes, tmp_path / "v.html")
     ctx = browser.new_context(viewport={"width": 900, "height": 600})
     requests, errors = [], []
-    ctx.route("**/*", lambda route: (requests.append(route.request.url), route.continue_()
-                                     if route.request.url == path.as_uri() else route.abort()))  # fmt: skip
+    ctx.route(
+        "**/*",
+        lambda route: (
+            requests.append(route.request.url),
+            route.continue_() if route.request.url == path.as_uri() else route.abort(),
+        ),
+    )
     page = ctx.new_page()
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(path.as_uri())

@@ -17,10 +17,19 @@ from evograsp.pose import make_pose, random_rotations
 def tiny_config(kind: str = "teacher") -> ModelConfig:
     return ModelConfig(
         kind=kind,
-        encoder=EncoderConfig(level1_centres=32, level1_neighbours=8, level1_width=16, num_tokens=8,
-                              level2_neighbours=4, level2_width=16, width=32, self_attention_layers=1, heads=2),
+        encoder=EncoderConfig(
+            level1_centres=32,
+            level1_neighbours=8,
+            level1_width=16,
+            num_tokens=8,
+            level2_neighbours=4,
+            level2_width=16,
+            width=32,
+            self_attention_layers=1,
+            heads=2,
+        ),
         denoiser=DenoiserConfig(width=32, blocks=2, heads=2, mlp_ratio=2, time_embedding=16),
-    )  # fmt: skip
+    )
 
 
 def tiny_model(kind: str = "teacher", seed: int = 0) -> GraspModel:
@@ -33,8 +42,10 @@ def tiny_model(kind: str = "teacher", seed: int = 0) -> GraspModel:
 def write_meshes(folder: Path) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, mesh in (("box", trimesh.creation.box((0.06, 0.05, 0.08))),
-                       ("cylinder", trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24))):  # fmt: skip
+    for name, mesh in (
+        ("box", trimesh.creation.box((0.06, 0.05, 0.08))),
+        ("cylinder", trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24)),
+    ):
         p = folder / f"{name}.stl"
         mesh.export(p)
         paths.append(p)

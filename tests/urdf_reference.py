@@ -57,11 +57,18 @@ class UrdfChain:
                 axis = axis / np.linalg.norm(axis)
             lim = j.find("limit")
             self.joints.append(
-                UrdfJoint(j.get("name"), j.get("type"), j.find("parent").get("link"), j.find("child").get("link"),
-                          xyz, _rpy(*rpy), axis,
-                          float(lim.get("lower")) if lim is not None else 0.0,
-                          float(lim.get("upper")) if lim is not None else 0.0)
-            )  # fmt: skip
+                UrdfJoint(
+                    j.get("name"),
+                    j.get("type"),
+                    j.find("parent").get("link"),
+                    j.find("child").get("link"),
+                    xyz,
+                    _rpy(*rpy),
+                    axis,
+                    float(lim.get("lower")) if lim is not None else 0.0,
+                    float(lim.get("upper")) if lim is not None else 0.0,
+                )
+            )
         children = {j.child for j in self.joints}
         roots = {j.parent for j in self.joints} - children
         if len(roots) != 1:
@@ -72,7 +79,9 @@ class UrdfChain:
         self.lower = np.array([j.lower for j in self.movable])
         self.upper = np.array([j.upper for j in self.movable])
 
-    def link_frames(self, root_rot: np.ndarray, root_pos: np.ndarray, q: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    def link_frames(
+        self, root_rot: np.ndarray, root_pos: np.ndarray, q: dict[str, np.ndarray]
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World frames of every link: root (B, 3, 3), (B, 3), joint angles by name (B,) → {link: (rot, pos)}."""
         frames = {self.root: (root_rot, root_pos)}
         pending = list(self.joints)

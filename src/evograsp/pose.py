@@ -76,18 +76,18 @@ def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
 
 def matrix_to_quat(rot: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) → (..., 4) unit quaternion (w, x, y, z) with w ≥ 0."""
-    m = rot
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (rot[..., i, :].unbind(-1) for i in range(3))
+    tr = m00 + m11 + m22
     cand = torch.stack(
         [
-            torch.stack([1 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-            torch.stack([m[..., 2, 1] - m[..., 1, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2], m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-            torch.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0], 1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], m[..., 1, 2] + m[..., 2, 1]], -1),
-            torch.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1),
+            torch.stack([1 + tr, m21 - m12, m02 - m20, m10 - m01], -1),
+            torch.stack([m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20], -1),
+            torch.stack([m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21], -1),
+            torch.stack([m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22], -1),
         ],
         dim=-2,
-    )  # fmt: skip
-    diag = torch.stack([tr, m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], -1)
+    )
+    diag = torch.stack([tr, m00, m11, m22], -1)
     best = diag.argmax(-1)
     q = torch.gather(cand, -2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
     q = torch.nn.functional.normalize(q, dim=-1)

@@ -23,8 +23,9 @@ class Busy(EvograspError):
 
 
 class LabelSession:
-    def __init__(self, store: Store, obj, base_path: str | Path, cfg: EvolveConfig, run_dir: str | Path,
-                 sim: bool = False):  # fmt: skip
+    def __init__(
+        self, store: Store, obj, base_path: str | Path, cfg: EvolveConfig, run_dir: str | Path, sim: bool = False
+    ):
         self.store = store
         self.obj = obj
         self.base_path = Path(base_path).resolve()
@@ -42,18 +43,26 @@ class LabelSession:
         self.batch_id = current[-1].id if current else self._propose()
 
     def _open_batches(self):
-        return [b for b in self.store.batches(self.object_id, "open")
-                if b.run_dir == str(self.run_dir) and b.model_sha256 == self.digest]  # fmt: skip
+        return [
+            b
+            for b in self.store.batches(self.object_id, "open")
+            if b.run_dir == str(self.run_dir) and b.model_sha256 == self.digest
+        ]
 
     def _propose(self) -> int:
         r = self.evolver.next_round
         res = self.evolver.propose(r)
         adapter = round_dir(self.run_dir, r - 1) / "adapter" if r > 1 else None
         batch_id = self.store.add_batch(
-            self.object_id, res, model_path=self.base_path, model_sha256=self.digest, adapter_round=r - 1,
+            self.object_id,
+            res,
+            model_path=self.base_path,
+            model_sha256=self.digest,
+            adapter_round=r - 1,
             seed=self.cfg.seed * 100_003 + r,  # Evolver.propose's seed for round r
-            adapter_path=adapter, run_dir=self.run_dir,
-        )  # fmt: skip
+            adapter_path=adapter,
+            run_dir=self.run_dir,
+        )
         if self.sim:
             from evograsp.sim import evaluate_object
 
@@ -81,9 +90,11 @@ class LabelSession:
             out.append({"id": g.id, "idx": g.idx, "label": label, **v, "suc6": g.sim_suc6, "pen_mm": g.sim_pen_mm})
         return {
             "batch": {"id": info.id, "round": info.round, "num": info.num, "status": info.status},
-            "object": self.obj.name, "grasps": out, "busy": self.busy,
+            "object": self.obj.name,
+            "grasps": out,
+            "busy": self.busy,
             "rounds": len(self.store.rounds(self.run_dir)),
-        }  # fmt: skip
+        }
 
     def scene(self, batch_id: int) -> dict:
         if batch_id not in self._scenes:
@@ -91,8 +102,13 @@ class LabelSession:
             if info.object_id != self.object_id:
                 raise BatchClosedError(f"batch {batch_id} belongs to another object")
             grasps = self.store.grasps(batch_id)
-            s = grasp_scene(self.obj, self.store.poses(batch_id), ids=[g.id for g in grasps],
-                            suc6=[g.sim_suc6 for g in grasps], pen_mm=[g.sim_pen_mm for g in grasps])  # fmt: skip
+            s = grasp_scene(
+                self.obj,
+                self.store.poses(batch_id),
+                ids=[g.id for g in grasps],
+                suc6=[g.sim_suc6 for g in grasps],
+                pen_mm=[g.sim_pen_mm for g in grasps],
+            )
             self._scenes = {batch_id: scene_payload(s, f"{self.obj.name}: batch {batch_id}")}
         return self._scenes[batch_id]
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -15,44 +14,85 @@ _D = EvolveConfig()  # the evolution benchmarks' option defaults are the setting
 #: directory (a source checkout's root), never to this file, which in an installed wheel has no bench/ beside it
 EXTRA_CHECKPOINTS = Path("bench") / "checkpoints"
 #: benchmark → (option, default folder name under EXTRA_CHECKPOINTS, what the model is)
-EXTRA_MODELS = {"table2": ("--cm-plain", "cm_no_pgd", "the consistency model distilled without physics"),
-                "degraded": ("--cm-degraded", "cm_degraded", "the consistency model of the degraded teacher")}  # fmt: skip
+EXTRA_MODELS = {
+    "table2": ("--cm-plain", "cm_no_pgd", "the consistency model distilled without physics"),
+    "degraded": ("--cm-degraded", "cm_degraded", "the consistency model of the degraded teacher"),
+}
 
 
 def register(app: typer.Typer) -> None:
-    app.command("bench", help="Run the benchmarks (Table 1, Table 2, steps curve, evolution, degraded model, "
-                              "region preference, hyperparameters, round timing, cross-dataset).")(bench)  # fmt: skip
+    app.command(
+        "bench",
+        help="Run the benchmarks (Table 1, Table 2, steps curve, evolution, degraded model, "
+        "region preference, hyperparameters, round timing, cross-dataset).",
+    )(bench)
 
 
 def bench(
     out: Path = typer.Option(Path("bench/results"), "--out", help="results folder (JSON + markdown + plots)"),
     quick: bool = typer.Option(False, "--quick", help="a smaller run (3 objects, 8 grasps, 2 rounds)"),
-    only: Optional[str] = typer.Option(None, "--only", help="comma-separated subset of the benchmarks"),
-    root: Optional[Path] = typer.Option(None, "--root", help="MultiDex_UR folder (default: from the data roots)"),
-    dexgraspnet_root: Optional[Path] = typer.Option(None, "--dexgraspnet-root", help="DexGraspNet sample for the cross-dataset check"),
-    teacher: Optional[Path] = typer.Option(None, "--teacher", help="teacher model (default: shipped)"),
-    cm: Optional[Path] = typer.Option(None, "--cm", help="consistency model (default: shipped)"),
-    cm_plain: Optional[Path] = typer.Option(None, "--cm-plain", help="CM distilled without physics (Table 2; default: "
-                                            "bench/checkpoints/cm_no_pgd of the current directory, if there)"),
-    cm_degraded: Optional[Path] = typer.Option(None, "--cm-degraded", help="CM of the degraded teacher (Fig. 6; default: "
-                                               "bench/checkpoints/cm_degraded of the current directory, if there)"),
-    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
-    protocol: Optional[str] = typer.Option(None, "--protocol", help="shake-test protocol of every benchmark "
-                                           "(default: the current one; v1 for the paper-shaped rows)", show_default=False),
-    rounds: Optional[int] = typer.Option(None, "--rounds", min=1, help="evolution rounds (default: 10; --quick: 2)"),
-    evolution_steps: int = typer.Option(_D.steps, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"),
-    evolution_seed: int = typer.Option(_D.seed, "--evolution-seed", help="seed of the evolution runs' training samples and adapters "
-                                                                   "(the held-out seeds stay the same)"),
-    evolution_mode: str = typer.Option(_D.mode, "--evolution-mode", help="per-object (one adapter each) or dataset "
-                                       "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks"),
-    evolution_target: str = typer.Option(_D.target, "--evolution-target", help="what each scored step's Gaussian is evaluated at "
-                                         "in the evolution benchmarks: next (the paper's HPO) or endpoint"),
-    evolution_reference: str = typer.Option(_D.reference, "--evolution-reference", help="the evolution benchmarks' reference "
-                                            "policy: base (adapter disabled, the paper's) or previous (the policy at each round's start)"),
-    evolution_kl: float = typer.Option(_D.kl, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks "
-                                       "(EvolveConfig.kl)"),
-    evolution_pull: float = typer.Option(_D.pull, "--evolution-pull", help="weight of the pull towards preferred grasps in "
-                                         "the evolution benchmarks (EvolveConfig.pull; 0: off, the paper's loss alone)"),
+    only: str | None = typer.Option(None, "--only", help="comma-separated subset of the benchmarks"),
+    root: Path | None = typer.Option(None, "--root", help="MultiDex_UR folder (default: from the data roots)"),
+    dexgraspnet_root: Path | None = typer.Option(
+        None, "--dexgraspnet-root", help="DexGraspNet sample for the cross-dataset check"
+    ),
+    teacher: Path | None = typer.Option(None, "--teacher", help="teacher model (default: shipped)"),
+    cm: Path | None = typer.Option(None, "--cm", help="consistency model (default: shipped)"),
+    cm_plain: Path | None = typer.Option(
+        None,
+        "--cm-plain",
+        help="CM distilled without physics (Table 2; default: "
+        "bench/checkpoints/cm_no_pgd of the current directory, if there)",
+    ),
+    cm_degraded: Path | None = typer.Option(
+        None,
+        "--cm-degraded",
+        help="CM of the degraded teacher (Fig. 6; default: "
+        "bench/checkpoints/cm_degraded of the current directory, if there)",
+    ),
+    workers: int | None = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
+    protocol: str | None = typer.Option(
+        None,
+        "--protocol",
+        help="shake-test protocol of every benchmark (default: the current one; v1 for the paper-shaped rows)",
+        show_default=False,
+    ),
+    rounds: int | None = typer.Option(None, "--rounds", min=1, help="evolution rounds (default: 10; --quick: 2)"),
+    evolution_steps: int = typer.Option(
+        _D.steps, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"
+    ),
+    evolution_seed: int = typer.Option(
+        _D.seed,
+        "--evolution-seed",
+        help="seed of the evolution runs' training samples and adapters (the held-out seeds stay the same)",
+    ),
+    evolution_mode: str = typer.Option(
+        _D.mode,
+        "--evolution-mode",
+        help="per-object (one adapter each) or dataset "
+        "(one adapter on all the objects) for the evolution, degraded and hyper benchmarks",
+    ),
+    evolution_target: str = typer.Option(
+        _D.target,
+        "--evolution-target",
+        help="what each scored step's Gaussian is evaluated at "
+        "in the evolution benchmarks: next (the paper's HPO) or endpoint",
+    ),
+    evolution_reference: str = typer.Option(
+        _D.reference,
+        "--evolution-reference",
+        help="the evolution benchmarks' reference "
+        "policy: base (adapter disabled, the paper's) or previous (the policy at each round's start)",
+    ),
+    evolution_kl: float = typer.Option(
+        _D.kl, "--evolution-kl", help="weight of the KL penalty of the evolution benchmarks (EvolveConfig.kl)"
+    ),
+    evolution_pull: float = typer.Option(
+        _D.pull,
+        "--evolution-pull",
+        help="weight of the pull towards preferred grasps in "
+        "the evolution benchmarks (EvolveConfig.pull; 0: off, the paper's loss alone)",
+    ),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -66,23 +106,53 @@ def bench(
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {', '.join(suite.BENCHMARKS)}")
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
     # the evolution settings are checked where they live, before any benchmark starts
-    EvolveConfig(steps=evolution_steps, seed=evolution_seed, mode=evolution_mode, target=evolution_target,
-                 reference=evolution_reference, kl=evolution_kl, pull=evolution_pull)  # fmt: skip
-    for option, given in (("--teacher", teacher), ("--cm", cm), ("--cm-plain", cm_plain), ("--cm-degraded", cm_degraded),
-                          ("--root", root), ("--dexgraspnet-root", dexgraspnet_root)):  # fmt: skip
+    EvolveConfig(
+        steps=evolution_steps,
+        seed=evolution_seed,
+        mode=evolution_mode,
+        target=evolution_target,
+        reference=evolution_reference,
+        kl=evolution_kl,
+        pull=evolution_pull,
+    )
+    for option, given in (
+        ("--teacher", teacher),
+        ("--cm", cm),
+        ("--cm-plain", cm_plain),
+        ("--cm-degraded", cm_degraded),
+        ("--root", root),
+        ("--dexgraspnet-root", dexgraspnet_root),
+    ):
         _must_exist(option, given)  # here, not once a benchmark has written its first results
     plain = _extra_model("table2", cm_plain, names)
     degraded = _extra_model("degraded", cm_degraded, names)
-    models = suite.Models(str(teacher or shipped_model_path("teacher")), str(cm or shipped_model_path("consistency")),
-                          str(plain) if plain else None, str(degraded) if degraded else None)  # fmt: skip
+    models = suite.Models(
+        str(teacher or shipped_model_path("teacher")),
+        str(cm or shipped_model_path("consistency")),
+        str(plain) if plain else None,
+        str(degraded) if degraded else None,
+    )
     dgn = dexgraspnet_root or find_data("dexgraspnet_sample")
     if dgn is None and "cross_dataset" in names:
         print("cross_dataset skipped: no dexgraspnet_sample (pass --dexgraspnet-root or set EVOGRASP_DATA)")
-    summary = suite.run(models, out, quick=quick, only=names, root=root, dexgraspnet_root=dgn, workers=workers,
-                        rounds=rounds, evolution_steps=evolution_steps, evolution_seed=evolution_seed,
-                        evolution_mode=evolution_mode, evolution_target=evolution_target,
-                        evolution_reference=evolution_reference, evolution_kl=evolution_kl,
-                        evolution_pull=evolution_pull, protocol=protocol)  # fmt: skip
+    summary = suite.run(
+        models,
+        out,
+        quick=quick,
+        only=names,
+        root=root,
+        dexgraspnet_root=dgn,
+        workers=workers,
+        rounds=rounds,
+        evolution_steps=evolution_steps,
+        evolution_seed=evolution_seed,
+        evolution_mode=evolution_mode,
+        evolution_target=evolution_target,
+        evolution_reference=evolution_reference,
+        evolution_kl=evolution_kl,
+        evolution_pull=evolution_pull,
+        protocol=protocol,
+    )
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
     if skipped:
@@ -90,14 +160,14 @@ def bench(
     print(f"results in {out}")
 
 
-def _must_exist(option: str, given: Optional[Path]) -> None:
+def _must_exist(option: str, given: Path | None) -> None:
     from evograsp.errors import InputError
 
     if given is not None and not given.is_dir():
         raise InputError(f"{option} {given}: no such folder")
 
 
-def _extra_model(benchmark: str, given: Optional[Path], names: tuple[str, ...]) -> Optional[Path]:
+def _extra_model(benchmark: str, given: Path | None, names: tuple[str, ...]) -> Path | None:
     """The extra model of ``benchmark``: the one given, else the default folder when it is there; when
     it is not and the benchmark was asked for, one line says the benchmark is skipped."""
     option, folder, what = EXTRA_MODELS[benchmark]

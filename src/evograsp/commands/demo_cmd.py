@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -11,14 +10,16 @@ from evograsp.hpo.config import MAX_SEED
 
 
 def register(app: typer.Typer) -> None:
-    app.command("demo", help="Generate grasps for built-in objects, judge them in MuJoCo, evolve, and write a report.")(demo)
+    app.command("demo", help="Generate grasps for built-in objects, judge them in MuJoCo, evolve, and write a report.")(
+        demo
+    )
 
 
 def demo(
     out: Path = typer.Option(Path("demo_out"), "--out", help="report folder (index.html)"),
     quick: bool = typer.Option(False, "--quick", help="a reduced run (2 objects, 8 grasps, 1 round)"),
-    rounds: Optional[int] = typer.Option(None, "--rounds", min=0, help="HPO rounds (default: 3; --quick: 1)"),
-    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
+    rounds: int | None = typer.Option(None, "--rounds", min=0, help="HPO rounds (default: 3; --quick: 1)"),
+    workers: int | None = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
 ) -> None:
     from dataclasses import replace

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -17,14 +16,16 @@ def register(app: typer.Typer) -> None:
 
 
 def eval_grasps(
-    grasps: Optional[Path] = typer.Argument(None, help="canonical grasp file (.safetensors)", show_default=False),
-    format: Optional[str] = typer.Option(None, "--format", help=FORMAT_HELP),
-    root: Optional[Path] = typer.Option(None, "--root", help="dataset folder (with --format)"),
+    grasps: Path | None = typer.Argument(None, help="canonical grasp file (.safetensors)", show_default=False),
+    format: str | None = typer.Option(None, "--format", help=FORMAT_HELP),
+    root: Path | None = typer.Option(None, "--root", help="dataset folder (with --format)"),
     split: str = typer.Option("all", "--split", help="all, train or test (with --format)"),
-    limit: Optional[int] = typer.Option(None, "--limit", help="at most N grasps per object"),
-    json_out: Optional[Path] = typer.Option(None, "--json", help="also write the results as JSON"),
-    workers: Optional[int] = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
-    protocol: Optional[str] = typer.Option(None, "--protocol", help="protocol version (default: the current one; see docs/EVAL.md)", show_default=False),
+    limit: int | None = typer.Option(None, "--limit", help="at most N grasps per object"),
+    json_out: Path | None = typer.Option(None, "--json", help="also write the results as JSON"),
+    workers: int | None = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
+    protocol: str | None = typer.Option(
+        None, "--protocol", help="protocol version (default: the current one; see docs/EVAL.md)", show_default=False
+    ),
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
 ) -> None:
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""
@@ -54,15 +55,20 @@ def eval_grasps(
     summary = res.summary()
 
     cols = ["object", "grasps", "Suc.6", "Suc.1", "Pen. mm", "Pen. ok mm", "diversity", "contacts", "drift mm", "note"]
-    row = lambda n, s: [n, s["num_grasps"], s["suc6"], s["suc1"], s["pen_mm"], s["pen_success_mm"],  # noqa: E731
-                        s["diversity"], s["contacts"], s["squeeze_drift_mm"], _note(s)]  # fmt: skip
+    keys = ("num_grasps", "suc6", "suc1", "pen_mm", "pen_success_mm", "diversity", "contacts", "squeeze_drift_mm")
+
+    def row(name, s):
+        return [name, *(s[k] for k in keys), _note(s)]
+
     rows = [row(n, s) for n, s in summary["objects"].items()]
     rows.append(row("ALL", summary))
     print_table(cols, rows, title=f"shake test {proto.version}: {summary['num_grasps']} grasps of {source}")
     dirs = summary["directions"]
     print("per direction: " + "  ".join(f"{k} {v:.3f}" for k, v in dirs.items()))
-    print(f"{summary['grasps_per_s']:.2f} grasps/s on {summary['workers']} workers "
-          f"({summary['grasps_per_s_per_worker']:.2f} per worker), {summary['seconds']:.1f} s")  # fmt: skip
+    print(
+        f"{summary['grasps_per_s']:.2f} grasps/s on {summary['workers']} workers "
+        f"({summary['grasps_per_s_per_worker']:.2f} per worker), {summary['seconds']:.1f} s"
+    )
     for name, err in summary["errors"].items():
         print(f"not simulated ({name}): {err}")
     if summary["skipped_objects"]:

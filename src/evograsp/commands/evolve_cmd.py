@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -14,45 +13,79 @@ _D = EvolveConfig()
 
 
 def register(app: typer.Typer) -> None:
-    app.command("evolve", help="Evolve the consistency model with preference labels (HPO + LoRA), resumable per round.")(evolve)
+    app.command(
+        "evolve", help="Evolve the consistency model with preference labels (HPO + LoRA), resumable per round."
+    )(evolve)
 
 
 def evolve(
     out: Path = typer.Option(..., "--out", help="run folder (rounds/, evolve.jsonl, evolution.png)"),
-    mesh: Optional[Path] = typer.Option(None, "--mesh", help="evolve on one object mesh"),
-    dataset: Optional[str] = typer.Option(None, "--dataset", help="evolve on a dataset: multidex, dexgraspnet or dga"),
-    root: Optional[Path] = typer.Option(None, "--root", help="dataset folder (with --dataset)"),
+    mesh: Path | None = typer.Option(None, "--mesh", help="evolve on one object mesh"),
+    dataset: str | None = typer.Option(None, "--dataset", help="evolve on a dataset: multidex, dexgraspnet or dga"),
+    root: Path | None = typer.Option(None, "--root", help="dataset folder (with --dataset)"),
     split: str = typer.Option("test", "--split"),
-    objects: Optional[int] = typer.Option(None, "--objects", min=1, help="use the first N objects of the dataset"),
+    objects: int | None = typer.Option(None, "--objects", min=1, help="use the first N objects of the dataset"),
     mode: str = typer.Option(_D.mode, "--mode", help="per-object (one adapter each) or dataset (one adapter)"),
     scale: float = typer.Option(1.0, "--scale", help="mesh scale (with --mesh)"),
-    rounds: int = typer.Option(_D.rounds, "--rounds", help="rounds after round 0 (the starting model's held-out evaluation); "
-                               "with --preference human: at most this many labelled batches"),
+    rounds: int = typer.Option(
+        _D.rounds,
+        "--rounds",
+        help="rounds after round 0 (the starting model's held-out evaluation); "
+        "with --preference human: at most this many labelled batches",
+    ),
     steps: int = typer.Option(_D.steps, "--steps", help="K sampling steps (≥ 2)"),
     num: int = typer.Option(_D.num, "--num", help="grasps sampled per object per round"),
     preference: str = typer.Option("sim", "--preference", help="sim, human or region:…"),
-    store: Optional[Path] = typer.Option(None, "--store", help="labelling store (with --preference human)"),
-    model: Optional[Path] = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
+    store: Path | None = typer.Option(None, "--store", help="labelling store (with --preference human)"),
+    model: Path | None = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
     beta: float = typer.Option(_D.beta, "--beta"),
     n_ft: int = typer.Option(_D.n_ft, "--n-ft", help="finetuning passes per round"),
     lr: float = typer.Option(_D.lr, "--lr"),
     loss: str = typer.Option(_D.loss, "--loss", help="hpo or dpo (paired Diffusion-DPO)"),
-    target: str = typer.Option(_D.target, "--target", help="what each step's Gaussian scores: next (the step's next sample, "
-                               "the paper's HPO) or endpoint (the trajectory's final grasp)"),
-    reference: str = typer.Option(_D.reference, "--reference", help="what the log-ratios are taken against: base (the network "
-                                  "with the adapter disabled, the paper's) or previous (the policy at the start of each round)"),
-    kl: float = typer.Option(_D.kl, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"),
-    pull: float = typer.Option(_D.pull, "--pull", help="weight of the pull of each step's consistency estimate towards "
-                               "a preferred grasp (its own, or the nearest one for a non-preferred trajectory; 0: off, the paper's loss alone)"),
+    target: str = typer.Option(
+        _D.target,
+        "--target",
+        help="what each step's Gaussian scores: next (the step's next sample, "
+        "the paper's HPO) or endpoint (the trajectory's final grasp)",
+    ),
+    reference: str = typer.Option(
+        _D.reference,
+        "--reference",
+        help="what the log-ratios are taken against: base (the network "
+        "with the adapter disabled, the paper's) or previous (the policy at the start of each round)",
+    ),
+    kl: float = typer.Option(
+        _D.kl, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"
+    ),
+    pull: float = typer.Option(
+        _D.pull,
+        "--pull",
+        help="weight of the pull of each step's consistency estimate towards a preferred grasp "
+        "(its own, or the nearest one for a non-preferred trajectory; 0: off, the paper's loss alone)",
+    ),
     top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
-    replay: int = typer.Option(_D.replay, "--replay", help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)"),
+    replay: int = typer.Option(
+        _D.replay,
+        "--replay",
+        help="also finetune on the labelled batches of this many earlier rounds (0: this round's only)",
+    ),
     no_guidance: bool = typer.Option(False, "--no-guidance"),
-    explore: Optional[float] = typer.Option(None, "--explore", help="guidance strength λ (0–1) of the training rounds' sampling; "
-                                            "λ < 1 keeps part of each step's noise as exploration (default: as the held-out sampling)"),
+    explore: float | None = typer.Option(
+        None,
+        "--explore",
+        help="guidance strength λ (0–1) of the training rounds' sampling; "
+        "λ < 1 keeps part of each step's noise as exploration (default: as the held-out sampling)",
+    ),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the held-out evaluation each round"),
-    eval_num: int = typer.Option(_D.eval_num, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"),
-    seed: int = typer.Option(_D.seed, "--seed", help="seed of the training samples, the adapter and its dropout (0 … 2^63 − 1; "
-                              "the held-out sample is the same whatever it is)"),
+    eval_num: int = typer.Option(
+        _D.eval_num, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"
+    ),
+    seed: int = typer.Option(
+        _D.seed,
+        "--seed",
+        help="seed of the training samples, the adapter and its dropout (0 … 2^63 − 1; "
+        "the held-out sample is the same whatever it is)",
+    ),
 ) -> None:
     from evograsp.errors import InputError
     from evograsp.hpo import evolve_runs, plan_runs, sim_evaluator
@@ -65,31 +98,55 @@ def evolve(
         raise InputError("--dataset needs --root PATH")
     if mesh is not None and (root is not None or objects is not None):
         raise InputError("--root and --objects go with --dataset, not with --mesh")
-    cfg = EvolveConfig(rounds=rounds, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, loss=loss, kl=kl, pull=pull,
-                       replay=replay, eval_num=eval_num, guided=not no_guidance, explore=explore, target=target,
-                       reference=reference, seed=seed, mode=mode)  # fmt: skip
+    cfg = EvolveConfig(
+        rounds=rounds,
+        steps=steps,
+        num=num,
+        beta=beta,
+        n_ft=n_ft,
+        lr=lr,
+        loss=loss,
+        kl=kl,
+        pull=pull,
+        replay=replay,
+        eval_num=eval_num,
+        guided=not no_guidance,
+        explore=explore,
+        target=target,
+        reference=reference,
+        seed=seed,
+        mode=mode,
+    )
     source = parse_preference(preference, store, top_k)
     evaluator = None if no_eval else sim_evaluator()
     plans = plan_runs(_objects(mesh, scale, dataset, root, split, objects), cfg.mode, out)
     results = evolve_runs(model or shipped_model_path(), plans, cfg, lambda plan: source, lambda plan: evaluator)
     if preference == "human":  # one round per labelled, unused batch of the store, not fresh samples
         if not any(res.records for res in results):
-            raise InputError(f"{store} holds no labelled, unused batch of these objects sampled from this model: "
-                             "label one with `evograsp label` first")  # fmt: skip
+            raise InputError(
+                f"{store} holds no labelled, unused batch of these objects sampled from this model: "
+                "label one with `evograsp label` first"
+            )
         for res in results:
             for rec in res.records:
-                print(f"{res.plan.name}: round {rec['round']} from store batch {rec['store_batch']} "
-                      f"({rec['preferred']} preferred, {rec['not_preferred']} not)  ({res.plan.folder})")  # fmt: skip
+                print(
+                    f"{res.plan.name}: round {rec['round']} from store batch {rec['store_batch']} "
+                    f"({rec['preferred']} preferred, {rec['not_preferred']} not)  ({res.plan.folder})"
+                )
         return
     for res in results:
         first, last = res.records[0], res.records[-1]
-        held_out = (f"held-out Suc.6 {first['eval_suc6']:.3f} → {last['eval_suc6']:.3f}"
-                    if "eval_suc6" in first and "eval_suc6" in last else "no held-out evaluation")  # fmt: skip
+        held_out = (
+            f"held-out Suc.6 {first['eval_suc6']:.3f} → {last['eval_suc6']:.3f}"
+            if "eval_suc6" in first and "eval_suc6" in last
+            else "no held-out evaluation"
+        )
         print(f"{res.plan.name}: round {last['round']}  {held_out}  ({res.plan.folder})")
 
 
-def _objects(mesh: Optional[Path], scale: float, dataset: Optional[str], root: Optional[Path], split: str,
-             limit: Optional[int]) -> list:  # fmt: skip
+def _objects(
+    mesh: Path | None, scale: float, dataset: str | None, root: Path | None, split: str, limit: int | None
+) -> list:
     """The objects the options name: one mesh, or the first ``limit`` objects of a dataset split."""
     from evograsp.data import load_dataset
     from evograsp.objects import load_object

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -18,14 +17,20 @@ def grasp(
     mesh: Path = typer.Option(..., "--mesh", help="object mesh (obj, stl, ply, glb, gltf, off), metres"),
     out: Path = typer.Option(..., "--out", help="grasp file to write (.safetensors)"),
     num: int = typer.Option(32, "--num", min=1, help="number of grasps"),
-    steps: int = typer.Option(4, "--steps", help="sampling steps (consistency model: 1, 2, 4, 8 are its trained ones; "
-                              "up to the model's 100 training timesteps)"),
+    steps: int = typer.Option(
+        4,
+        "--steps",
+        help="sampling steps (consistency model: 1, 2, 4, 8 are its trained ones; "
+        "up to the model's 100 training timesteps)",
+    ),
     no_guidance: bool = typer.Option(False, "--no-guidance", help="real-time mode: no physics guidance"),
-    model: Optional[Path] = typer.Option(None, "--model", help="model folder (default: the shipped consistency model)"),
+    model: Path | None = typer.Option(None, "--model", help="model folder (default: the shipped consistency model)"),
     scale: float = typer.Option(1.0, "--scale", help="multiply mesh vertices by this (e.g. 0.001 for millimetres)"),
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
     solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
-    refine: int = typer.Option(10, "--refine", min=0, help="physics descent steps on the final guided sample (0: the anchors' rule only)"),
+    refine: int = typer.Option(
+        10, "--refine", min=0, help="physics descent steps on the final guided sample (0: the anchors' rule only)"
+    ),
 ) -> None:
     from evograsp.data import GraspSet, ObjectRef
     from evograsp.models.shipped import load_model
@@ -36,13 +41,27 @@ def grasp(
     net = load_model(model)
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
-    res = GraspSampler(net, refine_steps=refine_steps).sample(obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver)
+    res = GraspSampler(net, refine_steps=refine_steps).sample(
+        obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver
+    )
     gs = GraspSet(
-        res.poses, res.obj_index, [ObjectRef(obj.name, str(mesh.resolve()), scale)],
+        res.poses,
+        res.obj_index,
+        [ObjectRef(obj.name, str(mesh.resolve()), scale)],
         {"trajectory": res.trajectory.transpose(0, 1).contiguous()},
-        {"model": str(model) if model else "shipped:consistency", "kind": net.config.kind, "steps": steps,
-         "guided": not no_guidance, "refine_steps": refine_steps, "seed": seed, "timesteps": res.timesteps, "seconds": res.seconds},
-    )  # fmt: skip
+        {
+            "model": str(model) if model else "shipped:consistency",
+            "kind": net.config.kind,
+            "steps": steps,
+            "guided": not no_guidance,
+            "refine_steps": refine_steps,
+            "seed": seed,
+            "timesteps": res.timesteps,
+            "seconds": res.seconds,
+        },
+    )
     gs.save(out)
-    print(f"wrote {num} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
-          f"({net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'})")  # fmt: skip
+    print(
+        f"wrote {num} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
+        f"({net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'})"
+    )

@@ -21,11 +21,16 @@ def info() -> None:
     from evograsp.paths import cache_dir, data_roots
 
     hand = load_hand()
-    print(f"evograsp {evograsp.__version__}  python {platform.python_version()}  torch {torch.__version__}  mujoco {mujoco.__version__}")
+    print(
+        f"evograsp {evograsp.__version__}  python {platform.python_version()}  "
+        f"torch {torch.__version__}  mujoco {mujoco.__version__}"
+    )
     print(f"hand: OpenAI ShadowHand MJCF from {asset_root() / 'hand'}")
     print(f"  {len(hand.joint_names)} joints, {len(hand.body_names)} bodies, root {hand.body_names[0]}")
-    print(f"  {len(hand.surface)} surface points, {len(hand.contacts)} contact candidates, "
-          f"{len(hand.keypoints)} keypoints ({len(hand.keypoint_pairs)} SRF pairs)")  # fmt: skip
+    print(
+        f"  {len(hand.surface)} surface points, {len(hand.contacts)} contact candidates, "
+        f"{len(hand.keypoints)} keypoints ({len(hand.keypoint_pairs)} SRF pairs)"
+    )
     print(f"cache: {cache_dir()}")
     roots = data_roots()
     if not roots:

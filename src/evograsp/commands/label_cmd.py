@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -17,9 +16,21 @@ def register(app: typer.Typer) -> None:
     app.command("label", help="Label sampled grasps in the browser and evolve the model on the labels (HPO).")(label)
 
 
-def build_session(mesh: Optional[Path], store: Optional[Path], out: Optional[Path], model: Optional[Path],
-                  num: int, steps: int, scale: float, seed: int, guided: bool, beta: float, lr: float,
-                  n_ft: int, sim: bool):  # fmt: skip
+def build_session(
+    mesh: Path | None,
+    store: Path | None,
+    out: Path | None,
+    model: Path | None,
+    num: int,
+    steps: int,
+    scale: float,
+    seed: int,
+    guided: bool,
+    beta: float,
+    lr: float,
+    n_ft: int,
+    sim: bool,
+):
     """The :class:`LabelSession` the options describe (a new run with --mesh, or the store's latest)."""
     from evograsp.app import LabelSession
     from evograsp.errors import InputError
@@ -54,12 +65,12 @@ def build_session(mesh: Optional[Path], store: Optional[Path], out: Optional[Pat
 
 
 def label(
-    mesh: Optional[Path] = typer.Option(None, "--mesh", help="object mesh to label grasps of (a new run)"),
-    store: Optional[Path] = typer.Option(None, "--store", help="labelling store (default with --mesh: OUT/labels.sqlite)"),
+    mesh: Path | None = typer.Option(None, "--mesh", help="object mesh to label grasps of (a new run)"),
+    store: Path | None = typer.Option(None, "--store", help="labelling store (default with --mesh: OUT/labels.sqlite)"),
     host: str = typer.Option("127.0.0.1", "--host", help="address to serve on (0.0.0.0: every interface)"),
     port: int = typer.Option(8765, "--port", min=PORTS[0], max=PORTS[1], help="port (0: any free one)"),
-    out: Optional[Path] = typer.Option(None, "--out", help="evolve run folder (default: labelling/<object>)"),
-    model: Optional[Path] = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
+    out: Path | None = typer.Option(None, "--out", help="evolve run folder (default: labelling/<object>)"),
+    model: Path | None = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
     num: int = typer.Option(16, "--num", help="grasps per batch"),
     steps: int = typer.Option(_D.steps, "--steps", help="K sampling steps (≥ 2)"),
     scale: float = typer.Option(1.0, "--scale", help="mesh scale (with --mesh)"),
@@ -76,7 +87,9 @@ def label(
     check_address(host, port)  # before the session writes its store and first batch
     session = build_session(mesh, store, out, model, num, steps, scale, seed, not no_guidance, beta, lr, n_ft, sim)
     server = label_server(session, host, port, quiet=True)
-    print(f"labelling {session.obj.name}: batch {session.batch_id} (round {session.store.batch(session.batch_id).round}),"
-          f" store {session.store.path}, run {session.run_dir}")  # fmt: skip
+    print(
+        f"labelling {session.obj.name}: batch {session.batch_id} (round {session.store.batch(session.batch_id).round}),"
+        f" store {session.store.path}, run {session.run_dir}"
+    )
     print(f"open {server.url} (Ctrl-C to stop)", flush=True)
     server.serve_until_interrupted(open_browser)

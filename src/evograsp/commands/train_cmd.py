@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
 from evograsp.hpo.config import MAX_SEED
 
-train_app = typer.Typer(help="Train the teacher and distil the consistency model (resumable; torchrun for DDP).",
-                        no_args_is_help=True)  # fmt: skip
+train_app = typer.Typer(
+    help="Train the teacher and distil the consistency model (resumable; torchrun for DDP).", no_args_is_help=True
+)
 
 
 #: the noise schedules of :func:`evograsp.schedulers.base.make_betas`
@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
     app.add_typer(train_app, name="train")
 
 
-def _data_root(root: Optional[Path]) -> str:
+def _data_root(root: Path | None) -> str:
     from evograsp.errors import InputError
     from evograsp.paths import find_data
 
@@ -45,14 +45,17 @@ def _check_architecture(width: int, encoder_width: int, beta_schedule: str) -> N
     from evograsp.errors import InputError
     from evograsp.models.config import DenoiserConfig, EncoderConfig
 
-    for option, value, heads in (("--width", width, DenoiserConfig().heads), ("--encoder-width", encoder_width, EncoderConfig().heads)):
+    for option, value, heads in (
+        ("--width", width, DenoiserConfig().heads),
+        ("--encoder-width", encoder_width, EncoderConfig().heads),
+    ):
         if value % heads:
             raise InputError(f"{option} must be a multiple of the {heads} attention heads, got {value}")
     if beta_schedule not in BETA_SCHEDULES:
         raise InputError(f"--beta-schedule must be {' or '.join(BETA_SCHEDULES)}, got '{beta_schedule}'")
 
 
-def _run(cfg, threads: Optional[int], fresh: bool) -> None:
+def _run(cfg, threads: int | None, fresh: bool) -> None:
     import torch
 
     from evograsp.training import Trainer
@@ -66,21 +69,27 @@ def _run(cfg, threads: Optional[int], fresh: bool) -> None:
 @train_app.command("teacher")
 def teacher(
     out: Path = typer.Option(..., "--out", help="run folder (checkpoints, metrics.jsonl, loss.png, model/)"),
-    root: Optional[Path] = typer.Option(None, "--root", help="dataset folder (default: MultiDex_UR under the data roots)"),
-    format: str = typer.Option("multidex", "--format", help="multidex, dexgraspnet, dga, or grasps (a canonical grasp file as --root)"),
+    root: Path | None = typer.Option(None, "--root", help="dataset folder (default: MultiDex_UR under the data roots)"),
+    format: str = typer.Option(
+        "multidex", "--format", help="multidex, dexgraspnet, dga, or grasps (a canonical grasp file as --root)"
+    ),
     split: str = typer.Option("train", "--split"),
     steps: int = typer.Option(30000, "--steps", min=1),
     lr: float = typer.Option(5e-4, "--lr", help="peak learning rate (> 0)"),
     width: int = typer.Option(256, "--width", min=1, help="denoiser width (a multiple of its attention heads, 4)"),
     blocks: int = typer.Option(4, "--blocks", min=1),
-    encoder_width: int = typer.Option(256, "--encoder-width", min=1, help="encoder width (a multiple of its attention heads, 4)"),
+    encoder_width: int = typer.Option(
+        256, "--encoder-width", min=1, help="encoder width (a multiple of its attention heads, 4)"
+    ),
     beta_schedule: str = typer.Option("linear", "--beta-schedule", help="linear (anchors) or cosine"),
     no_physics: bool = typer.Option(False, "--no-physics", help="train on the noise loss alone"),
     no_augment: bool = typer.Option(False, "--no-augment", help="no random object rotations"),
-    pose_noise: float = typer.Option(0.0, "--pose-noise", min=0.0, help="σ of noise added to training poses (degraded model)"),
+    pose_noise: float = typer.Option(
+        0.0, "--pose-noise", min=0.0, help="σ of noise added to training poses (degraded model)"
+    ),
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
     checkpoint_every: int = typer.Option(1000, "--checkpoint-every", min=1),
-    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="torch CPU threads"),
+    threads: int | None = typer.Option(None, "--threads", min=1, help="torch CPU threads"),
     fresh: bool = typer.Option(False, "--fresh", help="ignore an existing checkpoint in --out"),
 ) -> None:
     """Train the DDPM teacher (noise loss + physics terms)."""
@@ -90,14 +99,26 @@ def teacher(
     _check_learning_rate(lr)
     _check_architecture(width, encoder_width, beta_schedule)
 
-    model = ModelConfig(encoder=EncoderConfig(width=encoder_width), denoiser=DenoiserConfig(width=width, blocks=blocks),
-                        schedule=ScheduleConfig(beta_schedule=beta_schedule))  # fmt: skip
+    model = ModelConfig(
+        encoder=EncoderConfig(width=encoder_width),
+        denoiser=DenoiserConfig(width=width, blocks=blocks),
+        schedule=ScheduleConfig(beta_schedule=beta_schedule),
+    )
     cfg = TrainConfig(
-        stage="teacher", data_format=format, data_root=_data_root(root), split=split, out=str(out), steps=steps, lr=lr,
+        stage="teacher",
+        data_format=format,
+        data_root=_data_root(root),
+        split=split,
+        out=str(out),
+        steps=steps,
+        lr=lr,
         model=model,
-        physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights(), augment=not no_augment,
-        pose_noise=pose_noise, seed=seed, checkpoint_every=checkpoint_every,
-    )  # fmt: skip
+        physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights(),
+        augment=not no_augment,
+        pose_noise=pose_noise,
+        seed=seed,
+        checkpoint_every=checkpoint_every,
+    )
     _run(cfg, threads, fresh)
 
 
@@ -105,7 +126,7 @@ def teacher(
 def distill(
     teacher: Path = typer.Option(..., "--teacher", help="teacher model folder"),
     out: Path = typer.Option(..., "--out"),
-    root: Optional[Path] = typer.Option(None, "--root"),
+    root: Path | None = typer.Option(None, "--root"),
     format: str = typer.Option("multidex", "--format"),
     split: str = typer.Option("train", "--split"),
     steps: int = typer.Option(10000, "--steps", min=1),
@@ -113,12 +134,14 @@ def distill(
     ema_decay: float = typer.Option(0.95, "--ema-decay", help="EMA decay of the target network, within [0, 1)"),
     skip: int = typer.Option(1, "--skip", min=1, help="teacher solver from t to t-skip"),
     no_physics: bool = typer.Option(False, "--no-physics", help="plain consistency distillation (no PGD)"),
-    physics_scale: float = typer.Option(0.1, "--physics-scale", min=0.0, help="physics weights relative to the teacher's"),
+    physics_scale: float = typer.Option(
+        0.1, "--physics-scale", min=0.0, help="physics weights relative to the teacher's"
+    ),
     no_augment: bool = typer.Option(False, "--no-augment"),
     pose_noise: float = typer.Option(0.0, "--pose-noise", min=0.0),
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
     checkpoint_every: int = typer.Option(1000, "--checkpoint-every", min=1),
-    threads: Optional[int] = typer.Option(None, "--threads", min=1),
+    threads: int | None = typer.Option(None, "--threads", min=1),
     fresh: bool = typer.Option(False, "--fresh"),
 ) -> None:
     """Distil a consistency model from a teacher (L2 consistency + physics terms: L_PAD)."""
@@ -130,11 +153,23 @@ def distill(
         raise InputError(f"--ema-decay must be within [0, 1) (1 would freeze the target network), got {ema_decay}")
 
     cfg = TrainConfig(
-        stage="distill", teacher=str(teacher), data_format=format, data_root=_data_root(root), split=split,
-        out=str(out), steps=steps, lr=lr, warmup=200, ema_decay=ema_decay, skip=skip,
-        physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights().scaled(physics_scale), augment=not no_augment,
-        pose_noise=pose_noise, seed=seed, checkpoint_every=checkpoint_every,
-    )  # fmt: skip
+        stage="distill",
+        teacher=str(teacher),
+        data_format=format,
+        data_root=_data_root(root),
+        split=split,
+        out=str(out),
+        steps=steps,
+        lr=lr,
+        warmup=200,
+        ema_decay=ema_decay,
+        skip=skip,
+        physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights().scaled(physics_scale),
+        augment=not no_augment,
+        pose_noise=pose_noise,
+        seed=seed,
+        checkpoint_every=checkpoint_every,
+    )
     _run(cfg, threads, fresh)
 
 

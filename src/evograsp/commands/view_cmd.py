@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -11,10 +10,13 @@ from evograsp.commands.serving import PORTS, check_address
 
 
 def register(app: typer.Typer) -> None:
-    app.command("view", help="Write a grasp file as self-contained HTML (--html) and/or GLB (--glb), or serve the viewer (--serve).")(view)
+    app.command(
+        "view",
+        help="Write a grasp file as self-contained HTML (--html) and/or GLB (--glb), or serve the viewer (--serve).",
+    )(view)
 
 
-def load_scenes(grasps: Path, object_name: Optional[str] = None, limit: Optional[int] = None):
+def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None = None):
     """One scene per object of a canonical grasp file (labels / ``suc6`` / ``pen_mm`` extras shown)."""
     from evograsp.data import GraspSet
     from evograsp.errors import InputError
@@ -35,8 +37,17 @@ def load_scenes(grasps: Path, object_name: Optional[str] = None, limit: Optional
             raise InputError(f"the mesh of object '{ref.name}' is not found: {ref.mesh or '(none recorded)'}")
         mesh, _ = load_mesh(ref.mesh, ref.scale)
         extra = {key: gs.extras[key][idx].reshape(-1) for key in ("label", "suc6", "pen_mm") if key in gs.extras}
-        scenes.append(grasp_scene(mesh, gs.poses[idx], labels=extra.get("label"), suc6=extra.get("suc6"),
-                                  pen_mm=extra.get("pen_mm"), titles=[f"grasp {int(i)}" for i in idx], name=ref.name))  # fmt: skip
+        scenes.append(
+            grasp_scene(
+                mesh,
+                gs.poses[idx],
+                labels=extra.get("label"),
+                suc6=extra.get("suc6"),
+                pen_mm=extra.get("pen_mm"),
+                titles=[f"grasp {int(i)}" for i in idx],
+                name=ref.name,
+            )
+        )
     if not scenes:
         raise InputError(f"{grasps} holds no grasps")
     return scenes
@@ -44,16 +55,16 @@ def load_scenes(grasps: Path, object_name: Optional[str] = None, limit: Optional
 
 def view(
     grasps: Path = typer.Argument(..., help="canonical grasp file (.safetensors)"),
-    html: Optional[Path] = typer.Option(None, "--html", help="write a self-contained HTML view (opens offline)"),
-    glb: Optional[Path] = typer.Option(None, "--glb", help="write a GLB scene"),
+    html: Path | None = typer.Option(None, "--html", help="write a self-contained HTML view (opens offline)"),
+    glb: Path | None = typer.Option(None, "--glb", help="write a GLB scene"),
     serve: bool = typer.Option(False, "--serve", help="serve the interactive viewer over HTTP"),
     host: str = typer.Option("127.0.0.1", "--host", help="address to serve on (with --serve)"),
     port: int = typer.Option(8765, "--port", min=PORTS[0], max=PORTS[1], help="port to serve on (0: any free one)"),
     open_browser: bool = typer.Option(False, "--open", help="also open the served viewer in a browser"),
-    object_name: Optional[str] = typer.Option(None, "--object", help="only this object of the file"),
-    limit: Optional[int] = typer.Option(None, "--limit", min=1, help="at most this many grasps per object"),
+    object_name: str | None = typer.Option(None, "--object", help="only this object of the file"),
+    limit: int | None = typer.Option(None, "--limit", min=1, help="at most this many grasps per object"),
     layout: str = typer.Option("grid", "--layout", help="GLB: grid (one cell per grasp) or overlay"),
-    title: Optional[str] = typer.Option(None, "--title", help="page title"),
+    title: str | None = typer.Option(None, "--title", help="page title"),
 ) -> None:
     from evograsp.errors import InputError
     from evograsp.view import scene_html, write_glb, write_html

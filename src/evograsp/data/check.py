@@ -15,7 +15,7 @@ MIN_CONTACTS = 3
 
 def _stats(pen: torch.Tensor, contacts: torch.Tensor, viol: torch.Tensor) -> dict:
     return {
-        "num_grasps": int(len(pen)),
+        "num_grasps": len(pen),
         "penetration_mm_median": float(pen.median()) if len(pen) else float("nan"),
         "penetration_mm_p95": float(torch.quantile(pen, 0.95)) if len(pen) else float("nan"),
         "contact_ratio": float((contacts >= MIN_CONTACTS).float().mean()) if len(pen) else float("nan"),

@@ -23,7 +23,9 @@ URDF_TO_CANONICAL_ROOT = torch.tensor([0.0, -0.010, 0.213 - 0.256])
 PALM_IN_ROOT = torch.tensor([0.0, 0.0, 0.256 + 0.034])
 
 
-def urdf_to_canonical(rot: torch.Tensor, trans: torch.Tensor, q_urdf: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def urdf_to_canonical(
+    rot: torch.Tensor, trans: torch.Tensor, q_urdf: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """URDF-hand pose (rot (B, 3, 3), trans (B, 3), joints (B, 24)) → canonical (rot, trans, joints)."""
     t = trans + (rot @ URDF_TO_CANONICAL_ROOT.to(rot)[:, None])[..., 0]
     return rot, t, q_urdf * URDF_JOINT_SIGN.to(q_urdf)

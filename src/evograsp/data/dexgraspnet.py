@@ -28,10 +28,15 @@ from evograsp.pose import make_pose
 
 FINGER_JOINTS = MJCF_JOINT_NAMES[2:]  # no wrist in DexGraspNet
 _ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"), ("numpy", "dtype"), ("builtins", "dict"), ("builtins", "float"),
-}  # fmt: skip
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("builtins", "dict"),
+    ("builtins", "float"),
+}
 
 
 class _NumpyOnlyUnpickler(pickle.Unpickler):
@@ -118,6 +123,9 @@ def load_dexgraspnet(root: str | Path, split: str = "all", limit: int | None = N
     if not poses:
         raise InputError(f"{root}: no DexGraspNet grasps with meshes in split '{split}'")
     return GraspSet(
-        torch.cat(poses), torch.cat(index), objects, {"limit_violation": torch.cat(viol).float()},
+        torch.cat(poses),
+        torch.cat(index),
+        objects,
+        {"limit_violation": torch.cat(viol).float()},
         {"source": "dexgraspnet", "root": str(root.resolve()), "split": split, "skipped_objects": skipped},
-    )  # fmt: skip
+    )

@@ -85,8 +85,11 @@ def load_dga(root: str | Path, split: str = "all", limit: int | None = None, fil
         scale = float(m.get("scale", 1.0))
         if not scale > 0:
             raise InputError(f"{where}: scale must be positive")
-        row = (_tensor(m, "translations", (3,), where), _tensor(m, "rotations", (3, 3), where),
-               _tensor(m, "joint_positions", (24,), where))  # fmt: skip
+        row = (
+            _tensor(m, "translations", (3,), where),
+            _tensor(m, "rotations", (3, 3), where),
+            _tensor(m, "joint_positions", (24,), where),
+        )
         groups.setdefault((name, round(scale, 6)), []).append(row)
     meshes = _mesh_index(root)
     hand = load_hand(dtype=torch.float64)
@@ -109,6 +112,15 @@ def load_dga(root: str | Path, split: str = "all", limit: int | None = None, fil
     if not poses:
         raise InputError(f"{root}: no grasps with meshes in split '{split}'")
     return GraspSet(
-        torch.cat(poses), torch.cat(index), objects, {"limit_violation": torch.cat(viol).float()},
-        {"source": "dga", "root": str(root.resolve()), "file": ann.name, "split": split, "skipped_objects": sorted(set(skipped))},
-    )  # fmt: skip
+        torch.cat(poses),
+        torch.cat(index),
+        objects,
+        {"limit_violation": torch.cat(viol).float()},
+        {
+            "source": "dga",
+            "root": str(root.resolve()),
+            "file": ann.name,
+            "split": split,
+            "skipped_objects": sorted(set(skipped)),
+        },
+    )

@@ -58,7 +58,9 @@ class GraspSet:
         if self.poses.ndim != 2 or self.poses.shape[1] != POSE_DIM:
             raise InputError(f"grasp poses must have shape (N, {POSE_DIM}), got {tuple(self.poses.shape)}")
         if self.object_index.shape != (self.poses.shape[0],):
-            raise InputError(f"object_index must have shape ({self.poses.shape[0]},), got {tuple(self.object_index.shape)}")
+            raise InputError(
+                f"object_index must have shape ({self.poses.shape[0]},), got {tuple(self.object_index.shape)}"
+            )
         n_obj = len(self.objects)
         if len(self.poses) and (self.object_index.min() < 0 or self.object_index.max() >= n_obj):
             raise InputError(f"object_index refers to objects outside the {n_obj} listed")
@@ -72,11 +74,16 @@ class GraspSet:
     def indices_of(self, obj: int) -> torch.Tensor:
         return torch.nonzero(self.object_index == obj).flatten()
 
-    def subset(self, idx: torch.Tensor) -> "GraspSet":
+    def subset(self, idx: torch.Tensor) -> GraspSet:
         """The grasps at ``idx`` (objects list kept whole)."""
         idx = torch.as_tensor(idx, dtype=torch.long)
-        return GraspSet(self.poses[idx], self.object_index[idx], list(self.objects),
-                        {k: v[idx] for k, v in self.extras.items()}, dict(self.info))  # fmt: skip
+        return GraspSet(
+            self.poses[idx],
+            self.object_index[idx],
+            list(self.objects),
+            {k: v[idx] for k, v in self.extras.items()},
+            dict(self.info),
+        )
 
     def counts(self) -> list[int]:
         return torch.bincount(self.object_index, minlength=len(self.objects)).tolist()
@@ -87,14 +94,17 @@ class GraspSet:
         tensors = {"poses": self.poses.contiguous(), "object_index": self.object_index.contiguous()}
         tensors.update({f"extra.{k}": v.contiguous() for k, v in self.extras.items()})
         meta = {
-            "format": FORMAT_NAME, "version": FORMAT_VERSION, "joint_names": list(JOINT_NAMES),
-            "objects": [o.to_json() for o in self.objects], "info": self.info,
-        }  # fmt: skip
+            "format": FORMAT_NAME,
+            "version": FORMAT_VERSION,
+            "joint_names": list(JOINT_NAMES),
+            "objects": [o.to_json() for o in self.objects],
+            "info": self.info,
+        }
         atomic_write_bytes(path, st_save(tensors, metadata={"evograsp": json.dumps(meta)}))
         return path
 
     @staticmethod
-    def load(path: str | os.PathLike) -> "GraspSet":
+    def load(path: str | os.PathLike) -> GraspSet:
         """Read a canonical grasp file; relative mesh paths are resolved against the file's folder."""
         path = Path(path)
         if not path.is_file():

@@ -52,7 +52,9 @@ def load_multidex(root: str | Path, split: str = "all", limit: int | None = None
             continue
         qpos, rot = torch.as_tensor(qpos, dtype=torch.float64), torch.as_tensor(rot, dtype=torch.float64)
         if qpos.shape != (33,) or rot.shape != (3, 3):
-            raise InputError(f"{ann}: metadata[{i}] has qpos {tuple(qpos.shape)} / R {tuple(rot.shape)}, expected (33,) / (3, 3)")
+            raise InputError(
+                f"{ann}: metadata[{i}] has qpos {tuple(qpos.shape)} / R {tuple(rot.shape)}, expected (33,) / (3, 3)"
+            )
         rows.setdefault(name, []).append((qpos, rot))
     skipped = sorted(n for n in rows if not mesh_path(root, n).is_file())
     names = sorted(n for n in rows if n not in skipped)
@@ -73,6 +75,9 @@ def load_multidex(root: str | Path, split: str = "all", limit: int | None = None
     if not poses:
         raise InputError(f"{root}: no MultiDex grasps with meshes in split '{split}'")
     return GraspSet(
-        torch.cat(poses), torch.cat(index), objects, {"limit_violation": torch.cat(viol).float()},
+        torch.cat(poses),
+        torch.cat(index),
+        objects,
+        {"limit_violation": torch.cat(viol).float()},
         {"source": "multidex", "root": str(root.resolve()), "split": split, "skipped_objects": skipped},
-    )  # fmt: skip
+    )

@@ -25,7 +25,9 @@ def load_pt(path: str | Path):
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        raise InputError(f"{path}: refused to load: it holds objects other than tensors and plain data ({_reason(e)[:160]})") from None
+        raise InputError(
+            f"{path}: refused to load: it holds objects other than tensors and plain data ({_reason(e)[:160]})"
+        ) from None
     except (RuntimeError, EOFError, OSError, ValueError) as e:
         raise InputError(f"{path}: not a readable torch file: {str(e).splitlines()[0][:160]}") from None
 

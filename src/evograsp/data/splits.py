@@ -1,16 +1,36 @@
 """Official object splits of the benchmarks (object names as the datasets spell them)."""
 
 MULTIDEX_TEST = (
-    "contactdb+apple", "contactdb+camera", "contactdb+cylinder_medium", "contactdb+rubber_duck",
-    "contactdb+door_knob", "contactdb+water_bottle", "ycb+baseball", "ycb+pear", "ycb+potted_meat_can",
+    "contactdb+apple",
+    "contactdb+camera",
+    "contactdb+cylinder_medium",
+    "contactdb+rubber_duck",
+    "contactdb+door_knob",
+    "contactdb+water_bottle",
+    "ycb+baseball",
+    "ycb+pear",
+    "ycb+potted_meat_can",
     "ycb+tomato_soup_can",
-)  # fmt: skip
+)
 
 #: DexGRAB (DexGrasp-Anything's retargeting of GRAB): the loader's explicit test list, 15 objects.
 DEXGRAB_TEST = (
-    "torusmedium", "cylinderlarge", "eyeglasses", "cylindermedium", "camera", "pyramidmedium", "gamecontroller",
-    "duck", "pyramidsmall", "torussmall", "table", "wristwatch", "coffeemug", "rubberduck", "cubemiddle",
-)  # fmt: skip
+    "torusmedium",
+    "cylinderlarge",
+    "eyeglasses",
+    "cylindermedium",
+    "camera",
+    "pyramidmedium",
+    "gamecontroller",
+    "duck",
+    "pyramidsmall",
+    "torussmall",
+    "table",
+    "wristwatch",
+    "coffeemug",
+    "rubberduck",
+    "cubemiddle",
+)
 
 SPLITS = ("all", "train", "test")
 

@@ -29,7 +29,7 @@ class DemoConfig:
     workers: int | None = None
 
     @staticmethod
-    def quick() -> "DemoConfig":
+    def quick() -> DemoConfig:
         return DemoConfig(objects=("box", "bottle"), grasps=8, rounds=1, teacher_steps=10)
 
 
@@ -57,8 +57,16 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
         for guided in (True, False):
             res = sampler.sample(obj, cfg.grasps, steps=cfg.steps, guided=guided, seed=cfg.seed)
             ev = _judge(obj, res.poses, cfg.workers)
-            rows.append({"object": obj.name, "mode": "guided" if guided else "real-time", "suc6": float(ev.suc6.mean()),
-                         "suc1": float(ev.suc1.mean()), "pen_mm": float(ev.pen_mm.mean()), "time_s": res.seconds})  # fmt: skip
+            rows.append(
+                {
+                    "object": obj.name,
+                    "mode": "guided" if guided else "real-time",
+                    "suc6": float(ev.suc6.mean()),
+                    "suc1": float(ev.suc1.mean()),
+                    "pen_mm": float(ev.pen_mm.mean()),
+                    "time_s": res.seconds,
+                }
+            )
             if guided:
                 views.append((obj, res.poses, ev))
     # speed: the teacher (DDPM, guided) against the consistency model, same object, same grasp count
@@ -67,9 +75,14 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     teacher.objects([obj])
     speed = []
     for label, smp, steps, guided in progress(
-        [(f"teacher DDPM-{cfg.teacher_steps} guided", teacher, cfg.teacher_steps, True),
-         (f"CM-{cfg.steps} guided", sampler, cfg.steps, True), (f"CM-{cfg.steps} real-time", sampler, cfg.steps, False)],
-        desc="speed", unit="model"):  # fmt: skip
+        [
+            (f"teacher DDPM-{cfg.teacher_steps} guided", teacher, cfg.teacher_steps, True),
+            (f"CM-{cfg.steps} guided", sampler, cfg.steps, True),
+            (f"CM-{cfg.steps} real-time", sampler, cfg.steps, False),
+        ],
+        desc="speed",
+        unit="model",
+    ):
         res = smp.sample(obj, cfg.grasps, steps=steps, guided=guided, seed=cfg.seed + 1)
         speed.append({"method": label, "time_s": res.seconds})
     # evolution: a few sim-labelled HPO rounds on one object, judged on held-out seeds
@@ -80,9 +93,17 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
         import shutil
 
         shutil.rmtree(evo_dir)
-    evo = Evolver(cm_path, [evo_obj], SimPreference(workers=cfg.workers), evo_cfg, evo_dir, sim_evaluator(workers=cfg.workers)).run()
-    summary = {"config": cfg.__dict__, "results": rows, "speed": speed, "evolution": {"object": evo_obj.name, "rounds": evo},
-               "seconds": time.perf_counter() - t_start, "models": {"consistency": str(cm_path), "teacher": str(teacher_path)}}  # fmt: skip
+    evo = Evolver(
+        cm_path, [evo_obj], SimPreference(workers=cfg.workers), evo_cfg, evo_dir, sim_evaluator(workers=cfg.workers)
+    ).run()
+    summary = {
+        "config": cfg.__dict__,
+        "results": rows,
+        "speed": speed,
+        "evolution": {"object": evo_obj.name, "rounds": evo},
+        "seconds": time.perf_counter() - t_start,
+        "models": {"consistency": str(cm_path), "teacher": str(teacher_path)},
+    }
     write_json(out / "summary.json", summary)
     return write_report(out, summary, views)
 

@@ -2,4 +2,4 @@
 
 from evograsp.hand.model import MJCF_JOINT_NAMES, HandModel, HandPoints, load_hand
 
-__all__ = ["HandModel", "HandPoints", "MJCF_JOINT_NAMES", "load_hand"]
+__all__ = ["MJCF_JOINT_NAMES", "HandModel", "HandPoints", "load_hand"]

@@ -28,7 +28,7 @@ def asset_root() -> Path:
     spec = importlib.util.find_spec("gymnasium_robotics")
     if spec is None or not spec.submodule_search_locations:
         raise EvograspError("the ShadowHand model needs the pip package gymnasium-robotics==1.4.2")
-    root = Path(list(spec.submodule_search_locations)[0]) / "envs" / "assets"
+    root = Path(next(iter(spec.submodule_search_locations))) / "envs" / "assets"
     if not (root / "hand" / "robot.xml").is_file():
         raise EvograspError(f"gymnasium-robotics is installed but {root / 'hand' / 'robot.xml'} is missing")
     return root
@@ -82,9 +82,9 @@ def canonical_hand_xml(visual_meshes: bool = True) -> str:
     root.append(shared.find("default"))
     asset = ET.SubElement(root, "asset")
     for el in assets:
-        if el.tag == "material" and el.get("name") in ("robot0:MatColl", "robot0:MatViz"):
-            asset.append(el)
-        elif el.tag == "mesh" and (visual_meshes or el.get("name") == "robot0:forearm_cvx"):
+        if (el.tag == "material" and el.get("name") in ("robot0:MatColl", "robot0:MatViz")) or (
+            el.tag == "mesh" and (visual_meshes or el.get("name") == "robot0:forearm_cvx")
+        ):
             asset.append(el)
     world = ET.SubElement(root, "worldbody")
     world.append(forearm)

@@ -74,9 +74,17 @@ def collision_geoms(model: mujoco.MjModel, body_index: dict[int, int]) -> list[G
         elif model.geom_type[g] not in (CAPSULE, BOX):
             raise ValueError(f"unsupported collision geom type {model.geom_type[g]} for {model.geom(g).name}")
         geoms.append(
-            Geom(model.geom(g).name, body_index[b], int(model.geom_type[g]), np.array(model.geom_size[g]),
-                 np.array(model.geom_pos[g]), rot.reshape(3, 3), verts, faces)
-        )  # fmt: skip
+            Geom(
+                model.geom(g).name,
+                body_index[b],
+                int(model.geom_type[g]),
+                np.array(model.geom_size[g]),
+                np.array(model.geom_pos[g]),
+                rot.reshape(3, 3),
+                verts,
+                faces,
+            )
+        )
     return geoms
 
 

@@ -35,7 +35,7 @@ class KinematicTree:
     joint_anchor: torch.Tensor  # (nj, 3) hinge anchor in its body frame
 
     @staticmethod
-    def from_mujoco(model: mujoco.MjModel, root: str, dtype=torch.float64) -> "KinematicTree":
+    def from_mujoco(model: mujoco.MjModel, root: str, dtype=torch.float64) -> KinematicTree:
         root_id = model.body(root).id
         ids = [root_id]
         for b in range(root_id + 1, model.nbody):
@@ -44,7 +44,9 @@ class KinematicTree:
         index = {b: i for i, b in enumerate(ids)}
         for b in ids:
             if model.body_jntnum[b] > 1:
-                raise ValueError(f"body {model.body(b).name} has {model.body_jntnum[b]} joints; one hinge per body is supported")
+                raise ValueError(
+                    f"body {model.body(b).name} has {model.body_jntnum[b]} joints; one hinge per body is supported"
+                )
             if model.body_jntnum[b] == 1 and model.jnt_type[model.body_jntadr[b]] != mujoco.mjtJoint.mjJNT_HINGE:
                 raise ValueError(f"joint {model.joint(model.body_jntadr[b]).name} is not a hinge")
         # The tree's joint vector follows MuJoCo's joint order.
@@ -61,12 +63,20 @@ class KinematicTree:
             joint_anchor=torch.tensor(np.array([model.jnt_pos[j] for j in sorted_j]), dtype=dtype),
         )
 
-    def to(self, dtype: torch.dtype | None = None, device: torch.device | str | None = None) -> "KinematicTree":
-        conv = lambda t: t.to(device=device, dtype=dtype)  # noqa: E731
+    def to(self, dtype: torch.dtype | None = None, device: torch.device | str | None = None) -> KinematicTree:
+
+        def conv(t):
+            return t.to(device=device, dtype=dtype)
+
         return KinematicTree(
-            self.body_names, self.parent, conv(self.offset_pos), conv(self.offset_rot), self.joint,
-            conv(self.joint_axis), conv(self.joint_anchor),
-        )  # fmt: skip
+            self.body_names,
+            self.parent,
+            conv(self.offset_pos),
+            conv(self.offset_rot),
+            self.joint,
+            conv(self.joint_axis),
+            conv(self.joint_anchor),
+        )
 
 
 @functools.lru_cache(maxsize=16)

@@ -21,11 +21,18 @@ class Batch:
         from safetensors.torch import save_file
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        save_file({"trajectory": self.trajectory.contiguous(), "obj_index": self.obj_index.contiguous(),
-                   "labels": self.labels.contiguous(), "timesteps": torch.tensor(self.timesteps)}, str(path))  # fmt: skip
+        save_file(
+            {
+                "trajectory": self.trajectory.contiguous(),
+                "obj_index": self.obj_index.contiguous(),
+                "labels": self.labels.contiguous(),
+                "timesteps": torch.tensor(self.timesteps),
+            },
+            str(path),
+        )
 
     @staticmethod
-    def load(path: Path) -> "Batch":
+    def load(path: Path) -> Batch:
         from safetensors.torch import load_file
 
         t = load_file(str(path))

@@ -7,8 +7,8 @@ from dataclasses import asdict, dataclass, field
 
 from evograsp.errors import InputError
 
-#: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or
-#: the trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`evograsp.hpo.scoring.transition_terms`
+#: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or the
+#: trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`evograsp.hpo.scoring.transition_terms`
 TARGETS = ("next", "endpoint")
 #: which policy the log-ratios are taken against: the base network (adapter disabled, the paper's), or
 #: the policy as it was at the start of the round ("previous": the trust region moves with the policy)
@@ -93,19 +93,25 @@ class EvolveConfig:
 
     def __post_init__(self):
         if self.rounds < 0:
-            raise InputError(f"rounds must be 0 or more (0: only the starting model's held-out evaluation), got {self.rounds}")
+            raise InputError(
+                f"rounds must be 0 or more (0: only the starting model's held-out evaluation), got {self.rounds}"
+            )
         if self.mode not in MODES:
             raise InputError(f"mode must be {' or '.join(MODES)}, got {self.mode!r}")
         if not 0 <= self.seed <= MAX_SEED:
             raise InputError(f"seed must be within 0 … 2^63 − 1, got {self.seed}")
         if self.steps < 2:
-            raise InputError(f"HPO scores the stochastic sampling transitions: steps must be 2 or more, got {self.steps}")
+            raise InputError(
+                f"HPO scores the stochastic sampling transitions: steps must be 2 or more, got {self.steps}"
+            )
         if self.loss not in ("hpo", "dpo"):
             raise InputError(f"loss must be hpo or dpo, got {self.loss!r}")
         if not self.beta >= 0:  # `not ≥` also refuses NaN
             raise InputError(f"beta must be 0 or more, got {self.beta}")
         if not 0 <= self.lr_min <= self.lr_max:
-            raise InputError(f"the learning rate's bounds must satisfy 0 ≤ lr_min ≤ lr_max, got {self.lr_min} and {self.lr_max}")
+            raise InputError(
+                f"the learning rate's bounds must satisfy 0 ≤ lr_min ≤ lr_max, got {self.lr_min} and {self.lr_max}"
+            )
         if not self.lr >= 0:
             raise InputError(f"lr must be 0 or more, got {self.lr}")
         if not (self.lr_down > 0 and self.lr_up > 0 and self.lr_band >= 0):

@@ -18,8 +18,15 @@ class Evaluator(Protocol):
     def __call__(self, obj: GraspObject, poses: torch.Tensor) -> Mapping[str, torch.Tensor]: ...
 
 
-def held_out(sampler: GraspSampler, objects: Sequence[GraspObject], evaluator: Evaluator, num: int, steps: int,
-             guided: bool, seed: int) -> dict:  # fmt: skip
+def held_out(
+    sampler: GraspSampler,
+    objects: Sequence[GraspObject],
+    evaluator: Evaluator,
+    num: int,
+    steps: int,
+    guided: bool,
+    seed: int,
+) -> dict:
     """``num`` grasps per object sampled with ``seed`` and judged: ``eval_<metric>`` = the mean of each
     per-grasp metric over all objects, and with several objects each one's means (``eval_objects``)."""
     with torch.no_grad():
@@ -27,8 +34,10 @@ def held_out(sampler: GraspSampler, objects: Sequence[GraspObject], evaluator: E
     metrics: dict[str, list] = {}
     per_object = {}
     for k, obj in enumerate(objects):
-        got = {key: torch.as_tensor(v, dtype=torch.float32).reshape(-1)
-               for key, v in evaluator(obj, res.poses[res.obj_index == k]).items()}  # fmt: skip
+        got = {
+            key: torch.as_tensor(v, dtype=torch.float32).reshape(-1)
+            for key, v in evaluator(obj, res.poses[res.obj_index == k]).items()
+        }
         per_object[obj.name] = {key: float(v.mean()) for key, v in got.items()}
         for key, v in got.items():
             metrics.setdefault(key, []).append(v)

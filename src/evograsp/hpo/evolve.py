@@ -45,8 +45,15 @@ class Evolver:
     ``evaluator`` judges each round's held-out sample (None: no held-out evaluation).
     """
 
-    def __init__(self, base_path: str | Path, objects: list[GraspObject], source: PreferenceSource | BatchSource | None,
-                 cfg: EvolveConfig, out: str | Path, evaluator: Evaluator | None = None):  # fmt: skip
+    def __init__(
+        self,
+        base_path: str | Path,
+        objects: list[GraspObject],
+        source: PreferenceSource | BatchSource | None,
+        cfg: EvolveConfig,
+        out: str | Path,
+        evaluator: Evaluator | None = None,
+    ):
         self.base_path = Path(base_path)
         self.objects = objects
         self.source = source
@@ -62,19 +69,31 @@ class Evolver:
             self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
             self.state = json.loads((last / "state.json").read_text())
         else:
-            self.model = AdaptedModel(GraspModel.from_pretrained(self.base_path), self.base_path, cfg.lora,
-                                      seed=seed_for(cfg.seed, Draw.ADAPTER))  # fmt: skip
+            self.model = AdaptedModel(
+                GraspModel.from_pretrained(self.base_path),
+                self.base_path,
+                cfg.lora,
+                seed=seed_for(cfg.seed, Draw.ADAPTER),
+            )
         self.opt = torch.optim.Adam(self.model.trainable_parameters(), lr=self.state["lr"])
         if last is not None and (last / "optimizer.pt").is_file():
             self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
         self.sampler = GraspSampler(self.model.model)
-        self.explorer = self.sampler if cfg.explore is None else GraspSampler(self.model.model, self.sampler.hand, strength=cfg.explore)
+        self.explorer = (
+            self.sampler
+            if cfg.explore is None
+            else GraspSampler(self.model.model, self.sampler.hand, strength=cfg.explore)
+        )
         # every way of running rounds (run, learn from the label store) records what the run is
         self.folder.write_settings(self._settings())
 
     def _settings(self) -> dict:
-        return {"base": str(self.base_path), **self.cfg.to_dict(), "objects": [o.name for o in self.objects],
-                "preference": getattr(self.source, "name", "custom")}  # fmt: skip
+        return {
+            "base": str(self.base_path),
+            **self.cfg.to_dict(),
+            "objects": [o.name for o in self.objects],
+            "preference": getattr(self.source, "name", "custom"),
+        }
 
     @property
     def next_round(self) -> int:
@@ -88,7 +107,9 @@ class Evolver:
     def propose(self, r: int) -> SampleResult:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""
         self.model.eval()
-        return self.explorer.sample(self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.proposal_seed(r))
+        return self.explorer.sample(
+            self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.proposal_seed(r)
+        )
 
     def label(self, res: SampleResult) -> Labels:
         """Labels of a batch from the preference source, object by object."""
@@ -108,18 +129,27 @@ class Evolver:
         t1 = time.perf_counter()
         succ, goal = labels.success_rate, labels.goal_rate
         record = {
-            "round": r, "suc6": succ, "pen_mm": float(labels.info["pen_mm"].mean()) if "pen_mm" in labels.info else None,
-            "preferred": int((labels.labels > 0).sum()), "not_preferred": int((labels.labels < 0).sum()),
+            "round": r,
+            "suc6": succ,
+            "pen_mm": float(labels.info["pen_mm"].mean()) if "pen_mm" in labels.info else None,
+            "preferred": int((labels.labels > 0).sum()),
+            "not_preferred": int((labels.labels < 0).sum()),
             **({"goal_rate": goal} if labels.goal is not None else {}),
-            "replayed": len(batches) - 1, "lr": self.state["lr"], **fit,
-            **(timing or {}), "time_finetuning_s": t1 - t0,
-        }  # fmt: skip
+            "replayed": len(batches) - 1,
+            "lr": self.state["lr"],
+            **fit,
+            **(timing or {}),
+            "time_finetuning_s": t1 - t0,
+        }
         t2 = time.perf_counter()
         record.update(self._held_out(r))
         record["time_eval_s"] = time.perf_counter() - t2
         # the adaptive learning rate follows the source's goal (its success rate unless it sets one)
-        self.state = {"round": r, "lr": adapt_lr(self.state["lr"], goal, self.state["prev_success"], self.cfg, len(labels.labels)),
-                      "prev_success": goal if goal is not None else self.state["prev_success"]}  # fmt: skip
+        self.state = {
+            "round": r,
+            "lr": adapt_lr(self.state["lr"], goal, self.state["prev_success"], self.cfg, len(labels.labels)),
+            "prev_success": goal if goal is not None else self.state["prev_success"],
+        }
         self.folder.save_round(r, self.model, self.opt, record, self.state, batch)
         return record
 
@@ -133,8 +163,15 @@ class Evolver:
         """Round r's held-out evaluation (nothing without an evaluator)."""
         if self.evaluator is None:
             return {}
-        return held_out(self.sampler, self.objects, self.evaluator, self.cfg.eval_num, self.cfg.steps, self.cfg.guided,
-                        held_out_seed(r, self.cfg.eval_reseed))  # fmt: skip
+        return held_out(
+            self.sampler,
+            self.objects,
+            self.evaluator,
+            self.cfg.eval_num,
+            self.cfg.steps,
+            self.cfg.guided,
+            held_out_seed(r, self.cfg.eval_reseed),
+        )
 
     def run_round(self, r: int) -> dict:
         t0 = time.perf_counter()

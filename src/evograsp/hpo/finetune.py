@@ -14,7 +14,9 @@ from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
 
 
-def adapt_lr(lr: float, success: float | None, previous: float | None, cfg: EvolveConfig, n: int | None = None) -> float:
+def adapt_lr(
+    lr: float, success: float | None, previous: float | None, cfg: EvolveConfig, n: int | None = None
+) -> float:
     """The paper's adaptive learning rate: smaller steps once it improves, larger when it regresses.
 
     With ``n`` (grasps behind each rate), a change within ``cfg.lr_band`` standard errors of the
@@ -31,8 +33,15 @@ def adapt_lr(lr: float, success: float | None, previous: float | None, cfg: Evol
     return min(max(lr, cfg.lr_min), cfg.lr_max)
 
 
-def finetune(model: AdaptedModel, tokens, optimizer: torch.optim.Optimizer, batches: list[Batch], cfg: EvolveConfig,
-             lr: float, generator: torch.Generator) -> dict:  # fmt: skip
+def finetune(
+    model: AdaptedModel,
+    tokens,
+    optimizer: torch.optim.Optimizer,
+    batches: list[Batch],
+    cfg: EvolveConfig,
+    lr: float,
+    generator: torch.Generator,
+) -> dict:
     """N_ft passes over the K-1 scored transitions of this round's batch (the last) and the replayed
     ones; one Adam step per transition on the mean of the batches' losses. ``tokens``: the objects'
     encoding. Returns the mean loss, the implicit preference accuracy on this round's batch, the largest
@@ -42,8 +51,13 @@ def finetune(model: AdaptedModel, tokens, optimizer: torch.optim.Optimizer, batc
     model.eval()
     with torch.no_grad():
         # the reference is fixed during the round: its means once, before the first update
-        refs = [[reference_means(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.reference == "previous")
-                 for n in range(n_steps)] for b in batches]  # fmt: skip
+        refs = [
+            [
+                reference_means(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.reference == "previous")
+                for n in range(n_steps)
+            ]
+            for b in batches
+        ]
     pulls_to = [pull_targets(b.trajectory[-1], b.obj_index, b.labels) if cfg.pull else None for b in batches]
     model.train()
     for g in optimizer.param_groups:
@@ -53,7 +67,9 @@ def finetune(model: AdaptedModel, tokens, optimizer: torch.optim.Optimizer, batc
         for n in range(n_steps):
             loss = 0.0
             for b, ref, to in zip(batches, refs, pulls_to):
-                r, kl, estimate = transition_terms(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
+                r, kl, estimate = transition_terms(
+                    model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n]
+                )
                 if cfg.loss == "hpo":
                     loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
                 else:
@@ -72,17 +88,27 @@ def finetune(model: AdaptedModel, tokens, optimizer: torch.optim.Optimizer, batc
             optimizer.step()
             losses.append(float(loss.detach()))
     last = len(batches) * n_steps  # the KL terms of the last pass
-    return {"loss": sum(losses) / max(len(losses), 1), "pref_accuracy": preference_accuracy(model, tokens, batches[-1], refs[-1], cfg),
-            "max_abs_log_ratio": max(ratios, default=0.0), "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1),
-            **({"pull": sum(pulls[-last:]) / max(len(pulls[-last:]), 1)} if cfg.pull else {})}  # fmt: skip
+    return {
+        "loss": sum(losses) / max(len(losses), 1),
+        "pref_accuracy": preference_accuracy(model, tokens, batches[-1], refs[-1], cfg),
+        "max_abs_log_ratio": max(ratios, default=0.0),
+        "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1),
+        **({"pull": sum(pulls[-last:]) / max(len(pulls[-last:]), 1)} if cfg.pull else {}),
+    }
 
 
-def preference_accuracy(model: AdaptedModel, tokens, batch: Batch, refs: list[torch.Tensor], cfg: EvolveConfig) -> float:
+def preference_accuracy(
+    model: AdaptedModel, tokens, batch: Batch, refs: list[torch.Tensor], cfg: EvolveConfig
+) -> float:
     """Share of (preferred, not preferred) pairs whose implicit reward (Σ_n log-ratio) ranks the preferred
     grasp higher, after the update (NaN without both kinds)."""
     model.eval()
     with torch.no_grad():
-        reward = sum(transition_log_ratios(model, tokens, batch.obj_index, batch.trajectory, batch.timesteps, n, cfg.target, refs[n])
-                     for n in range(len(batch.timesteps) - 1))  # fmt: skip
+        reward = sum(
+            transition_log_ratios(
+                model, tokens, batch.obj_index, batch.trajectory, batch.timesteps, n, cfg.target, refs[n]
+            )
+            for n in range(len(batch.timesteps) - 1)
+        )
     pos, neg = reward[batch.labels > 0], reward[batch.labels < 0]
     return float((pos[:, None] > neg[None, :]).float().mean()) if len(pos) and len(neg) else float("nan")

@@ -40,8 +40,14 @@ class AdaptedModel:
     """A base :class:`GraspModel` with one LoRA adapter; ``policy`` is the adapted network,
     ``reference()`` a context in which the same network runs without the adapter."""
 
-    def __init__(self, base: GraspModel, base_path: str | Path, settings: LoraSettings = LoraSettings(),
-                 peft_model: PeftModel | None = None, seed: int = 0):  # fmt: skip
+    def __init__(
+        self,
+        base: GraspModel,
+        base_path: str | Path,
+        settings: LoraSettings = LoraSettings(),
+        peft_model: PeftModel | None = None,
+        seed: int = 0,
+    ):
         if base.config.kind != "consistency":
             raise InputError("HPO finetunes a consistency model (got a teacher)")
         self.base_path = str(base_path)
@@ -51,8 +57,15 @@ class AdaptedModel:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
                 peft_model = get_peft_model(
-                    base, LoraConfig(r=settings.rank, lora_alpha=settings.alpha, lora_dropout=settings.dropout,
-                                     target_modules=TARGET_MODULES, init_lora_weights=True))  # fmt: skip
+                    base,
+                    LoraConfig(
+                        r=settings.rank,
+                        lora_alpha=settings.alpha,
+                        lora_dropout=settings.dropout,
+                        target_modules=TARGET_MODULES,
+                        init_lora_weights=True,
+                    ),
+                )
         self.peft = peft_model
 
     @property
@@ -81,8 +94,12 @@ class AdaptedModel:
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
         self.peft.save_pretrained(str(path))
-        record = {"base_model": self.base_path, "base_sha256": weights_digest(self.base_path),
-                  "lora": asdict(self.settings), **(info or {})}  # fmt: skip
+        record = {
+            "base_model": self.base_path,
+            "base_sha256": weights_digest(self.base_path),
+            "lora": asdict(self.settings),
+            **(info or {}),
+        }
         atomic_write_text(path / RECORD, json.dumps(record, indent=2) + "\n")
         return path
 

@@ -37,8 +37,9 @@ def clip_log_ratio(r: torch.Tensor, clip: float | None) -> torch.Tensor:
     return torch.clamp(r, -clip, clip)
 
 
-def hpo_loss(log_ratio: torch.Tensor, labels: torch.Tensor, beta: float, clip: float | None = None,
-             balance: bool = True) -> torch.Tensor:  # fmt: skip
+def hpo_loss(
+    log_ratio: torch.Tensor, labels: torch.Tensor, beta: float, clip: float | None = None, balance: bool = True
+) -> torch.Tensor:
     """The HPO loss of one step: −log σ(β Σ_i h_i r_i).
 
     log_ratio (N,), labels (N,) in {+1, -1, 0} (0 = unlabelled, ignored). ``balance=True`` averages
@@ -59,16 +60,21 @@ def hpo_loss(log_ratio: torch.Tensor, labels: torch.Tensor, beta: float, clip: f
     return -F.logsigmoid(beta * s)
 
 
-def diffusion_dpo_loss(log_ratio: torch.Tensor, labels: torch.Tensor, beta: float, clip: float | None = None,
-                       generator: torch.Generator | None = None) -> torch.Tensor:  # fmt: skip
+def diffusion_dpo_loss(
+    log_ratio: torch.Tensor,
+    labels: torch.Tensor,
+    beta: float,
+    clip: float | None = None,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """Paired Diffusion-DPO: preferred and non-preferred samples are paired (randomly, the smaller group
     cycled), loss = mean over pairs of −log σ(β (r_w − r_l))."""
     r = clip_log_ratio(log_ratio, clip)
-    w = torch.nonzero(labels > 0).flatten()
-    l = torch.nonzero(labels < 0).flatten()
-    if len(w) == 0 or len(l) == 0:
+    win = torch.nonzero(labels > 0).flatten()
+    lose = torch.nonzero(labels < 0).flatten()
+    if len(win) == 0 or len(lose) == 0:
         return r.sum() * 0.0
-    n = max(len(w), len(l))
-    w = w[torch.randperm(len(w), generator=generator)].repeat((n + len(w) - 1) // len(w))[:n]
-    l = l[torch.randperm(len(l), generator=generator)].repeat((n + len(l) - 1) // len(l))[:n]
-    return -F.logsigmoid(beta * (r[w] - r[l])).mean()
+    n = max(len(win), len(lose))
+    win = win[torch.randperm(len(win), generator=generator)].repeat((n + len(win) - 1) // len(win))[:n]
+    lose = lose[torch.randperm(len(lose), generator=generator)].repeat((n + len(lose) - 1) // len(lose))[:n]
+    return -F.logsigmoid(beta * (r[win] - r[lose])).mean()

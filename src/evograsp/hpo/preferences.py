@@ -52,7 +52,9 @@ class Labels:
         return float((self.labels > 0).float().mean())
 
 
-def top_k_preferred(success: torch.Tensor, penetration: torch.Tensor, k: int, rest: int = NOT_PREFERRED) -> torch.Tensor:
+def top_k_preferred(
+    success: torch.Tensor, penetration: torch.Tensor, k: int, rest: int = NOT_PREFERRED
+) -> torch.Tensor:
     """+1 for the (at most) k successful grasps with the lowest penetration, −1 for the failures, and
     ``rest`` for the other successful grasps (the anchor: −1; 0 leaves them out of the loss)."""
     labels = torch.full(success.shape, NOT_PREFERRED, dtype=torch.long)
@@ -87,8 +89,11 @@ class SimPreference:
         res = evaluate_object(obj, poses, protocol=self.protocol, workers=self.workers, progress=False)
         success = torch.as_tensor(res.suc6, dtype=torch.bool)
         pen = torch.as_tensor(res.pen_mm, dtype=torch.float32)
-        return Labels(top_k_preferred(success, pen, self.top_k, self.rest), success,
-                      {"pen_mm": pen, "suc1": torch.as_tensor(res.suc1, dtype=torch.bool)})  # fmt: skip
+        return Labels(
+            top_k_preferred(success, pen, self.top_k, self.rest),
+            success,
+            {"pen_mm": pen, "suc1": torch.as_tensor(res.suc1, dtype=torch.bool)},
+        )
 
 
 @dataclass(frozen=True)
@@ -106,7 +111,7 @@ class Region:
         return ((p >= lo) & (p <= hi)).all(-1)
 
     @staticmethod
-    def parse(spec: str) -> "Region":
+    def parse(spec: str) -> Region:
         """``sphere:x,y,z,r`` or ``box:x0,y0,z0,x1,y1,z1`` (metres, object frame)."""
         kind, _, nums = spec.partition(":")
         try:
@@ -120,7 +125,9 @@ class Region:
         raise InputError(f"region '{spec}': use sphere:x,y,z,r or box:x0,y0,z0,x1,y1,z1 (metres, object frame)")
 
 
-def touches_region(obj: GraspObject, poses: torch.Tensor, region: Region, tol: float = CONTACT_TOLERANCE) -> torch.Tensor:
+def touches_region(
+    obj: GraspObject, poses: torch.Tensor, region: Region, tol: float = CONTACT_TOLERANCE
+) -> torch.Tensor:
     """(N,) whether any hand surface point within ``tol`` of (or inside) the object lies in the region."""
     hand = load_hand()
     with torch.no_grad():
@@ -143,7 +150,9 @@ class RegionPreference:
 
     def __init__(self, region: Region, base=None, rest: int = UNLABELLED):
         if rest not in (NOT_PREFERRED, UNLABELLED):
-            raise InputError("the grasps that avoid the region outside the top k are either not preferred (-1) or left out (0)")
+            raise InputError(
+                "the grasps that avoid the region outside the top k are either not preferred (-1) or left out (0)"
+            )
         self.region = region
         self.base = base if base is not None else SimPreference()
         self.rest = rest

@@ -56,10 +56,15 @@ def plan_runs(objects: Sequence[GraspObject], mode: str, out: str | Path, nested
     return [RunPlan(g, out / (g[0].name if per_object else DATASET_RUN)) for g in groups]
 
 
-def evolve_runs(base: str | Path, plans: Sequence[RunPlan], cfg: EvolveConfig,
-                source_for: Callable[[RunPlan], PreferenceSource | BatchSource],
-                evaluator_for: Callable[[RunPlan], Evaluator | None] = lambda plan: None, fresh: bool = False,
-                desc: str = "evolving objects") -> list[RunResult]:  # fmt: skip
+def evolve_runs(
+    base: str | Path,
+    plans: Sequence[RunPlan],
+    cfg: EvolveConfig,
+    source_for: Callable[[RunPlan], PreferenceSource | BatchSource],
+    evaluator_for: Callable[[RunPlan], Evaluator | None] = lambda plan: None,
+    fresh: bool = False,
+    desc: str = "evolving objects",
+) -> list[RunResult]:
     """Run every plan from the model at ``base`` (``fresh``: delete its folder first, else resume it).
 
     A preference source runs rounds up to ``cfg.rounds`` and plots them; a batch source (the label

@@ -8,8 +8,8 @@ from typing import NamedTuple
 import torch
 
 from evograsp.hpo.config import TARGETS
-from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
 from evograsp.hpo.lora import AdaptedModel
+from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
 from evograsp.schedulers import ConsistencyScheduler
 
 
@@ -22,9 +22,16 @@ class StepTerms(NamedTuple):
     estimate: torch.Tensor
 
 
-def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor,
-                          trajectory: torch.Tensor, timesteps: list[int], step: int, target: str = "next",
-                          mean_ref: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+def transition_log_ratios(
+    model: AdaptedModel,
+    tokens: torch.Tensor,
+    obj_index: torch.Tensor,
+    trajectory: torch.Tensor,
+    timesteps: list[int],
+    step: int,
+    target: str = "next",
+    mean_ref: torch.Tensor | None = None,
+) -> torch.Tensor:
     """log πθ(x_{n-1} | x_n) − log πref(x_{n-1} | x_n) for the ``step``-th stochastic transition.
 
     trajectory (K + 1, N, D): x at τ_K (initial noise), …, the final sample; ``step`` in 0 … K − 2.
@@ -33,8 +40,14 @@ def transition_log_ratios(model: AdaptedModel, tokens: torch.Tensor, obj_index: 
     return transition_terms(model, tokens, obj_index, trajectory, timesteps, step, target, mean_ref).log_ratio
 
 
-def _consistency_estimate(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
-                          timesteps: list[int], step: int) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+def _consistency_estimate(
+    model: AdaptedModel,
+    tokens: torch.Tensor,
+    obj_index: torch.Tensor,
+    trajectory: torch.Tensor,
+    timesteps: list[int],
+    step: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(f(x_n, τ_n), ᾱ_s) of the ``step``-th transition under the network as it is called: the
     consistency estimate of the final grasp; the step's mean is √ᾱ_s f."""
     cfg = model.model.config
@@ -46,19 +59,33 @@ def _consistency_estimate(model: AdaptedModel, tokens: torch.Tensor, obj_index: 
     return sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t), sch.alpha_bar(s, x_t)
 
 
-def reference_means(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
-                    timesteps: list[int], step: int, adapted: bool = False) -> torch.Tensor:  # fmt: skip
+def reference_means(
+    model: AdaptedModel,
+    tokens: torch.Tensor,
+    obj_index: torch.Tensor,
+    trajectory: torch.Tensor,
+    timesteps: list[int],
+    step: int,
+    adapted: bool = False,
+) -> torch.Tensor:
     """The reference policy's mean of the ``step``-th transition (N, D), without gradients: the base
     network (adapter disabled), or with ``adapted=True`` the adapted network as it is now — a reference
     that moves with the policy (see ``EvolveConfig.reference``)."""
-    with torch.no_grad(), (contextlib.nullcontext() if adapted else model.reference()):
+    with torch.no_grad(), contextlib.nullcontext() if adapted else model.reference():
         f, a_s = _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)
         return a_s.sqrt() * f
 
 
-def transition_terms(model: AdaptedModel, tokens: torch.Tensor, obj_index: torch.Tensor, trajectory: torch.Tensor,
-                     timesteps: list[int], step: int, target: str = "next",
-                     mean_ref: torch.Tensor | None = None) -> StepTerms:  # fmt: skip
+def transition_terms(
+    model: AdaptedModel,
+    tokens: torch.Tensor,
+    obj_index: torch.Tensor,
+    trajectory: torch.Tensor,
+    timesteps: list[int],
+    step: int,
+    target: str = "next",
+    mean_ref: torch.Tensor | None = None,
+) -> StepTerms:
     """(log-ratio (N,), KL(πθ ‖ πref) (N,), consistency estimate f_θ(x_n, τ_n) (N, D)) of the
     ``step``-th stochastic transition.
 

@@ -36,7 +36,7 @@ class BatchSource(Protocol):
 
     name: str
 
-    def evolve(self, evolver: "Evolver", limit: int | None = None) -> list[dict]: ...
+    def evolve(self, evolver: Evolver, limit: int | None = None) -> list[dict]: ...
 
 
 def label_sample(source: PreferenceSource, objects: Sequence[GraspObject], res: SampleResult) -> Labels:

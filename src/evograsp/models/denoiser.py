@@ -16,7 +16,9 @@ class ResBlock(nn.Module):
         super().__init__()
         self.norm = nn.LayerNorm(width, elementwise_affine=False)
         self.film = nn.Linear(width, 2 * width)
-        self.mlp = nn.Sequential(nn.Linear(width, ratio * width), nn.SiLU(), nn.Dropout(dropout), nn.Linear(ratio * width, width))
+        self.mlp = nn.Sequential(
+            nn.Linear(width, ratio * width), nn.SiLU(), nn.Dropout(dropout), nn.Linear(ratio * width, width)
+        )
 
     def forward(self, x: torch.Tensor, temb: torch.Tensor) -> torch.Tensor:
         scale, shift = self.film(temb).chunk(2, -1)

@@ -47,9 +47,13 @@ class PointIndex:
     neighbours2: torch.Tensor
 
     @staticmethod
-    def stack(items: list["PointIndex"]) -> "PointIndex":
-        return PointIndex(*(torch.stack([getattr(i, f) for i in items]) for f in
-                            ("centres1", "neighbours1", "centres2", "neighbours2")))  # fmt: skip
+    def stack(items: list[PointIndex]) -> PointIndex:
+        return PointIndex(
+            *(
+                torch.stack([getattr(i, f) for i in items])
+                for f in ("centres1", "neighbours1", "centres2", "neighbours2")
+            )
+        )
 
 
 def build_point_index(points: torch.Tensor, cfg: EncoderConfig) -> PointIndex:

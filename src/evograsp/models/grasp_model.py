@@ -34,7 +34,7 @@ class ObjectBatch:
     centroids: torch.Tensor
     index: PointIndex
 
-    def rotated(self, rot: torch.Tensor) -> "ObjectBatch":
+    def rotated(self, rot: torch.Tensor) -> ObjectBatch:
         """The same objects rotated by rot (n, 3, 3) about their centroids (augmentation)."""
         xyz = self.clouds[..., :3] @ rot.transpose(1, 2)
         nrm = self.clouds[..., 3:] @ rot.transpose(1, 2)
@@ -62,8 +62,9 @@ def batch_objects(objs: list[GraspObject], model_cfg: ModelConfig, cache: dict |
         if cache is not None:
             cache[o.key] = item
         items.append(item)
-    return ObjectBatch(torch.stack([i[0] for i in items]), torch.stack([i[1] for i in items]),
-                       PointIndex.stack([i[2] for i in items]))  # fmt: skip
+    return ObjectBatch(
+        torch.stack([i[0] for i in items]), torch.stack([i[1] for i in items]), PointIndex.stack([i[2] for i in items])
+    )
 
 
 class GraspModel(nn.Module):
@@ -90,15 +91,17 @@ class GraspModel(nn.Module):
         """Write ``config.json`` + ``model.safetensors`` (``dtype=torch.float16`` halves the size)."""
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
-        state = {k: v.detach().to(dtype if v.is_floating_point() else v.dtype).contiguous().clone()
-                 for k, v in self.state_dict().items()}  # fmt: skip
+        state = {
+            k: v.detach().to(dtype if v.is_floating_point() else v.dtype).contiguous().clone()
+            for k, v in self.state_dict().items()
+        }
         data = save(state, metadata={"format": "evograsp.model", "kind": self.config.kind})
         atomic_write_bytes(path / WEIGHTS_NAME, data)
         self.config.save(path / CONFIG_NAME)
         return path
 
     @staticmethod
-    def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") -> "GraspModel":
+    def from_pretrained(path: str | Path, map_location: str | torch.device = "cpu") -> GraspModel:
         path = Path(path)
         if not (path / CONFIG_NAME).is_file() or not (path / WEIGHTS_NAME).is_file():
             raise InputError(f"{path} is not a model folder (needs {CONFIG_NAME} and {WEIGHTS_NAME})")
@@ -108,14 +111,20 @@ class GraspModel(nn.Module):
         try:
             state = load_file(str(path / WEIGHTS_NAME), device=str(map_location))
         except (SafetensorError, OSError, ValueError) as e:
-            raise InputError(f"{path / WEIGHTS_NAME}: unreadable or truncated safetensors file ({str(e).splitlines()[0]})") from None
+            raise InputError(
+                f"{path / WEIGHTS_NAME}: unreadable or truncated safetensors file ({str(e).splitlines()[0]})"
+            ) from None
         own = model.state_dict()
         missing = sorted(set(own) - set(state))
         unexpected = sorted(set(state) - set(own))
         wrong = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
         if missing or unexpected or wrong:
-            detail = (f"{len(missing)} missing, {len(unexpected)} unexpected, {len(wrong)} with other shapes"
-                      f" (e.g. {(missing + unexpected + wrong)[0]})")  # fmt: skip
-            raise InputError(f"{path}: weights do not match config.json ({detail}): a checkpoint of another model config?")
+            detail = (
+                f"{len(missing)} missing, {len(unexpected)} unexpected, {len(wrong)} with other shapes"
+                f" (e.g. {(missing + unexpected + wrong)[0]})"
+            )
+            raise InputError(
+                f"{path}: weights do not match config.json ({detail}): a checkpoint of another model config?"
+            )
         model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
         return model.eval()

@@ -9,8 +9,9 @@ from evograsp.errors import InputError
 
 #: CoACD settings: concavity threshold 0.08 and ≤ 16 pieces balance fidelity (Pen. measured on the
 #: exact mesh anyway) against simulation speed; tree search trimmed for a few seconds per object.
-COACD_PARAMS = dict(threshold=0.08, max_convex_hull=16, mcts_iterations=60, resolution=1000,
-                    preprocess_resolution=30, seed=0)  # fmt: skip
+COACD_PARAMS = dict(
+    threshold=0.08, max_convex_hull=16, mcts_iterations=60, resolution=1000, preprocess_resolution=30, seed=0
+)
 #: A mesh whose volume is within this fraction of its hull's is used as its own hull.
 CONVEX_TOLERANCE = 0.01
 

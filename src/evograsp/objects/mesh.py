@@ -47,7 +47,9 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
         # a binary file that is no valid mesh makes trimesh retry it as text (and reach for an optional decoder)
         raise InputError(f"cannot read mesh {path}: not a valid {path.suffix.lower()} file") from None
     except Exception as e:  # trimesh raises many types for broken files
-        raise InputError(f"cannot read mesh {path}: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}") from None
+        raise InputError(
+            f"cannot read mesh {path}: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+        ) from None
     if not isinstance(mesh, trimesh.Trimesh):
         raise InputError(f"{path} holds no triangle mesh")
     return mesh
@@ -69,7 +71,9 @@ def validate_mesh(mesh: trimesh.Trimesh, name: str, scale: float = 1.0) -> tuple
     if len(v) == 0 or len(f) == 0:
         raise InputError(f"{name}: the mesh is empty ({len(v)} vertices, {len(f)} faces)")
     if not np.isfinite(v).all():
-        raise InputError(f"{name}: the mesh has {int((~np.isfinite(v)).any(1).sum())} vertices with NaN or infinite coordinates")
+        raise InputError(
+            f"{name}: the mesh has {int((~np.isfinite(v)).any(1).sum())} vertices with NaN or infinite coordinates"
+        )
     if f.min() < 0 or f.max() >= len(v):
         raise InputError(f"{name}: the mesh has faces that index missing vertices")
     v = v * scale
@@ -94,7 +98,7 @@ def validate_mesh(mesh: trimesh.Trimesh, name: str, scale: float = 1.0) -> tuple
         trimesh.repair.fix_winding(out)
         repaired = True
     trimesh.repair.fix_normals(out)
-    info = MeshInfo(bool(out.is_watertight), repaired, int(len(out.faces)), tuple(float(x) for x in out.extents))
+    info = MeshInfo(bool(out.is_watertight), repaired, len(out.faces), tuple(float(x) for x in out.extents))
     return out, info
 
 

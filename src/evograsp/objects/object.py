@@ -71,8 +71,16 @@ def _save_npz(path: Path, arrays: dict) -> None:
 
 
 def _cache_key(content: str, scale: float, n_points: int, seed: int) -> str:
-    params = dict(v=CACHE_VERSION, content=content, scale=float(scale), n=n_points, seed=seed,
-                  voxel=DEFAULT_VOXEL, margin=DEFAULT_MARGIN, coacd=COACD_PARAMS)  # fmt: skip
+    params = dict(
+        v=CACHE_VERSION,
+        content=content,
+        scale=float(scale),
+        n=n_points,
+        seed=seed,
+        voxel=DEFAULT_VOXEL,
+        margin=DEFAULT_MARGIN,
+        coacd=COACD_PARAMS,
+    )
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -87,13 +95,21 @@ def _build(name, mesh, info, key, source, scale, n_points, seed) -> GraspObject:
         sdf = SDFGrid.from_mesh(mesh)
         _save_npz(path, dict(points=pts, normals=nrm, sdf=sdf.values.numpy(), lo=sdf.lo.numpy(), hi=sdf.hi.numpy()))
     return GraspObject(
-        name=name, mesh=mesh, info=info, points=torch.as_tensor(pts, dtype=torch.float32),
-        normals=torch.as_tensor(nrm, dtype=torch.float32), sdf=sdf, key=key, source=source, scale=scale,
-    )  # fmt: skip
+        name=name,
+        mesh=mesh,
+        info=info,
+        points=torch.as_tensor(pts, dtype=torch.float32),
+        normals=torch.as_tensor(nrm, dtype=torch.float32),
+        sdf=sdf,
+        key=key,
+        source=source,
+        scale=scale,
+    )
 
 
-def load_object(path: str | Path, scale: float = 1.0, name: str | None = None, n_points: int = NUM_POINTS,
-                seed: int = 0) -> GraspObject:  # fmt: skip
+def load_object(
+    path: str | Path, scale: float = 1.0, name: str | None = None, n_points: int = NUM_POINTS, seed: int = 0
+) -> GraspObject:
     """Load a mesh file (obj, stl, ply, glb, gltf, off) as a :class:`GraspObject`."""
     path = Path(path)
     mesh, info = load_mesh(path, scale)
@@ -101,10 +117,13 @@ def load_object(path: str | Path, scale: float = 1.0, name: str | None = None, n
     return _build(name or path.stem, mesh, info, key, str(path), scale, n_points, seed)
 
 
-def object_from_mesh(mesh: trimesh.Trimesh, name: str, scale: float = 1.0, n_points: int = NUM_POINTS,
-                     seed: int = 0) -> GraspObject:  # fmt: skip
+def object_from_mesh(
+    mesh: trimesh.Trimesh, name: str, scale: float = 1.0, n_points: int = NUM_POINTS, seed: int = 0
+) -> GraspObject:
     """Wrap an in-memory mesh (e.g. a generated primitive) as a :class:`GraspObject`."""
     mesh, info = validate_mesh(mesh, name, scale)
-    digest = hashlib.sha256(np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes()).hexdigest()
+    digest = hashlib.sha256(
+        np.ascontiguousarray(mesh.vertices).tobytes() + np.ascontiguousarray(mesh.faces).tobytes()
+    ).hexdigest()
     key = _cache_key(digest, 1.0, n_points, seed)
     return _build(name, mesh, info, key, "", scale, n_points, seed)

@@ -21,7 +21,9 @@ def farthest_point_sampling(points: np.ndarray, k: int, start: int = 0) -> np.nd
     return idx
 
 
-def surface_point_cloud(mesh: trimesh.Trimesh, n: int = 2048, seed: int = 0, oversample: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def surface_point_cloud(
+    mesh: trimesh.Trimesh, n: int = 2048, seed: int = 0, oversample: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
     """(n, 3) points and (n, 3) unit outward normals on the surface: ``oversample × n`` area-uniform
     samples thinned to ``n`` by farthest point sampling. Deterministic for a given seed."""
     rng = np.random.default_rng(seed)

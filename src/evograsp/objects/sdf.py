@@ -82,20 +82,23 @@ class SDFGrid:
     hi: torch.Tensor  # (3,)
 
     @staticmethod
-    def from_mesh(mesh: trimesh.Trimesh, voxel: float = DEFAULT_VOXEL, margin: float = DEFAULT_MARGIN) -> "SDFGrid":
+    def from_mesh(mesh: trimesh.Trimesh, voxel: float = DEFAULT_VOXEL, margin: float = DEFAULT_MARGIN) -> SDFGrid:
         lo = mesh.bounds[0] - margin
         hi = mesh.bounds[1] + margin
         n = np.clip(np.ceil((hi - lo) / voxel).astype(int) + 1, 8, MAX_CELLS)
         axes = [np.linspace(lo[i], hi[i], n[i]) for i in range(3)]
         values = grid_sdf(mesh, axes)
-        return SDFGrid(torch.tensor(values, dtype=torch.float32), torch.tensor(lo, dtype=torch.float32),
-                       torch.tensor(hi, dtype=torch.float32))  # fmt: skip
+        return SDFGrid(
+            torch.tensor(values, dtype=torch.float32),
+            torch.tensor(lo, dtype=torch.float32),
+            torch.tensor(hi, dtype=torch.float32),
+        )
 
     @property
     def voxel(self) -> torch.Tensor:
         return (self.hi - self.lo) / (torch.tensor(self.values.shape, dtype=self.lo.dtype) - 1)
 
-    def to(self, dtype=None, device=None) -> "SDFGrid":
+    def to(self, dtype=None, device=None) -> SDFGrid:
         return SDFGrid(self.values.to(device, dtype), self.lo.to(device, dtype), self.hi.to(device, dtype))
 
     @functools.cached_property
@@ -175,13 +178,13 @@ class SDFBank:
     def __len__(self) -> int:
         return len(self.grids)
 
-    def to(self, dtype=None, device=None) -> "SDFBank":
+    def to(self, dtype=None, device=None) -> SDFBank:
         return SDFBank([g.to(dtype, device) for g in self.grids])
 
     def __call__(self, points: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
         return _by_object(index, points, lambda k, p: self.grids[k](p))
 
-    def bind(self, index: torch.Tensor) -> "BoundSDF":
+    def bind(self, index: torch.Tensor) -> BoundSDF:
         """A ``distance(points)`` callable for grasps whose objects are ``index`` (B,)."""
         return BoundSDF(self, index)
 

@@ -39,7 +39,9 @@ class PhysicsTerms:
         return w_spf * self.spf + w_erf * self.erf + w_srf * self.srf
 
 
-def spf(hand: HandModel, pose: torch.Tensor, distance: Distance, threshold: float = SPF_THRESHOLD, frames=None) -> torch.Tensor:
+def spf(
+    hand: HandModel, pose: torch.Tensor, distance: Distance, threshold: float = SPF_THRESHOLD, frames=None
+) -> torch.Tensor:
     d = distance(hand.contact_points(pose, frames)).abs()
     return torch.where(d < threshold, d, torch.zeros_like(d)).sum(-1)
 
@@ -86,6 +88,8 @@ def penetration_mm(hand: HandModel, pose: torch.Tensor, distance: Distance) -> t
     return erf(hand, pose, distance) * 1000.0
 
 
-def contact_count(hand: HandModel, pose: torch.Tensor, distance: Distance, tol: float = CONTACT_TOLERANCE) -> torch.Tensor:
+def contact_count(
+    hand: HandModel, pose: torch.Tensor, distance: Distance, tol: float = CONTACT_TOLERANCE
+) -> torch.Tensor:
     """Per grasp, the number of contact candidates within ``tol`` (5 mm) of the surface. (B, 33) → (B,)."""
     return (distance(hand.contact_points(pose)).abs() < tol).sum(-1)

@@ -1,6 +1,21 @@
 """Grasp sampling: schedulers driven by a model, with optional physics guidance."""
 
 from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.sampler import DEFAULT_REFINE_STEPS, SOLVERS, GraspSampler, SampleResult, check_sampling, make_scheduler
+from evograsp.sampling.sampler import (
+    DEFAULT_REFINE_STEPS,
+    SOLVERS,
+    GraspSampler,
+    SampleResult,
+    check_sampling,
+    make_scheduler,
+)
 
-__all__ = ["DEFAULT_REFINE_STEPS", "SOLVERS", "GraspSampler", "PhysicsGuidance", "SampleResult", "check_sampling", "make_scheduler"]
+__all__ = [
+    "DEFAULT_REFINE_STEPS",
+    "SOLVERS",
+    "GraspSampler",
+    "PhysicsGuidance",
+    "SampleResult",
+    "check_sampling",
+    "make_scheduler",
+]

@@ -48,7 +48,9 @@ def check_sampling(config: ModelConfig, steps: int, solver: str = "auto") -> Non
     if solver not in SOLVERS:
         raise InputError(f"unknown solver '{solver}' (one of {', '.join(SOLVERS)})")
     if config.kind == "consistency" and solver != "auto":
-        raise InputError(f"the {solver} solver is the teacher's: a consistency model samples with its own multistep scheduler")
+        raise InputError(
+            f"the {solver} solver is the teacher's: a consistency model samples with its own multistep scheduler"
+        )
     limit = config.schedule.num_train_timesteps
     if not 1 <= steps <= limit:
         raise InputError(f"sampling steps must be between 1 and {limit} (this model's training timesteps), got {steps}")
@@ -71,8 +73,16 @@ def make_scheduler(model: GraspModel, steps: int, solver: str = "auto"):
 class GraspSampler:
     """Generates grasps for objects. Object conditioning (FPS/kNN) is cached per object key."""
 
-    def __init__(self, model: GraspModel, hand: HandModel | None = None, erf_weight: float = 0.2, strength: float = 1.0,
-                 erf_reduce: str = "sum", refine_steps: int = 0, refine_size: float = 0.05):  # fmt: skip
+    def __init__(
+        self,
+        model: GraspModel,
+        hand: HandModel | None = None,
+        erf_weight: float = 0.2,
+        strength: float = 1.0,
+        erf_reduce: str = "sum",
+        refine_steps: int = 0,
+        refine_size: float = 0.05,
+    ):
         self.model = model.eval()
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)
         self.hand = hand or load_hand(n_surface=512)
@@ -84,8 +94,15 @@ class GraspSampler:
         return batch_objects(objs, self.model.config, self._cache)
 
     @torch.no_grad()
-    def sample(self, objs: GraspObject | list[GraspObject], num: int, steps: int = 4, guided: bool = True,
-               seed: int = 0, solver: str = "auto") -> SampleResult:  # fmt: skip
+    def sample(
+        self,
+        objs: GraspObject | list[GraspObject],
+        num: int,
+        steps: int = 4,
+        guided: bool = True,
+        seed: int = 0,
+        solver: str = "auto",
+    ) -> SampleResult:
         """``num`` grasps for each object; the same seed gives the same grasps."""
         objs = [objs] if isinstance(objs, GraspObject) else list(objs)
         start = time.perf_counter()
@@ -96,7 +113,10 @@ class GraspSampler:
         centroids = batch.centroids[obj_index]
         bank = SDFBank([o.sdf for o in objs])
         distance = bank.bind(obj_index)
-        to_pose = lambda x: self.model.normalizer.denormalize(x, centroids)  # noqa: E731
+
+        def to_pose(x):
+            return self.model.normalizer.denormalize(x, centroids)
+
         sch = make_scheduler(self.model, steps, solver)
         x = torch.randn(len(obj_index), self.model.config.denoiser.pose_dim, generator=gen)
         traj, noises = [x], []
@@ -116,5 +136,6 @@ class GraspSampler:
             traj[-1] = x
         poses = to_pose(x)
         poses = torch.cat([poses[:, :9], self.hand.clamp_joints(poses[:, JOINTS])], -1)
-        return SampleResult(poses, obj_index, torch.stack(traj), torch.stack(noises), ts,
-                            time.perf_counter() - start, guided)  # fmt: skip
+        return SampleResult(
+            poses, obj_index, torch.stack(traj), torch.stack(noises), ts, time.perf_counter() - start, guided
+        )

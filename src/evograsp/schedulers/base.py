@@ -18,7 +18,10 @@ def make_betas(cfg: ScheduleConfig) -> torch.Tensor:
         return torch.linspace(cfg.beta_start, cfg.beta_end, T, dtype=torch.float64)
     if cfg.beta_schedule == "cosine":
         s = 0.008
-        f = lambda t: math.cos((t / T + s) / (1 + s) * math.pi / 2) ** 2  # noqa: E731
+
+        def f(t):
+            return math.cos((t / T + s) / (1 + s) * math.pi / 2) ** 2
+
         return torch.tensor([min(1 - f(t + 1) / f(t), 0.999) for t in range(T)], dtype=torch.float64)
     raise ValueError(f"unknown beta_schedule {cfg.beta_schedule!r} (linear or cosine)")
 

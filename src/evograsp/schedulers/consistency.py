@@ -55,8 +55,14 @@ class ConsistencyScheduler(NoiseSchedule):
     def denoised(self, model_output: torch.Tensor, t, x_t: torch.Tensor) -> torch.Tensor:
         return self.consistency_function(model_output, t, x_t)
 
-    def step(self, model_output: torch.Tensor, t: int, x_t: torch.Tensor, noise: torch.Tensor | None = None,
-             generator: torch.Generator | None = None) -> StepOutput:  # fmt: skip
+    def step(
+        self,
+        model_output: torch.Tensor,
+        t: int,
+        x_t: torch.Tensor,
+        noise: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> StepOutput:
         f = self.consistency_function(model_output, t, x_t)
         s = self.previous(t)
         if s < 0:

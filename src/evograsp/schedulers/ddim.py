@@ -18,7 +18,9 @@ class DDIMScheduler(NoiseSchedule):
             raise ValueError(f"num_inference_steps must be in 1..{T}")
         self.timesteps = torch.linspace(T - 1, 0, num_inference_steps).round().long().unique_consecutive()
 
-    def step_to(self, model_output: torch.Tensor, t, s, x_t: torch.Tensor, noise: torch.Tensor | None = None) -> StepOutput:
+    def step_to(
+        self, model_output: torch.Tensor, t, s, x_t: torch.Tensor, noise: torch.Tensor | None = None
+    ) -> StepOutput:
         """x_t → x_s for arbitrary (per-sample) t > s ≥ -1."""
         x0 = self.predict_original(model_output, t, x_t)
         a_t, a_s = self.alpha_bar(t, x_t), self.alpha_bar(s, x_t)
@@ -28,8 +30,14 @@ class DDIMScheduler(NoiseSchedule):
             noise = torch.randn_like(x_t) if self.eta > 0 else torch.zeros_like(x_t)
         return StepOutput(mean + sigma * noise, x0, mean, sigma.expand_as(mean))
 
-    def step(self, model_output: torch.Tensor, t: int, x_t: torch.Tensor, noise: torch.Tensor | None = None,
-             generator: torch.Generator | None = None) -> StepOutput:  # fmt: skip
+    def step(
+        self,
+        model_output: torch.Tensor,
+        t: int,
+        x_t: torch.Tensor,
+        noise: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> StepOutput:
         if noise is None and self.eta > 0:
             noise = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype)
         return self.step_to(model_output, t, self.previous(t), x_t, noise)

@@ -16,8 +16,14 @@ class DDPMScheduler(NoiseSchedule):
             raise ValueError(f"num_inference_steps must be in 1..{T}")
         self.timesteps = torch.linspace(T - 1, 0, n).round().long().unique_consecutive()
 
-    def step(self, model_output: torch.Tensor, t: int, x_t: torch.Tensor, noise: torch.Tensor | None = None,
-             generator: torch.Generator | None = None) -> StepOutput:  # fmt: skip
+    def step(
+        self,
+        model_output: torch.Tensor,
+        t: int,
+        x_t: torch.Tensor,
+        noise: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> StepOutput:
         """One step t → s (the next timestep): the posterior q(x_s | x_t, x̂0)."""
         s = self.previous(t)
         x0 = self.predict_original(model_output, t, x_t)

@@ -1,11 +1,27 @@
 """The labelling store: human (and sim / rule) preference labels on sampled batches, in SQLite."""
 
 from evograsp.store.db import (
-    SOURCES, BatchClosedError, BatchInfo, GraspInfo, LabelRow, NewerSchemaError, ObjectInfo, Store, StoreError,
+    SOURCES,
+    BatchClosedError,
+    BatchInfo,
+    GraspInfo,
+    LabelRow,
+    NewerSchemaError,
+    ObjectInfo,
+    Store,
+    StoreError,
     UnknownGraspError,
-)  # fmt: skip
+)
 
 __all__ = [
-    "SOURCES", "BatchClosedError", "BatchInfo", "GraspInfo", "LabelRow", "NewerSchemaError", "ObjectInfo", "Store",
-    "StoreError", "UnknownGraspError",
-]  # fmt: skip
+    "SOURCES",
+    "BatchClosedError",
+    "BatchInfo",
+    "GraspInfo",
+    "LabelRow",
+    "NewerSchemaError",
+    "ObjectInfo",
+    "Store",
+    "StoreError",
+    "UnknownGraspError",
+]

@@ -228,7 +228,9 @@ class Store:
 
     def object(self, object_id: int) -> ObjectInfo:
         with self.reading() as con:
-            row = con.execute("SELECT id, name, mesh_path, scale, key FROM objects WHERE id = ?", (object_id,)).fetchone()
+            row = con.execute(
+                "SELECT id, name, mesh_path, scale, key FROM objects WHERE id = ?", (object_id,)
+            ).fetchone()
         if row is None:
             raise UnknownGraspError(f"no object {object_id} in {self.path}")
         return ObjectInfo(int(row[0]), row[1], row[2], float(row[3]), row[4])
@@ -246,8 +248,18 @@ class Store:
         return obj
 
     # ---- batches and grasps ---------------------------------------------------------------------
-    def add_batch(self, object_id: int, res, *, model_path: str | Path, model_sha256: str, adapter_round: int,
-                  seed: int, adapter_path: str | Path | None = None, run_dir: str | Path | None = None) -> int:  # fmt: skip
+    def add_batch(
+        self,
+        object_id: int,
+        res,
+        *,
+        model_path: str | Path,
+        model_sha256: str,
+        adapter_round: int,
+        seed: int,
+        adapter_path: str | Path | None = None,
+        run_dir: str | Path | None = None,
+    ) -> int:
         """Store one object's sampled batch (a :class:`~evograsp.sampling.SampleResult`) with its
         trajectories; returns the batch id. All grasps are written in one transaction."""
         poses, traj, noises = res.poses, res.trajectory, res.noises
@@ -255,8 +267,10 @@ class Store:
         if n == 0 or poses.shape != (n, POSE_DIM):
             raise StoreError(f"a batch needs poses of shape (N, {POSE_DIM}), got {tuple(poses.shape)}")
         if traj.shape != (k + 1, n, POSE_DIM) or noises.shape != (k, n, POSE_DIM):
-            raise StoreError(f"trajectory {tuple(traj.shape)} / noises {tuple(noises.shape)} do not match "
-                             f"{k} timesteps and {n} grasps")  # fmt: skip
+            raise StoreError(
+                f"trajectory {tuple(traj.shape)} / noises {tuple(noises.shape)} do not match "
+                f"{k} timesteps and {n} grasps"
+            )
         if len(torch.unique(res.obj_index)) != 1:
             raise StoreError("a stored batch holds the grasps of one object")
         for name, t in (("poses", poses), ("trajectory", traj), ("noises", noises)):
@@ -266,9 +280,20 @@ class Store:
             cur = con.execute(
                 "INSERT INTO batches (object_id, num, steps, timesteps, seed, guided, model_path, model_sha256,"
                 " adapter_round, adapter_path, run_dir, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (object_id, n, k, json.dumps([int(t) for t in res.timesteps]), int(seed), int(bool(res.guided)),
-                 str(model_path), model_sha256, int(adapter_round), None if adapter_path is None else str(adapter_path),
-                 None if run_dir is None else str(run_dir), time.time()),  # fmt: skip
+                (
+                    object_id,
+                    n,
+                    k,
+                    json.dumps([int(t) for t in res.timesteps]),
+                    int(seed),
+                    int(bool(res.guided)),
+                    str(model_path),
+                    model_sha256,
+                    int(adapter_round),
+                    None if adapter_path is None else str(adapter_path),
+                    None if run_dir is None else str(run_dir),
+                    time.time(),
+                ),
             )
             batch_id = int(cur.lastrowid)
             con.executemany(
@@ -284,17 +309,37 @@ class Store:
         with self.transaction() as con:
             n = self._batch_row(con, batch_id)["num"]
             if suc6.shape != (n,) or pen.shape != (n,):
-                raise StoreError(f"batch {batch_id} has {n} grasps: got {suc6.size} verdicts and {pen.size} penetrations")
-            con.executemany("UPDATE grasps SET sim_suc6 = ?, sim_pen_mm = ? WHERE batch_id = ? AND idx = ?",
-                            [(int(s), float(p), batch_id, i) for i, (s, p) in enumerate(zip(suc6, pen))])  # fmt: skip
+                raise StoreError(
+                    f"batch {batch_id} has {n} grasps: got {suc6.size} verdicts and {pen.size} penetrations"
+                )
+            con.executemany(
+                "UPDATE grasps SET sim_suc6 = ?, sim_pen_mm = ? WHERE batch_id = ? AND idx = ?",
+                [(int(s), float(p), batch_id, i) for i, (s, p) in enumerate(zip(suc6, pen))],
+            )
 
-    _BATCH_COLUMNS = ("id, object_id, num, steps, timesteps, seed, guided, model_path, model_sha256, adapter_round,"
-                      " adapter_path, run_dir, status, created")  # fmt: skip
+    _BATCH_COLUMNS = (
+        "id, object_id, num, steps, timesteps, seed, guided, model_path, model_sha256, adapter_round,"
+        " adapter_path, run_dir, status, created"
+    )
 
     @staticmethod
     def _batch_info(row) -> BatchInfo:
-        return BatchInfo(int(row[0]), int(row[1]), int(row[2]), int(row[3]), json.loads(row[4]), int(row[5]),
-                         bool(row[6]), row[7], row[8], int(row[9]), row[10], row[11], row[12], float(row[13]))  # fmt: skip
+        return BatchInfo(
+            int(row[0]),
+            int(row[1]),
+            int(row[2]),
+            int(row[3]),
+            json.loads(row[4]),
+            int(row[5]),
+            bool(row[6]),
+            row[7],
+            row[8],
+            int(row[9]),
+            row[10],
+            row[11],
+            row[12],
+            float(row[13]),
+        )
 
     def _batch_row(self, con: sqlite3.Connection, batch_id: int) -> dict:
         row = con.execute("SELECT id, num, status FROM batches WHERE id = ?", (batch_id,)).fetchone()
@@ -327,8 +372,9 @@ class Store:
     def grasps(self, batch_id: int) -> list[GraspInfo]:
         with self.reading() as con:
             self._batch_row(con, batch_id)
-            rows = con.execute("SELECT id, idx, sim_suc6, sim_pen_mm FROM grasps WHERE batch_id = ? ORDER BY idx",
-                               (batch_id,)).fetchall()  # fmt: skip
+            rows = con.execute(
+                "SELECT id, idx, sim_suc6, sim_pen_mm FROM grasps WHERE batch_id = ? ORDER BY idx", (batch_id,)
+            ).fetchall()
         return [GraspInfo(int(r[0]), int(r[1]), None if r[2] is None else bool(r[2]), r[3]) for r in rows]
 
     def poses(self, batch_id: int) -> torch.Tensor:
@@ -339,8 +385,9 @@ class Store:
         return torch.stack([_from_f32(r[0], (POSE_DIM,), "pose") for r in rows])
 
     # ---- labels ---------------------------------------------------------------------------------
-    def set_label(self, grasp_id: int, value: int, labeller: str, source: str = "human",
-                  batch_id: int | None = None) -> None:  # fmt: skip
+    def set_label(
+        self, grasp_id: int, value: int, labeller: str, source: str = "human", batch_id: int | None = None
+    ) -> None:
         """Record ``labeller``'s +1 (preferred) / −1 (not preferred) for a grasp, replacing their earlier
         value; 0 removes it. With ``batch_id``, the grasp must belong to that batch."""
         if isinstance(value, bool) or not isinstance(value, int) or value not in (1, -1, 0):
@@ -351,8 +398,10 @@ class Store:
         if isinstance(grasp_id, bool) or not isinstance(grasp_id, int):
             raise StoreError("grasp must be an integer id")
         with self.transaction() as con:
-            row = con.execute("SELECT g.batch_id, b.status FROM grasps g JOIN batches b ON b.id = g.batch_id"
-                              " WHERE g.id = ?", (grasp_id,)).fetchone()  # fmt: skip
+            row = con.execute(
+                "SELECT g.batch_id, b.status FROM grasps g JOIN batches b ON b.id = g.batch_id WHERE g.id = ?",
+                (grasp_id,),
+            ).fetchone()
             if row is None:
                 raise UnknownGraspError(f"no grasp {grasp_id} in the store")
             if batch_id is not None and row[0] != batch_id:
@@ -360,8 +409,10 @@ class Store:
             if row[1] != "open":
                 raise BatchClosedError(f"batch {row[0]} was taken for a round: it takes no more labels")
             if value == 0:
-                con.execute("DELETE FROM labels WHERE grasp_id = ? AND source = ? AND labeller = ?",
-                            (grasp_id, source, labeller))  # fmt: skip
+                con.execute(
+                    "DELETE FROM labels WHERE grasp_id = ? AND source = ? AND labeller = ?",
+                    (grasp_id, source, labeller),
+                )
             else:
                 now = time.time()
                 con.execute(
@@ -372,8 +423,10 @@ class Store:
                 )
 
     def labels(self, batch_id: int | None = None) -> list[LabelRow]:
-        sql = ("SELECT l.grasp_id, g.batch_id, g.idx, l.value, l.source, l.labeller, l.created, l.updated"
-               " FROM labels l JOIN grasps g ON g.id = l.grasp_id")  # fmt: skip
+        sql = (
+            "SELECT l.grasp_id, g.batch_id, g.idx, l.value, l.source, l.labeller, l.created, l.updated"
+            " FROM labels l JOIN grasps g ON g.id = l.grasp_id"
+        )
         args: tuple = ()
         if batch_id is not None:
             sql += " WHERE g.batch_id = ?"
@@ -409,24 +462,31 @@ class Store:
     def reopen_batch(self, batch_id: int) -> None:
         """closed → open, after a round that did not finish."""
         with self.transaction() as con:
-            con.execute("UPDATE batches SET status = 'open', closed_by = NULL WHERE id = ? AND status = 'closed'",
-                        (batch_id,))  # fmt: skip
+            con.execute(
+                "UPDATE batches SET status = 'open', closed_by = NULL WHERE id = ? AND status = 'closed'", (batch_id,)
+            )
 
     def closed_by(self, run_dir: str | Path) -> list[int]:
         """Ids of the batches that ``run_dir`` closed and has not recorded a round for."""
         with self.reading() as con:
-            rows = con.execute("SELECT id FROM batches WHERE status = 'closed' AND closed_by = ? ORDER BY id",
-                               (str(run_dir),)).fetchall()  # fmt: skip
+            rows = con.execute(
+                "SELECT id FROM batches WHERE status = 'closed' AND closed_by = ? ORDER BY id", (str(run_dir),)
+            ).fetchall()
         return [int(r[0]) for r in rows]
 
-    def record_round(self, batch_id: int, round: int, run_dir: str | Path, adapter_path: str | Path, record: dict) -> None:
+    def record_round(
+        self, batch_id: int, round: int, run_dir: str | Path, adapter_path: str | Path, record: dict
+    ) -> None:
         """The round learnt from a closed batch; marks the batch used."""
         with self.transaction() as con:
             status = self._batch_row(con, batch_id)["status"]
             if status != "closed":
                 raise BatchClosedError(f"batch {batch_id} is {status}: close it before recording its round")
-            con.execute("INSERT INTO rounds (batch_id, run_dir, round, adapter_path, record, created) VALUES (?, ?, ?, ?, ?, ?)",
-                        (batch_id, str(run_dir), int(round), str(adapter_path), json.dumps(record), time.time()))  # fmt: skip
+            con.execute(
+                "INSERT INTO rounds (batch_id, run_dir, round, adapter_path, record, created)"
+                " VALUES (?, ?, ?, ?, ?, ?)",
+                (batch_id, str(run_dir), int(round), str(adapter_path), json.dumps(record), time.time()),
+            )
             con.execute("UPDATE batches SET status = 'used' WHERE id = ?", (batch_id,))
 
     def rounds(self, run_dir: str | Path | None = None) -> list[dict]:
@@ -437,8 +497,17 @@ class Store:
             args = (str(run_dir),)
         with self.reading() as con:
             rows = con.execute(sql + " ORDER BY id", args).fetchall()
-        return [{"batch_id": r[0], "run_dir": r[1], "round": r[2], "adapter_path": r[3], "record": json.loads(r[4]),
-                 "created": r[5]} for r in rows]  # fmt: skip
+        return [
+            {
+                "batch_id": r[0],
+                "run_dir": r[1],
+                "round": r[2],
+                "adapter_path": r[3],
+                "record": json.loads(r[4]),
+                "created": r[5],
+            }
+            for r in rows
+        ]
 
     # ---- back to HPO ----------------------------------------------------------------------------
     def training_batch(self, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)):
@@ -453,15 +522,26 @@ class Store:
         info = self.batch(batch_id)
         n, k = info.num, info.steps
         with self.reading() as con:
-            rows = con.execute("SELECT idx, pose, trajectory, noises, sim_suc6, sim_pen_mm FROM grasps"
-                               " WHERE batch_id = ? ORDER BY idx", (batch_id,)).fetchall()  # fmt: skip
+            rows = con.execute(
+                "SELECT idx, pose, trajectory, noises, sim_suc6, sim_pen_mm FROM grasps"
+                " WHERE batch_id = ? ORDER BY idx",
+                (batch_id,),
+            ).fetchall()
         if [r[0] for r in rows] != list(range(n)):
             raise StoreError(f"batch {batch_id} is incomplete in the store ({len(rows)} of {n} grasps)")
         poses = torch.stack([_from_f32(r[1], (POSE_DIM,), "pose") for r in rows])
         traj = torch.stack([_from_f32(r[2], (k + 1, POSE_DIM), "trajectory") for r in rows], 1)
         noises = torch.stack([_from_f32(r[3], (k, POSE_DIM), "noise") for r in rows], 1)
-        res = SampleResult(poses, torch.full((n,), object_index, dtype=torch.long), traj, noises, list(info.timesteps),
-                           0.0, info.guided, {"store_batch": batch_id})  # fmt: skip
+        res = SampleResult(
+            poses,
+            torch.full((n,), object_index, dtype=torch.long),
+            traj,
+            noises,
+            list(info.timesteps),
+            0.0,
+            info.guided,
+            {"store_batch": batch_id},
+        )
         labels = self.resolved_labels(batch_id, sources)
         if all(r[4] is not None for r in rows):
             success = torch.tensor([bool(r[4]) for r in rows])
@@ -473,8 +553,10 @@ class Store:
     # ---- health ---------------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
         with self.reading() as con:
-            return {t: int(con.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0])
-                    for t in ("objects", "batches", "grasps", "labels", "rounds")}  # fmt: skip
+            return {
+                t: int(con.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0])
+                for t in ("objects", "batches", "grasps", "labels", "rounds")
+            }
 
     def integrity_check(self) -> str:
         """SQLite's ``PRAGMA integrity_check`` plus the foreign-key check: 'ok' when both pass."""

@@ -56,7 +56,9 @@ class StoredPreference:
         return [learn_batch(self.store, evolver, b.id, k, self.sources) for b, k in pending]
 
 
-def learn_batch(store: Store, evolver, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)) -> dict:
+def learn_batch(
+    store: Store, evolver, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)
+) -> dict:
     """Close a labelled batch, run ``evolver.learn`` on it as the evolver's next round, record the round."""
     run_dir = Path(evolver.out).resolve()
     store.close_batch(batch_id, run_dir)
@@ -92,4 +94,3 @@ def recover(store: Store, run_dir: str | Path) -> None:
             store.record_round(batch_id, r, run_dir, round_dir(run_dir, r) / "adapter", saved[batch_id])
         else:
             store.reopen_batch(batch_id)
-

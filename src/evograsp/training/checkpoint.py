@@ -16,14 +16,18 @@ from evograsp.data.safe_torch import load_pt
 CHECKPOINT_DIR = "checkpoint"
 
 
-def save_training_checkpoint(out: Path, step: int, modules: dict[str, torch.nn.Module], optimizer, lr_sched, extra: dict) -> Path:
+def save_training_checkpoint(
+    out: Path, step: int, modules: dict[str, torch.nn.Module], optimizer, lr_sched, extra: dict
+) -> Path:
     out = Path(out)
     tmp = out / f".{CHECKPOINT_DIR}.tmp"
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
     for name, m in modules.items():
-        save_file({k: v.detach().contiguous().clone() for k, v in m.state_dict().items()}, str(tmp / f"{name}.safetensors"))
+        save_file(
+            {k: v.detach().contiguous().clone() for k, v in m.state_dict().items()}, str(tmp / f"{name}.safetensors")
+        )
     state = {
         "step": step,
         "optimizer": optimizer.state_dict(),

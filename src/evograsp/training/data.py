@@ -45,7 +45,8 @@ class GraspTrainData:
     def __init__(self, grasps: GraspSet, model_cfg: ModelConfig, pose_noise: float = 0.0, noise_seed: int = 0):
         self.grasps = grasps
         self.objects: list[GraspObject] = [
-            load_object(o.mesh, o.scale, name=o.name) for o in progress(grasps.objects, desc="loading objects", unit="obj")
+            load_object(o.mesh, o.scale, name=o.name)
+            for o in progress(grasps.objects, desc="loading objects", unit="obj")
         ]
         self.conditioning = batch_objects(self.objects, model_cfg)
         self.sdf = SDFBank([o.sdf for o in self.objects])
@@ -75,9 +76,16 @@ class GraspTrainData:
             glob.append(torch.full((per_object,), k))
         rows, local, glob = torch.cat(rows), torch.cat(local), torch.cat(glob)
         rot = random_rotations(n_objects, gen) if augment else torch.eye(3).expand(n_objects, 3, 3).clone()
-        cond = ObjectBatch(self.conditioning.clouds[ids], self.conditioning.centroids[ids],
-                           type(self.conditioning.index)(*(getattr(self.conditioning.index, f)[ids] for f in
-                                                          ("centres1", "neighbours1", "centres2", "neighbours2"))))  # fmt: skip
+        cond = ObjectBatch(
+            self.conditioning.clouds[ids],
+            self.conditioning.centroids[ids],
+            type(self.conditioning.index)(
+                *(
+                    getattr(self.conditioning.index, f)[ids]
+                    for f in ("centres1", "neighbours1", "centres2", "neighbours2")
+                )
+            ),
+        )
         poses = rotate_poses(self.poses[rows], rot[local])
         return TrainBatch(poses, local, glob, cond.rotated(rot), rot, ids)
 
@@ -92,7 +100,9 @@ class GraspTrainData:
         return torch.cat(ps), torch.cat(cs)
 
 
-def degrade_poses(poses: torch.Tensor, sigma: float, seed: int, pivot: tuple[float, float, float] = (0.01, -0.03, 0.35)) -> torch.Tensor:
+def degrade_poses(
+    poses: torch.Tensor, sigma: float, seed: int, pivot: tuple[float, float, float] = (0.01, -0.03, 0.35)
+) -> torch.Tensor:
     """The paper's deliberately weak start: Gaussian noise on the hand poses — translation σ·5 cm,
     rotation σ·0.5 rad about a random axis through ``pivot`` (a point in front of the palm, in the
     root frame, so the hand turns in place rather than swinging on the forearm), joints σ·0.5 rad."""

@@ -81,8 +81,11 @@ class Trainer:
             self.model.load_state_dict(self.teacher.state_dict())
         self.data = GraspTrainData(grasps, self.model.config, cfg.pose_noise, cfg.seed)
         if cfg.stage == "teacher":
-            poses, cents = self.data.all_poses_rotated(torch.Generator().manual_seed(cfg.seed)) if cfg.augment else (
-                self.data.poses, self.data.centroids_of(grasps.object_index))  # fmt: skip
+            poses, cents = (
+                self.data.all_poses_rotated(torch.Generator().manual_seed(cfg.seed))
+                if cfg.augment
+                else (self.data.poses, self.data.centroids_of(grasps.object_index))
+            )
             self.model.normalizer.fit(poses, cents)
         # 512 surface points suffice for the training loss (the Pen. metric uses 2048)
         self.hand = load_hand(n_surface=512)
@@ -188,12 +191,22 @@ class Trainer:
                 bar.update(1)
                 if self.step % cfg.log_every == 0 or self.step == cfg.steps:
                     el = time.perf_counter() - start
-                    log.write({"step": self.step, "loss": float(loss.detach()), "grad_norm": float(gnorm),
-                               "lr": self.lr_sched.get_last_lr()[0], "steps_per_s": (self.step - last) / max(el, 1e-9), **logs})  # fmt: skip
+                    log.write(
+                        {
+                            "step": self.step,
+                            "loss": float(loss.detach()),
+                            "grad_norm": float(gnorm),
+                            "lr": self.lr_sched.get_last_lr()[0],
+                            "steps_per_s": (self.step - last) / max(el, 1e-9),
+                            **logs,
+                        }
+                    )
                     bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
                     start, last = time.perf_counter(), self.step
                 if self.step % cfg.checkpoint_every == 0 or self.step == cfg.steps:
-                    save_training_checkpoint(self.out, self.step, self._modules(), self.opt, self.lr_sched, {"stage": cfg.stage})
+                    save_training_checkpoint(
+                        self.out, self.step, self._modules(), self.opt, self.lr_sched, {"stage": cfg.stage}
+                    )
         if writer:
             bar.close()
             final = self.target if self.target is not None else self.model

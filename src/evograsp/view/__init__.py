@@ -5,6 +5,14 @@ from evograsp.view.html import scene_html, write_html
 from evograsp.view.scene import GraspScene, GraspView, body_frames, grasp_scene, hand_parts, scene_payload
 
 __all__ = [
-    "GraspScene", "GraspView", "body_frames", "build_glb_scene", "grasp_scene", "hand_parts", "scene_html",
-    "scene_payload", "write_glb", "write_html",
-]  # fmt: skip
+    "GraspScene",
+    "GraspView",
+    "body_frames",
+    "build_glb_scene",
+    "grasp_scene",
+    "hand_parts",
+    "scene_html",
+    "scene_payload",
+    "write_glb",
+    "write_html",
+]

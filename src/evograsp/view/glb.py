@@ -54,8 +54,9 @@ def build_glb_scene(scenes: GraspScene | list[GraspScene], layout: str = "grid")
                     if name not in used:
                         out.geometry[name] = _coloured(p.vertices, p.faces, HAND_RGBA[colour])
                         used.add(name)
-                    out.graph.update(frame_to=f"{s.name}_{row}_grasp{k}_{p.name}", matrix=offset @ g.frames[p.body],
-                                     geometry=name)  # fmt: skip
+                    out.graph.update(
+                        frame_to=f"{s.name}_{row}_grasp{k}_{p.name}", matrix=offset @ g.frames[p.body], geometry=name
+                    )
     return out
 
 

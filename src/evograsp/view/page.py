@@ -45,7 +45,8 @@ PAGE_BODY = r"""
     <button class="act" id="btn-all">show all</button></div>
   <div class="row app-only"><button class="act" id="btn-pref">preferred (1)</button>
     <button class="act" id="btn-not">not preferred (2)</button></div>
-  <div class="row app-only"><button class="act" id="btn-skip">skip (space)</button><button class="act" id="btn-clear">clear</button></div>
+  <div class="row app-only"><button class="act" id="btn-skip">skip (space)</button>
+    <button class="act" id="btn-clear">clear</button></div>
   <div class="row app-only"><button class="act" id="btn-evolve">Evolve</button></div>
   <div id="status"></div>
 </aside>
@@ -66,12 +67,17 @@ def render_page(mode: str, title: str, payload: dict | None = None) -> str:
         raise ValueError(f"page mode must be one of {MODES}")
     if (payload is None) != (mode == "app"):
         raise ValueError("the static and serve pages embed their scene; the app page fetches it")
-    data = "" if payload is None else f'<script type="application/json" id="evograsp-scene">{_script_json(payload)}</script>\n'
+    data = (
+        ""
+        if payload is None
+        else f'<script type="application/json" id="evograsp-scene">{_script_json(payload)}</script>\n'
+    )
+    config = _script_json({"mode": mode, "title": title})
     return (
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         '<link rel="icon" href="data:,">\n'
         f"<title>{html.escape(title)}</title>\n<style>\n{PAGE_CSS}</style></head>\n<body>{PAGE_BODY}"
-        f'<script type="application/json" id="evograsp-config">{_script_json({"mode": mode, "title": title})}</script>\n'
+        f'<script type="application/json" id="evograsp-config">{config}</script>\n'
         f"{data}<script>\n{RENDERER_JS}</script>\n<script>\n{PAGE_JS}</script>\n</body></html>\n"
     )

@@ -53,8 +53,11 @@ def hand_parts() -> tuple[HandPart, ...]:
         mujoco.mju_quat2Mat(rot, model.geom_quat[g])
         local = model.mesh_vert[v0 : v0 + nv] @ rot.reshape(3, 3).T + model.geom_pos[g]
         body = bodies.index(model.body(model.geom_bodyid[g]).name)
-        parts.append(HandPart(name[len("robot0:V_") :], body, local.astype(np.float32),
-                              model.mesh_face[f0 : f0 + nf].astype(np.int32)))  # fmt: skip
+        parts.append(
+            HandPart(
+                name[len("robot0:V_") :], body, local.astype(np.float32), model.mesh_face[f0 : f0 + nf].astype(np.int32)
+            )
+        )
     return tuple(parts)
 
 
@@ -113,8 +116,9 @@ def _optional(values, n: int, what: str, cast):
     return values
 
 
-def grasp_scene(obj, poses: torch.Tensor, labels=None, suc6=None, pen_mm=None, titles=None, ids=None,
-                name: str | None = None) -> GraspScene:  # fmt: skip
+def grasp_scene(
+    obj, poses: torch.Tensor, labels=None, suc6=None, pen_mm=None, titles=None, ids=None, name: str | None = None
+) -> GraspScene:
     """A scene of one object and its grasps.
 
     ``obj``: a :class:`~evograsp.objects.GraspObject` or a ``trimesh.Trimesh`` (object frame, metres);
@@ -131,9 +135,15 @@ def grasp_scene(obj, poses: torch.Tensor, labels=None, suc6=None, pen_mm=None, t
     pen_mm = _optional(pen_mm, n, "penetrations", float)
     ids = _optional(ids, n, "ids", int)
     titles = _optional(titles, n, "titles", str)
-    grasps = [GraspView(frames[k], titles[k] or f"grasp {k + 1}", labels[k], suc6[k], pen_mm[k], ids[k]) for k in range(n)]
-    return GraspScene(name or getattr(obj, "name", "object"), np.asarray(mesh.vertices, dtype=np.float32),
-                      np.asarray(mesh.faces, dtype=np.int32), grasps)  # fmt: skip
+    grasps = [
+        GraspView(frames[k], titles[k] or f"grasp {k + 1}", labels[k], suc6[k], pen_mm[k], ids[k]) for k in range(n)
+    ]
+    return GraspScene(
+        name or getattr(obj, "name", "object"),
+        np.asarray(mesh.vertices, dtype=np.float32),
+        np.asarray(mesh.faces, dtype=np.int32),
+        grasps,
+    )
 
 
 def _b64(a: np.ndarray, dtype: str) -> str:
@@ -144,12 +154,28 @@ def scene_payload(scenes: GraspScene | list[GraspScene], title: str = "evograsp"
     """The JSON the viewer page draws: the hand parts once, then each scene's object and grasp frames
     (little-endian float32 / uint32 arrays in base64; 4×4 matrices column-major, as WebGL takes them)."""
     scenes = [scenes] if isinstance(scenes, GraspScene) else list(scenes)
-    hand = [{"name": p.name, "body": p.body, "positions": _b64(p.vertices, "<f4"), "indices": _b64(p.faces, "<u4")}
-            for p in hand_parts()]  # fmt: skip
+    hand = [
+        {"name": p.name, "body": p.body, "positions": _b64(p.vertices, "<f4"), "indices": _b64(p.faces, "<u4")}
+        for p in hand_parts()
+    ]
     out = []
     for s in scenes:
-        grasps = [{"title": g.title, "label": g.label, "suc6": g.suc6, "pen_mm": g.pen_mm, "id": g.id,
-                   "frames": _b64(np.transpose(g.frames, (0, 2, 1)), "<f4")} for g in s.grasps]  # fmt: skip
-        out.append({"name": s.name, "object": {"positions": _b64(s.vertices, "<f4"), "indices": _b64(s.faces, "<u4")},
-                    "grasps": grasps})  # fmt: skip
+        grasps = [
+            {
+                "title": g.title,
+                "label": g.label,
+                "suc6": g.suc6,
+                "pen_mm": g.pen_mm,
+                "id": g.id,
+                "frames": _b64(np.transpose(g.frames, (0, 2, 1)), "<f4"),
+            }
+            for g in s.grasps
+        ]
+        out.append(
+            {
+                "name": s.name,
+                "object": {"positions": _b64(s.vertices, "<f4"), "indices": _b64(s.faces, "<u4")},
+                "grasps": grasps,
+            }
+        )
     return {"format": SCENE_FORMAT, "version": SCENE_VERSION, "title": title, "hand": hand, "scenes": out}

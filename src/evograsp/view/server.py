@@ -59,11 +59,11 @@ class Response:
     content_type: str
 
     @staticmethod
-    def json(data, status: int = 200) -> "Response":
+    def json(data, status: int = 200) -> Response:
         return Response(status, json.dumps(_finite(data), allow_nan=False).encode(), "application/json")
 
     @staticmethod
-    def html(text: str) -> "Response":
+    def html(text: str) -> Response:
         return Response(200, text.encode(), "text/html; charset=utf-8")
 
 
@@ -86,7 +86,7 @@ def _handler_class(routes: dict[tuple[str, str], Handler], errors: tuple[tuple[t
         server_version = "evograsp"
         protocol_version = "HTTP/1.1"
 
-        def log_message(self, fmt, *args):  # noqa: D401 - the stdlib's name
+        def log_message(self, fmt, *args):
             if not quiet:
                 sys.stderr.write(f"{self.address_string()} {fmt % args}\n")
 
@@ -162,8 +162,14 @@ class WebServer:
     """Serve ``routes`` on ``host:port`` (port 0: any free port); ``errors`` maps exception types raised
     by routes to HTTP statuses (first match wins)."""
 
-    def __init__(self, routes: dict[tuple[str, str], Handler], host: str = "127.0.0.1", port: int = 0,
-                 errors: tuple[tuple[type, int], ...] = (), quiet: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        routes: dict[tuple[str, str], Handler],
+        host: str = "127.0.0.1",
+        port: int = 0,
+        errors: tuple[tuple[type, int], ...] = (),
+        quiet: bool = True,
+    ):
         self.httpd = ThreadingHTTPServer((host, port), _handler_class(routes, errors, quiet))
         self.httpd.daemon_threads = True
         self._thread: threading.Thread | None = None
@@ -190,7 +196,7 @@ class WebServer:
         finally:
             self.httpd.server_close()
 
-    def start(self) -> "WebServer":
+    def start(self) -> WebServer:
         """Serve from a background thread (tests, notebooks)."""
         self._thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
         self._thread.start()
