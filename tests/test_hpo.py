@@ -7,17 +7,29 @@ import json
 import pytest
 import torch
 import trimesh
-from tiny import tiny_model
 
 from evograsp.errors import InputError
 from evograsp.hpo import (
-    AdaptedModel, CallablePreference, EvolveConfig, Evolver, LoraSettings, Region, RegionPreference, diffusion_dpo_loss,
-    gaussian_kl, gaussian_log_ratio, hpo_loss, load_adapter, top_k_preferred,
-)  # fmt: skip
+    AdaptedModel,
+    CallablePreference,
+    EvolveConfig,
+    Evolver,
+    LoraSettings,
+    Region,
+    RegionPreference,
+    diffusion_dpo_loss,
+    gaussian_kl,
+    gaussian_log_ratio,
+    hpo_loss,
+    load_adapter,
+    top_k_preferred,
+)
 from evograsp.hpo.evolve import adapt_lr
 from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
+from evograsp.jsonio import read_jsonl
 from evograsp.objects import object_from_mesh
 from evograsp.sampling import GraspSampler
+from tiny import tiny_model
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +65,10 @@ def test_loss_gradient_raises_preferred_and_lowers_rejected_log_probs(kind):
     x[labels < 0] -= 1.0
     shift = torch.zeros(4, requires_grad=True)
     opt = torch.optim.SGD([shift], lr=0.05)
-    logp = lambda: torch.distributions.Normal(ref_mean + shift, std).log_prob(x).sum(-1)  # noqa: E731
+
+    def logp():
+        return torch.distributions.Normal(ref_mean + shift, std).log_prob(x).sum(-1)
+
     before = logp().detach()
     for _ in range(20):
         r = gaussian_log_ratio(x, ref_mean + shift, ref_mean, std)
@@ -80,14 +95,19 @@ def test_kl_penalty_is_the_gaussian_kl_and_pulls_a_drifted_policy_back():
     g = torch.Generator().manual_seed(0)
     m, m_ref = torch.randn(4, 33, generator=g), torch.randn(4, 33, generator=g)
     std = torch.full((4, 33), 0.5)
-    expected = torch.distributions.kl_divergence(torch.distributions.Normal(m, std), torch.distributions.Normal(m_ref, std)).sum(-1)
+    expected = torch.distributions.kl_divergence(
+        torch.distributions.Normal(m, std), torch.distributions.Normal(m_ref, std)
+    ).sum(-1)
     assert torch.allclose(gaussian_kl(m, m_ref, std), expected, atol=1e-4)
     assert torch.equal(gaussian_kl(m_ref, m_ref, std), torch.zeros(4))
     # far beyond the clip the preference term is silent, the penalty is not: it points back to the reference
     shift = torch.full((1, 33), 3.0, requires_grad=True)
     x = torch.zeros(1, 33)
     r = gaussian_log_ratio(x, shift, torch.zeros(1, 33), torch.ones(1, 33))
-    (hpo_loss(r, torch.tensor([1]), beta=1.0, clip=2.0) + gaussian_kl(shift, torch.zeros(1, 33), torch.ones(1, 33)).mean()).backward()
+    (
+        hpo_loss(r, torch.tensor([1]), beta=1.0, clip=2.0)
+        + gaussian_kl(shift, torch.zeros(1, 33), torch.ones(1, 33)).mean()
+    ).backward()
     assert (shift.grad > 0).all()  # gradient descent lowers the shift
 
 
@@ -109,7 +129,9 @@ def test_lora_with_b_zero_equals_base_and_adapter_roundtrip(base, obj, tmp_path)
         d = GraspSampler(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
     assert torch.equal(a.poses, d.poses)  # adapter disabled = the reference policy
     adapted.save(tmp_path / "ad")
-    assert (tmp_path / "ad" / "adapter_config.json").is_file() and (tmp_path / "ad" / "adapter_model.safetensors").is_file()
+    assert (tmp_path / "ad" / "adapter_config.json").is_file() and (
+        tmp_path / "ad" / "adapter_model.safetensors"
+    ).is_file()
     loaded = load_adapter(base, tmp_path / "ad")
     e = GraspSampler(loaded.model).sample(obj, 4, steps=2, guided=False, seed=0)
     assert torch.equal(c.poses, e.poses)
@@ -179,8 +201,9 @@ def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, ob
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     cfg = EvolveConfig(rounds=2, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, reference="previous", kl=0.0)
     recs = Evolver(base, [obj], pref, cfg, tmp_path / "prev").run()
-    fixed = Evolver(base, [obj], pref, EvolveConfig(**{**cfg.to_dict(), "reference": "base", "lora": cfg.lora}),
-                    tmp_path / "base").run()  # fmt: skip
+    fixed = Evolver(
+        base, [obj], pref, EvolveConfig(**{**cfg.to_dict(), "reference": "base", "lora": cfg.lora}), tmp_path / "base"
+    ).run()
     assert recs[1]["loss"] == pytest.approx(fixed[1]["loss"])  # round 1: the policy at its start is the base
     assert recs[2]["loss"] != pytest.approx(fixed[2]["loss"])
     assert recs[1]["pref_accuracy"] > 0.8
@@ -227,16 +250,24 @@ def test_evolve_loop_learns_a_preference_and_resumes(base, obj, tmp_path):
     assert (tmp_path / "rounds" / "round_002" / "adapter" / "adapter_model.safetensors").is_file()
     assert (tmp_path / "evolution.png").is_file()
     # resume: a new Evolver continues at round 3 from the saved adapter
-    ev = Evolver(base, [obj], pref, EvolveConfig(rounds=3, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False), tmp_path)
+    ev = Evolver(
+        base, [obj], pref, EvolveConfig(rounds=3, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False), tmp_path
+    )
     assert ev.next_round == 3
     ev.run()
-    lines = [json.loads(l) for l in (tmp_path / "evolve.jsonl").read_text().splitlines()]
+    lines = read_jsonl(tmp_path / "evolve.jsonl")
     assert [r["round"] for r in lines] == [0, 1, 2, 3]
     # after the first update (θ = reference before it) the implicit reward ranks preferred grasps first
     assert lines[1]["pref_accuracy"] > 0.8
     # resuming with other settings would mix two configurations in one run: refused, nothing touched
-    with pytest.raises(InputError, match="pull 0.2 → 0.0"):
-        Evolver(base, [obj], pref, EvolveConfig(rounds=4, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, pull=0.0), tmp_path)
+    with pytest.raises(InputError, match=r"pull 0\.2 → 0\.0"):
+        Evolver(
+            base,
+            [obj],
+            pref,
+            EvolveConfig(rounds=4, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, pull=0.0),
+            tmp_path,
+        )
     assert len((tmp_path / "evolve.jsonl").read_text().splitlines()) == 4
     # a run stopped after its round-0 evaluation, before any round finished, is held to its settings too
     Evolver(base, [obj], pref, EvolveConfig(rounds=0, num=16, steps=2, guided=False), tmp_path / "r0").run()
@@ -274,8 +305,11 @@ def test_region_preference_never_prefers_touching_grasps(obj):
 
     class AllPass(SimPreference):
         def __call__(self, o, poses):
-            return Labels(torch.zeros(len(poses), dtype=torch.long), torch.ones(len(poses), dtype=torch.bool),
-                          {"pen_mm": torch.tensor([1.0, 0.5, 2.0])})  # fmt: skip
+            return Labels(
+                torch.zeros(len(poses), dtype=torch.long),
+                torch.ones(len(poses), dtype=torch.bool),
+                {"pen_mm": torch.tensor([1.0, 0.5, 2.0])},
+            )
 
     far2 = make_pose(torch.tensor([[0.0, 0.0, 1.2]]), torch.eye(3)[None], torch.zeros(1, 24))
     poses = torch.cat([far, near, far2])
@@ -298,8 +332,13 @@ def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
     for k in (1, 2):
         torch.manual_seed(k)
         Evolver(base, [obj], pref, cfg, tmp_path / str(k), evaluator=None).run()
-        logs.append([(r["loss"], r["max_abs_log_ratio"]) for r in
-                     (json.loads(l) for l in (tmp_path / str(k) / "evolve.jsonl").read_text().splitlines()) if r["round"] > 0])  # fmt: skip
+        logs.append(
+            [
+                (r["loss"], r["max_abs_log_ratio"])
+                for r in read_jsonl(tmp_path / str(k) / "evolve.jsonl")
+                if r["round"] > 0
+            ]
+        )
     assert logs[0] == logs[1] and len(logs[0]) == 2
     state = torch.random.get_rng_state()
     torch.manual_seed(3)
@@ -316,8 +355,14 @@ def test_replay_reuses_earlier_rounds_and_resumes_exactly(base, obj, tmp_path):
     whole = Evolver(base, [obj], pref, cfg, tmp_path / "whole", evaluator=None).run()
     assert [r.get("replayed") for r in whole] == [None, 0, 1, 2]
     # interrupted after round 2, resumed: round 3 replays rounds 1 and 2 from disk and learns the same
-    Evolver(base, [obj], pref, EvolveConfig(**{**cfg.to_dict(), "rounds": 2, "lora": cfg.lora}), tmp_path / "cut",
-            evaluator=None).run()  # fmt: skip
+    Evolver(
+        base,
+        [obj],
+        pref,
+        EvolveConfig(**{**cfg.to_dict(), "rounds": 2, "lora": cfg.lora}),
+        tmp_path / "cut",
+        evaluator=None,
+    ).run()
     resumed = Evolver(base, [obj], pref, cfg, tmp_path / "cut", evaluator=None).run()
     assert resumed[-1]["replayed"] == 2
     assert [r["loss"] for r in resumed[1:]] == [r["loss"] for r in whole[1:]]
@@ -328,7 +373,11 @@ def test_replay_reuses_earlier_rounds_and_resumes_exactly(base, obj, tmp_path):
 
 def test_held_out_seeds_are_fixed_unless_reseeded(base, obj, tmp_path):
     seen = []
-    evaluator = lambda o, poses: seen.append(poses.clone()) or {"suc6": torch.zeros(len(poses))}  # noqa: E731
+
+    def evaluator(o, poses):
+        seen.append(poses.clone())
+        return {"suc6": torch.zeros(len(poses))}
+
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     for reseed in (False, True):
         seen.clear()
@@ -361,9 +410,13 @@ def test_held_out_sample_is_the_same_whatever_the_run_seed(base, obj, tmp_path):
     for seed in (0, 1):
         cfg = EvolveConfig(rounds=0, num=4, eval_num=4, steps=2, guided=False, seed=seed)
         Evolver(base, [obj], pref, cfg, tmp_path / str(seed), evaluator).run()
-    assert len(seen) == 2 and torch.equal(seen[0], seen[1])  # round 0: the base model (B = 0) on the held-out seed, whatever --seed
+    assert len(seen) == 2 and torch.equal(
+        seen[0], seen[1]
+    )  # round 0: the base model (B = 0) on the held-out seed, whatever --seed
     ev = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, seed=1), tmp_path / "p")
-    assert ev.proposal_seed(1) != Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, seed=0), tmp_path / "q").proposal_seed(8)
+    assert ev.proposal_seed(1) != Evolver(
+        base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, seed=0), tmp_path / "q"
+    ).proposal_seed(8)
 
 
 def test_exploration_changes_only_the_training_rounds_sampling(base, obj, tmp_path):
@@ -409,9 +462,11 @@ def test_command_line_defaults_are_the_settings_and_load_no_torch():
     import subprocess
     import sys
 
-    code = ("import sys, evograsp.cli, evograsp.hpo.config\n"
-            "from evograsp.commands import evolve_cmd\n"
-            "print('torch' in sys.modules)")  # fmt: skip
+    code = (
+        "import sys, evograsp.cli, evograsp.hpo.config\n"
+        "from evograsp.commands import evolve_cmd\n"
+        "print('torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False"]  # the settings and the CLI's option table import without torch
     import inspect
@@ -420,7 +475,22 @@ def test_command_line_defaults_are_the_settings_and_load_no_torch():
 
     params = inspect.signature(evolve).parameters
     cfg = EvolveConfig()
-    for opt in ("rounds", "steps", "num", "beta", "n_ft", "lr", "loss", "target", "reference", "kl", "replay", "eval_num", "seed", "mode"):
+    for opt in (
+        "rounds",
+        "steps",
+        "num",
+        "beta",
+        "n_ft",
+        "lr",
+        "loss",
+        "target",
+        "reference",
+        "kl",
+        "replay",
+        "eval_num",
+        "seed",
+        "mode",
+    ):
         assert params[opt].default.default == getattr(cfg, opt), opt
 
 
@@ -451,10 +521,14 @@ def test_pull_moves_the_consistency_estimates_towards_the_preferred_grasps(base,
     tokens = ev.model.model.encode(ev.sampler.objects([obj]))
     to = pull_targets(res.trajectory[-1], res.obj_index, labels.labels)
     with torch.no_grad():
-        before = pull_distance(transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate, to)
+        before = pull_distance(
+            transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate, to
+        )
     rec = ev.learn(1, res, labels)
     with torch.no_grad():
-        after = pull_distance(transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate, to)
+        after = pull_distance(
+            transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate, to
+        )
     assert after < before  # β = 0: only the pull acts, and it pulls
     assert rec["pull"] == pytest.approx(float(after), rel=0.5)
     with pytest.raises(InputError):

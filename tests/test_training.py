@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -14,17 +13,29 @@ from pathlib import Path
 import pytest
 import torch
 from safetensors.torch import load_file
-from tiny import synthetic_grasps, tiny_config
 
+from evograsp.jsonio import read_jsonl
 from evograsp.models import GraspModel
 from evograsp.training import TrainConfig, Trainer
+from tiny import synthetic_grasps, tiny_config
 
 TESTS = Path(__file__).parent
 
 
 def _cfg(data: Path, out: Path, **kw) -> TrainConfig:
-    base = dict(stage="teacher", data_format="grasps", data_root=str(data), out=str(out), steps=8,
-                objects_per_batch=2, grasps_per_object=6, warmup=2, checkpoint_every=4, log_every=2, model=tiny_config())  # fmt: skip
+    base = dict(
+        stage="teacher",
+        data_format="grasps",
+        data_root=str(data),
+        out=str(out),
+        steps=8,
+        objects_per_batch=2,
+        grasps_per_object=6,
+        warmup=2,
+        checkpoint_every=4,
+        log_every=2,
+        model=tiny_config(),
+    )
     base.update(kw)
     return TrainConfig(**base)
 
@@ -44,7 +55,7 @@ def test_teacher_trains_and_writes_a_loadable_model(teacher):
     out = teacher.parent
     m = GraspModel.from_pretrained(teacher)
     assert m.config.kind == "teacher"
-    recs = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    recs = read_jsonl(out / "metrics.jsonl")
     assert [r["step"] for r in recs] == [2, 4, 6, 8]
     assert all(r["loss_noise"] > 0 and r["loss_physics"] >= 0 for r in recs)
     assert (out / "loss.png").stat().st_size > 1000
@@ -55,7 +66,7 @@ def test_distillation_makes_a_consistency_model(data, teacher, tmp_path):
     student = Trainer(_cfg(data, tmp_path, stage="distill", teacher=str(teacher), steps=4)).train()
     m = GraspModel.from_pretrained(student)
     assert m.config.kind == "consistency"
-    recs = [json.loads(l) for l in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    recs = read_jsonl(tmp_path / "metrics.jsonl")
     assert "loss_consistency" in recs[-1]
 
 
@@ -83,8 +94,9 @@ def test_killed_training_resumes_exactly(data, tmp_path):
     steps = 60
     ref_out, out = tmp_path / "ref", tmp_path / "killed"
     subprocess.run([sys.executable, "-c", _script(data, ref_out, steps)], check=True, capture_output=True)
-    proc = subprocess.Popen([sys.executable, "-c", _script(data, out, steps)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _script(data, out, steps)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     state = out / "checkpoint" / "train_state.pt"
     deadline = time.time() + 120
     while not state.exists() and time.time() < deadline and proc.poll() is None:
@@ -97,10 +109,9 @@ def test_killed_training_resumes_exactly(data, tmp_path):
     a = load_file(str(ref_out / "model" / "model.safetensors"))
     b = load_file(str(out / "model" / "model.safetensors"))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    ref_log = (ref_out / "metrics.jsonl").read_text().splitlines()
-    log = (out / "metrics.jsonl").read_text().splitlines()
-    assert [json.loads(l)["step"] for l in log] == list(range(1, steps + 1))
-    assert [json.loads(l)["loss"] for l in log] == [json.loads(l)["loss"] for l in ref_log]
+    ref_log, log = read_jsonl(ref_out / "metrics.jsonl"), read_jsonl(out / "metrics.jsonl")
+    assert [r["step"] for r in log] == list(range(1, steps + 1))
+    assert [r["loss"] for r in log] == [r["loss"] for r in ref_log]
 
 
 DDP = textwrap.dedent(
@@ -127,11 +138,16 @@ def test_ddp_two_cpu_processes_stay_in_sync_and_only_rank0_writes(data, tmp_path
     script = tmp_path / "ddp_train.py"
     script.write_text(DDP.format(tests=str(TESTS), data=str(data), out=str(out)))
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
-                    str(script)], check=True, capture_output=True, env=env, timeout=300)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517", str(script)],
+        check=True,
+        capture_output=True,
+        env=env,
+        timeout=300,
+    )
     h0 = (tmp_path / "ddp-rank0").read_text()
     h1 = (tmp_path / "ddp-rank1").read_text()
     assert h0 == h1
-    recs = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    recs = read_jsonl(out / "metrics.jsonl")
     assert [r["step"] for r in recs] == [1, 2, 3, 4]  # one writer: no duplicated records
     assert (out / "model" / "model.safetensors").is_file()

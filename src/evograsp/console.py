@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterable, Sequence
 
 from tqdm.auto import tqdm
 
-from evograsp.paths import atomic_write_text
+from evograsp.jsonio import write_json
+
+__all__ = ["format_table", "print_table", "progress", "write_json"]
 
 
 def progress(iterable: Iterable | None = None, desc: str = "", total: int | None = None, unit: str = "it", **kw):
@@ -30,7 +31,10 @@ def format_table(columns: Sequence[str], rows: Sequence[Sequence], title: str = 
     """A plain-text (markdown-compatible) table."""
     cells = [[_fmt(v) for v in r] for r in rows]
     widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(columns)]
-    line = lambda vals: "| " + " | ".join(v.ljust(w) for v, w in zip(vals, widths)) + " |"  # noqa: E731
+
+    def line(vals):
+        return "| " + " | ".join(v.ljust(w) for v, w in zip(vals, widths)) + " |"
+
     out = [title] if title else []
     out += [line(columns), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
     out += [line(r) for r in cells]
@@ -39,18 +43,3 @@ def format_table(columns: Sequence[str], rows: Sequence[Sequence], title: str = 
 
 def print_table(columns: Sequence[str], rows: Sequence[Sequence], title: str = "") -> None:
     print(format_table(columns, rows, title))
-
-
-def write_json(path, data) -> None:
-    """Write JSON atomically (NaN written as null)."""
-
-    def clean(x):
-        if isinstance(x, float) and (math.isnan(x) or math.isinf(x)):
-            return None
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [clean(v) for v in x]
-        return x
-
-    atomic_write_text(path, json.dumps(clean(data), indent=2) + "\n")

@@ -17,6 +17,7 @@ import torch
 
 from evograsp.errors import InputError
 from evograsp.hpo.batch import Batch
+from evograsp.jsonio import append_jsonl, read_json, read_jsonl
 from evograsp.paths import atomic_write_text
 
 SETTINGS = "evolve_config.json"
@@ -25,8 +26,7 @@ LOG = "evolve.jsonl"
 
 def read_log(path: str | Path) -> list[dict]:
     """The records of an ``evolve.jsonl`` (none if it does not exist)."""
-    path = Path(path)
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+    return read_jsonl(path)
 
 
 class RunFolder:
@@ -53,13 +53,15 @@ class RunFolder:
         path = self.path / SETTINGS
         if not path.is_file():
             return
-        stored, now = json.loads(path.read_text()), json.loads(json.dumps(settings))
+        stored, now = read_json(path), json.loads(json.dumps(settings))
         # a setting the stored record lacks (a run older than that setting) cannot be compared
         differ = [k for k in sorted(stored) if k != "rounds" and k in now and stored[k] != now[k]]
         if differ:
             shown = ", ".join(f"{k} {stored[k]!r} → {now[k]!r}" for k in differ[:3])
-            raise InputError(f"{self.path} holds a run with other settings ({shown}{', …' if len(differ) > 3 else ''}): "
-                             "resume it with the same options or choose another --out")  # fmt: skip
+            raise InputError(
+                f"{self.path} holds a run with other settings ({shown}{', …' if len(differ) > 3 else ''}): "
+                "resume it with the same options or choose another --out"
+            )
 
     def write_settings(self, settings: dict) -> None:
         self.path.mkdir(parents=True, exist_ok=True)
@@ -76,7 +78,9 @@ class RunFolder:
                     out.append(b)
         return out
 
-    def save_round(self, r: int, model, optimizer: torch.optim.Optimizer, record: dict, state: dict, batch: Batch) -> None:
+    def save_round(
+        self, r: int, model, optimizer: torch.optim.Optimizer, record: dict, state: dict, batch: Batch
+    ) -> None:
         """Round r's folder, complete or not at all (written aside, then renamed), and its log record."""
         d = self.round_dir(r)
         tmp = d.with_name(d.name + ".tmp")
@@ -91,8 +95,7 @@ class RunFolder:
         self.append_log(record)
 
     def append_log(self, record: dict) -> None:
-        with open(self.log, "a") as f:
-            f.write(json.dumps(record) + "\n")
+        append_jsonl(self.log, record)
 
     def read_log(self) -> list[dict]:
         return read_log(self.log)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from evograsp.errors import InputError
+from evograsp.jsonio import JsonConfig
 
 MODEL_KINDS = ("teacher", "consistency")
 
@@ -61,7 +59,7 @@ class ConsistencyConfig:
 
 
 @dataclass(frozen=True)
-class ModelConfig:
+class ModelConfig(JsonConfig):
     kind: str = "teacher"
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
@@ -75,11 +73,8 @@ class ModelConfig:
         if self.kind not in MODEL_KINDS:
             raise InputError(f"model kind must be one of {MODEL_KINDS}, got {self.kind!r}")
 
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
     @staticmethod
-    def from_dict(d: dict) -> "ModelConfig":
+    def from_dict(d: dict) -> ModelConfig:
         try:
             return ModelConfig(
                 kind=d.get("kind", "teacher"),
@@ -91,15 +86,3 @@ class ModelConfig:
             )
         except TypeError as e:
             raise InputError(f"model config has unknown or missing fields: {e}") from None
-
-    def save(self, path: Path) -> None:
-        from evograsp.paths import atomic_write_text
-
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
-
-    @staticmethod
-    def load(path: Path) -> "ModelConfig":
-        try:
-            return ModelConfig.from_dict(json.loads(Path(path).read_text()))
-        except json.JSONDecodeError as e:
-            raise InputError(f"{path}: not valid JSON ({e})") from None

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from evograsp.errors import InputError
+from evograsp.jsonio import JsonConfig
 from evograsp.models.config import ModelConfig
 
 STAGES = ("teacher", "distill")
@@ -21,7 +19,7 @@ class PhysicsWeights:
     erf: float = 10.0
     srf: float = 1.0
 
-    def scaled(self, factor: float) -> "PhysicsWeights":
+    def scaled(self, factor: float) -> PhysicsWeights:
         return PhysicsWeights(self.spf * factor, self.erf * factor, self.srf * factor)
 
     @property
@@ -30,7 +28,7 @@ class PhysicsWeights:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(JsonConfig):
     stage: str = "teacher"
     #: a dataset format of :func:`evograsp.data.load_dataset`, or "grasps" for a canonical grasp file
     data_format: str = "multidex"
@@ -66,11 +64,8 @@ class TrainConfig:
         if self.stage == "distill" and not self.teacher:
             raise InputError("distillation needs --teacher PATH (a teacher model folder)")
 
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
     @staticmethod
-    def from_dict(d: dict) -> "TrainConfig":
+    def from_dict(d: dict) -> TrainConfig:
         d = dict(d)
         d["physics"] = PhysicsWeights(**d.get("physics", {}))
         d["model"] = ModelConfig.from_dict(d.get("model", {}))
@@ -78,12 +73,3 @@ class TrainConfig:
             return TrainConfig(**d)
         except TypeError as e:
             raise InputError(f"train config: {e}") from None
-
-    def save(self, path: Path) -> None:
-        from evograsp.paths import atomic_write_text
-
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
-
-    @staticmethod
-    def load(path: Path) -> "TrainConfig":
-        return TrainConfig.from_dict(json.loads(Path(path).read_text()))

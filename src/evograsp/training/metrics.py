@@ -5,23 +5,23 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from evograsp.jsonio import append_jsonl, read_jsonl
+
 
 class MetricsLog:
     def __init__(self, path: Path, truncate_after: int | None = None):
         self.path = Path(path)
         if truncate_after is not None and self.path.exists():
             # a killed run may have logged past its last checkpoint: drop those records
-            keep = [l for l in self.path.read_text().splitlines() if l.strip() and json.loads(l)["step"] <= truncate_after]
+            lines = self.path.read_text().splitlines()
+            keep = [line for line in lines if line.strip() and json.loads(line)["step"] <= truncate_after]
             self.path.write_text("".join(k + "\n" for k in keep))
 
     def write(self, record: dict) -> None:
-        with open(self.path, "a") as f:
-            f.write(json.dumps(record) + "\n")
+        append_jsonl(self.path, record)
 
     def records(self) -> list[dict]:
-        if not self.path.exists():
-            return []
-        return [json.loads(l) for l in self.path.read_text().splitlines() if l.strip()]
+        return read_jsonl(self.path)
 
     def plot(self, out: Path) -> Path | None:
         recs = self.records()
