@@ -3,12 +3,11 @@ comparison and 3D views (one self-contained view file per object, best and worst
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 from pathlib import Path
 
 from evograsp.paths import atomic_write_text
+from evograsp.plotting import figure_data_uri, pyplot
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:2rem auto;max-width:1100px;color:#222;
@@ -23,20 +22,10 @@ img.plot{max-width:100%;border:1px solid #eee}
 """
 
 
-def _png(fig) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
 def _evolution_plot(rounds: list[dict], n: int) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.3))
+    fig, ax = pyplot().subplots(1, 2, figsize=(9, 3.3))
     r = [x["round"] for x in rounds if x.get("eval_suc6") is not None]
     p = np.array([x["eval_suc6"] for x in rounds if x.get("eval_suc6") is not None])
     # the binomial standard error of a success rate over n held-out grasps: what noise alone moves
@@ -48,26 +37,15 @@ def _evolution_plot(rounds: list[dict], n: int) -> str:
         a.set_xlabel("round")
         a.set_xticks(r)
         a.grid(alpha=0.3)
-    fig.tight_layout()
-    src = _png(fig)
-    plt.close(fig)
-    return src
+    return figure_data_uri(fig)
 
 
 def _speed_plot(speed: list[dict]) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 2.6))
+    fig, ax = pyplot().subplots(figsize=(6, 2.6))
     ax.barh([s["method"] for s in speed][::-1], [s["time_s"] for s in speed][::-1], color="tab:blue")
     ax.set_xscale("log")
     ax.set_xlabel("seconds for the grasp batch (log scale)")
-    fig.tight_layout()
-    src = _png(fig)
-    plt.close(fig)
-    return src
+    return figure_data_uri(fig)
 
 
 def _table(columns: list[str], rows: list[list]) -> str:

@@ -23,7 +23,7 @@ from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.evaluation import Evaluator, held_out, sim_evaluator
 from evograsp.hpo.finetune import adapt_lr, finetune
 from evograsp.hpo.lora import AdaptedModel, load_adapter
-from evograsp.hpo.plots import plot_evolution
+from evograsp.hpo.plots import plot_run_log
 from evograsp.hpo.preferences import Labels
 from evograsp.hpo.run_folder import RunFolder, read_log
 from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
@@ -33,7 +33,7 @@ from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler, SampleResult
 
 # the names this module has always offered, now defined beside it
-__all__ = ["HELD_OUT_SEED", "Batch", "Evolver", "adapt_lr", "plot_evolution", "read_log", "sim_evaluator"]
+__all__ = ["HELD_OUT_SEED", "Batch", "Evolver", "adapt_lr", "plot_run_log", "read_log", "sim_evaluator"]
 
 
 class Evolver:
@@ -193,4 +193,4 @@ class Evolver:
 
     def plot(self) -> Path | None:
         """``evolution.png`` from the run's log."""
-        return plot_evolution(self.folder.log, self.out / "evolution.png")
+        return plot_run_log(self.folder.log, self.out / "evolution.png")

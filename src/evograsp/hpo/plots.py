@@ -5,18 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from evograsp.hpo.run_folder import read_log
+from evograsp.plotting import pyplot, save_figure
 
 
-def plot_evolution(log: Path, out: Path) -> Path | None:
+def plot_run_log(log: Path, out: Path) -> Path | None:
+    """Draw ``out`` from the run log ``log`` (nothing when the log is empty)."""
     recs = read_log(log)
     if not recs:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, ax = pyplot().subplots(1, 2, figsize=(10, 3.6))
     for key, lab in (("eval_suc6", "held-out Suc.6"), ("suc6", "training sample Suc.6")):
         pts = [(r["round"], r[key]) for r in recs if r.get(key) is not None]
         if pts:
@@ -31,7 +28,4 @@ def plot_evolution(log: Path, out: Path) -> Path | None:
         a.grid(alpha=0.3)
         if a.lines:
             a.legend()
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

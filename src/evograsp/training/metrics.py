@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from evograsp.jsonio import append_jsonl, read_jsonl
+from evograsp.plotting import pyplot, save_figure
 
 
 class MetricsLog:
@@ -27,11 +28,7 @@ class MetricsLog:
         recs = self.records()
         if not recs:
             return None
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = pyplot()
         keys = [k for k in ("loss", "loss_noise", "loss_consistency", "loss_physics") if k in recs[-1]]
         fig, ax = plt.subplots(figsize=(7, 4))
         steps = [r["step"] for r in recs]
@@ -41,7 +38,4 @@ class MetricsLog:
         ax.set_xlabel("step")
         ax.legend()
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(out, dpi=110)
-        plt.close(fig)
-        return out
+        return save_figure(fig, out)
