@@ -38,10 +38,6 @@ def mesh_dir() -> Path:
     return asset_root() / "stls" / "hand"
 
 
-def license_file() -> Path:
-    return asset_root() / "LICENSE.md"
-
-
 def _parse(name: str) -> ET.Element:
     return ET.parse(asset_root() / "hand" / name).getroot()
 

@@ -8,7 +8,6 @@ weights), which :func:`load_adapter` checks.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 from dataclasses import asdict
@@ -126,14 +125,3 @@ def load_adapter(base_path: str | Path, adapter_path: str | Path, trainable: boo
     base = GraspModel.from_pretrained(base_path)
     peft_model = PeftModel.from_pretrained(base, str(adapter_path), is_trainable=trainable)
     return AdaptedModel(base, base_path, LoraSettings(**record.get("lora", {})), peft_model)
-
-
-@contextlib.contextmanager
-def no_grad_eval(model: AdaptedModel):
-    was = model.peft.training
-    model.eval()
-    try:
-        with torch.no_grad():
-            yield
-    finally:
-        model.train(was)

@@ -21,9 +21,9 @@ import torch
 from evograsp.errors import InputError
 from evograsp.hand import load_hand
 from evograsp.objects import GraspObject
+from evograsp.physics.terms import CONTACT_TOLERANCE
 
 PREFERRED, NOT_PREFERRED, UNLABELLED = 1, -1, 0
-CONTACT_TOLERANCE = 0.005
 
 
 @dataclass
@@ -46,10 +46,6 @@ class Labels:
     def goal_rate(self) -> float | None:
         """Share of grasps that meet the source's goal (its success rate when it sets no goal)."""
         return self.success_rate if self.goal is None else float(self.goal.float().mean())
-
-    @property
-    def preferred_share(self) -> float:
-        return float((self.labels > 0).float().mean())
 
 
 def top_k_preferred(

@@ -136,7 +136,3 @@ def pull_distance(estimate: torch.Tensor, targets: torch.Tensor) -> torch.Tensor
     if not ok.any():
         return estimate.sum() * 0.0
     return (estimate[ok] - targets[ok]).pow(2).sum(-1).mean()
-
-
-def num_scored_steps(timesteps: list[int]) -> int:
-    return max(0, len(timesteps) - 1)

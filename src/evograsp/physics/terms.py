@@ -26,6 +26,7 @@ from evograsp.hand.model import HandModel
 Distance = Callable[[torch.Tensor], torch.Tensor]
 SPF_THRESHOLD = 0.02
 SRF_THRESHOLD = 0.02
+#: a hand surface point this close to the object's surface (or inside it) touches it, metres
 CONTACT_TOLERANCE = 0.005
 
 

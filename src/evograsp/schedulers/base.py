@@ -61,10 +61,6 @@ class NoiseSchedule:
         a = self.alpha_bar(t, x_t)
         return (x_t - (1 - a).sqrt() * eps) / a.sqrt()
 
-    def predict_noise(self, x0: torch.Tensor, t, x_t: torch.Tensor) -> torch.Tensor:
-        a = self.alpha_bar(t, x_t)
-        return (x_t - a.sqrt() * x0) / (1 - a).sqrt()
-
     def denoised(self, model_output: torch.Tensor, t, x_t: torch.Tensor) -> torch.Tensor:
         """The step's denoised estimate x̂0 (what guidance reads)."""
         return self.predict_original(model_output, t, x_t)
