@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from evograsp.triangles import sample_triangles
+
 CAPSULE, BOX, MESH = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_MESH)
 
 #: which finger a body belongs to (for the self-penetration pairs); None = palm, wrist or forearm.
@@ -119,12 +121,7 @@ def _sample_mesh(g: Geom, n: int, rng: np.random.Generator) -> tuple[np.ndarray,
     tri = g.vertices[g.faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     area = np.linalg.norm(cross, axis=1)
-    f = rng.choice(len(tri), size=n, p=area / area.sum())
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
-    t = tri[f]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    f, pts = sample_triangles(tri, area, n, rng)
     nrm = cross[f] / np.maximum(area[f, None], 1e-12)
     # Convex geom: orient normals away from the centroid.
     out = np.sign(((pts - g.vertices.mean(0)) * nrm).sum(1, keepdims=True))

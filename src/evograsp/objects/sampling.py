@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from evograsp.triangles import sample_triangles
+
 
 def farthest_point_sampling(points: np.ndarray, k: int, start: int = 0) -> np.ndarray:
     """Indices (k,) of ``k`` points of (N, 3) ``points`` chosen greedily farthest from those chosen."""
@@ -27,14 +29,7 @@ def surface_point_cloud(
     """(n, 3) points and (n, 3) unit outward normals on the surface: ``oversample × n`` area-uniform
     samples thinned to ``n`` by farthest point sampling. Deterministic for a given seed."""
     rng = np.random.default_rng(seed)
-    tri = mesh.triangles
-    area = mesh.area_faces
     m = n * oversample
-    f = rng.choice(len(tri), size=m, p=area / area.sum())
-    u, v = rng.random(m), rng.random(m)
-    flip = u + v > 1
-    u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
-    t = tri[f]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    f, pts = sample_triangles(mesh.triangles, mesh.area_faces, m, rng)
     keep = farthest_point_sampling(pts, n, start=int(rng.integers(m)))
     return pts[keep], np.asarray(mesh.face_normals[f[keep]], dtype=np.float64)
