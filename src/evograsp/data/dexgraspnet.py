@@ -20,11 +20,11 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
+from evograsp.data.collect import GraspCollector
 from evograsp.data.conventions import palm_to_canonical
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import InputError
-from evograsp.hand import MJCF_JOINT_NAMES, load_hand
-from evograsp.pose import make_pose
+from evograsp.hand import MJCF_JOINT_NAMES
 
 FINGER_JOINTS = MJCF_JOINT_NAMES[2:]  # no wrist in DexGraspNet
 _ALLOWED = {
@@ -94,9 +94,7 @@ def load_dexgraspnet(root: str | Path, split: str = "all", limit: int | None = N
         if not lst.is_file():
             raise InputError(f"{root}: split '{split}' needs {lst} (DexGraspNet's raw layout has no split files)")
         wanted = {line.strip() for line in lst.read_text().splitlines() if line.strip()}
-    hand = load_hand(dtype=torch.float64)
-    objects: list[ObjectRef] = []
-    poses, index, viol, skipped = [], [], [], []
+    grasps, skipped = GraspCollector(), []
     for f in files:
         code = f.stem
         if wanted is not None and code not in wanted:
@@ -115,17 +113,6 @@ def load_dexgraspnet(root: str | Path, split: str = "all", limit: int | None = N
             rot = torch.tensor(Rotation.from_euler("xyz", rows[:, 3:6]).as_matrix())
             r, t = palm_to_canonical(rot, torch.tensor(rows[:, :3]))
             q = torch.cat([torch.zeros(len(rows), 2, dtype=torch.float64), torch.tensor(rows[:, 6:])], 1)
-            qc = hand.clamp_joints(q)
-            viol.append((q - qc).abs().amax(1))
-            poses.append(make_pose(t, r, qc))
-            index.append(torch.full((len(rows),), len(objects)))
-            objects.append(ObjectRef(f"{code}@{scale:g}", str(mesh.resolve()), scale))
-    if not poses:
-        raise InputError(f"{root}: no DexGraspNet grasps with meshes in split '{split}'")
-    return GraspSet(
-        torch.cat(poses),
-        torch.cat(index),
-        objects,
-        {"limit_violation": torch.cat(viol).float()},
-        {"source": "dexgraspnet", "root": str(root.resolve()), "split": split, "skipped_objects": skipped},
-    )
+            grasps.add(ObjectRef(f"{code}@{scale:g}", str(mesh.resolve()), scale), t, r, q)
+    info = {"source": "dexgraspnet", "root": str(root.resolve()), "split": split, "skipped_objects": skipped}
+    return grasps.grasp_set(info, f"{root}: no DexGraspNet grasps with meshes in split '{split}'")

@@ -16,13 +16,12 @@ from pathlib import Path
 
 import torch
 
+from evograsp.data.collect import GraspCollector
 from evograsp.data.conventions import urdf_to_canonical
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.data.safe_torch import load_pt
 from evograsp.data.splits import DEXGRAB_TEST, in_split
 from evograsp.errors import InputError
-from evograsp.hand import load_hand
-from evograsp.pose import make_pose
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl")
 
@@ -92,8 +91,7 @@ def load_dga(root: str | Path, split: str = "all", limit: int | None = None, fil
         )
         groups.setdefault((name, round(scale, 6)), []).append(row)
     meshes = _mesh_index(root)
-    hand = load_hand(dtype=torch.float64)
-    objects, poses, index, viol, skipped = [], [], [], [], []
+    grasps, skipped = GraspCollector(), []
     for (name, scale), rows in sorted(groups.items()):
         if name not in meshes:
             skipped.append(name)
@@ -103,24 +101,13 @@ def load_dga(root: str | Path, split: str = "all", limit: int | None = None, fil
         rot = torch.stack([r[1] for r in rows])
         q_urdf = torch.stack([r[2] for r in rows])
         r, tc, q = urdf_to_canonical(rot, (rot @ t[..., None])[..., 0], q_urdf)
-        qc = hand.clamp_joints(q)
-        viol.append((q - qc).abs().amax(1))
-        poses.append(make_pose(tc, r, qc))
-        index.append(torch.full((len(rows),), len(objects)))
         label = name if sum(1 for k in groups if k[0] == name) == 1 else f"{name}@{scale:g}"
-        objects.append(ObjectRef(label, str(meshes[name].resolve()), scale))
-    if not poses:
-        raise InputError(f"{root}: no grasps with meshes in split '{split}'")
-    return GraspSet(
-        torch.cat(poses),
-        torch.cat(index),
-        objects,
-        {"limit_violation": torch.cat(viol).float()},
-        {
-            "source": "dga",
-            "root": str(root.resolve()),
-            "file": ann.name,
-            "split": split,
-            "skipped_objects": sorted(set(skipped)),
-        },
-    )
+        grasps.add(ObjectRef(label, str(meshes[name].resolve()), scale), tc, r, q)
+    info = {
+        "source": "dga",
+        "root": str(root.resolve()),
+        "file": ann.name,
+        "split": split,
+        "skipped_objects": sorted(set(skipped)),
+    }
+    return grasps.grasp_set(info, f"{root}: no grasps with meshes in split '{split}'")

@@ -13,13 +13,13 @@ from pathlib import Path
 
 import torch
 
+from evograsp.data.collect import GraspCollector
 from evograsp.data.conventions import urdf_to_canonical
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.data.safe_torch import load_pt
 from evograsp.data.splits import MULTIDEX_TEST, in_split
 from evograsp.errors import InputError
-from evograsp.hand import load_hand
-from evograsp.pose import make_pose, rot6d_to_matrix
+from evograsp.pose import rot6d_to_matrix
 
 
 def find_annotation(root: Path) -> Path:
@@ -58,26 +58,14 @@ def load_multidex(root: str | Path, split: str = "all", limit: int | None = None
         rows.setdefault(name, []).append((qpos, rot))
     skipped = sorted(n for n in rows if not mesh_path(root, n).is_file())
     names = sorted(n for n in rows if n not in skipped)
-    poses, index, viol = [], [], []
-    hand = load_hand(dtype=torch.float64)
-    for k, name in enumerate(names):
+    grasps = GraspCollector()
+    for name in names:
         items = rows[name][:limit] if limit else rows[name]
         qpos = torch.stack([q for q, _ in items])
         obj_rot = torch.stack([r for _, r in items])
         hand_rot = obj_rot.transpose(1, 2) @ rot6d_to_matrix(qpos[:, 3:9])
         trans = (obj_rot.transpose(1, 2) @ qpos[:, :3, None])[..., 0]
         r, t, q = urdf_to_canonical(hand_rot, trans, qpos[:, 9:])
-        qc = hand.clamp_joints(q)
-        viol.append((q - qc).abs().amax(1))
-        poses.append(make_pose(t, r, qc))
-        index.append(torch.full((len(items),), k))
-    objects = [ObjectRef(n, str(mesh_path(root, n).resolve()), 1.0) for n in names]
-    if not poses:
-        raise InputError(f"{root}: no MultiDex grasps with meshes in split '{split}'")
-    return GraspSet(
-        torch.cat(poses),
-        torch.cat(index),
-        objects,
-        {"limit_violation": torch.cat(viol).float()},
-        {"source": "multidex", "root": str(root.resolve()), "split": split, "skipped_objects": skipped},
-    )
+        grasps.add(ObjectRef(name, str(mesh_path(root, name).resolve()), 1.0), t, r, q)
+    info = {"source": "multidex", "root": str(root.resolve()), "split": split, "skipped_objects": skipped}
+    return grasps.grasp_set(info, f"{root}: no MultiDex grasps with meshes in split '{split}'")
