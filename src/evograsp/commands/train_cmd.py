@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -55,27 +56,45 @@ def _check_architecture(width: int, encoder_width: int, beta_schedule: str) -> N
         raise InputError(f"--beta-schedule must be {' or '.join(BETA_SCHEDULES)}, got '{beta_schedule}'")
 
 
-def _run(cfg, threads: int | None, fresh: bool) -> None:
+# The options both stages share (the defaults that differ are given in each command).
+Out = Annotated[Path, typer.Option("--out", help="run folder (checkpoints, metrics.jsonl, loss.png, model/)")]
+Root = Annotated[Path | None, typer.Option("--root", help="dataset folder (default: MultiDex_UR under the data roots)")]
+Format = Annotated[
+    str, typer.Option("--format", help="multidex, dexgraspnet, dga, or grasps (a canonical grasp file as --root)")
+]
+Split = Annotated[str, typer.Option("--split")]
+Steps = Annotated[int, typer.Option("--steps", min=1)]
+LearningRate = Annotated[float, typer.Option("--lr", help="peak learning rate (> 0)")]
+NoAugment = Annotated[bool, typer.Option("--no-augment", help="no random object rotations")]
+PoseNoise = Annotated[
+    float, typer.Option("--pose-noise", min=0.0, help="σ of noise added to training poses (degraded model)")
+]
+Seed = Annotated[int, typer.Option("--seed", min=0, max=MAX_SEED)]
+CheckpointEvery = Annotated[int, typer.Option("--checkpoint-every", min=1)]
+Threads = Annotated[int | None, typer.Option("--threads", min=1, help="torch CPU threads")]
+Fresh = Annotated[bool, typer.Option("--fresh", help="ignore an existing checkpoint in --out")]
+
+
+def _train(threads: int | None, fresh: bool, *, root: Path | None, out: Path, format: str, no_augment: bool, **cfg):
+    """Train with the :class:`~evograsp.training.TrainConfig` of the shared options and ``cfg``."""
     import torch
 
-    from evograsp.training import Trainer
+    from evograsp.training import TrainConfig, Trainer
 
+    config = TrainConfig(data_format=format, data_root=_data_root(root), out=str(out), augment=not no_augment, **cfg)
     if threads:
         torch.set_num_threads(threads)
-    out = Trainer(cfg).train(resume=not fresh)
-    print(f"model written to {out}")
+    print(f"model written to {Trainer(config).train(resume=not fresh)}")
 
 
 @train_app.command("teacher")
 def teacher(
-    out: Path = typer.Option(..., "--out", help="run folder (checkpoints, metrics.jsonl, loss.png, model/)"),
-    root: Path | None = typer.Option(None, "--root", help="dataset folder (default: MultiDex_UR under the data roots)"),
-    format: str = typer.Option(
-        "multidex", "--format", help="multidex, dexgraspnet, dga, or grasps (a canonical grasp file as --root)"
-    ),
-    split: str = typer.Option("train", "--split"),
-    steps: int = typer.Option(30000, "--steps", min=1),
-    lr: float = typer.Option(5e-4, "--lr", help="peak learning rate (> 0)"),
+    out: Out,
+    root: Root = None,
+    format: Format = "multidex",
+    split: Split = "train",
+    steps: Steps = 30000,
+    lr: LearningRate = 5e-4,
     width: int = typer.Option(256, "--width", min=1, help="denoiser width (a multiple of its attention heads, 4)"),
     blocks: int = typer.Option(4, "--blocks", min=1),
     encoder_width: int = typer.Option(
@@ -83,94 +102,92 @@ def teacher(
     ),
     beta_schedule: str = typer.Option("linear", "--beta-schedule", help="linear (anchors) or cosine"),
     no_physics: bool = typer.Option(False, "--no-physics", help="train on the noise loss alone"),
-    no_augment: bool = typer.Option(False, "--no-augment", help="no random object rotations"),
-    pose_noise: float = typer.Option(
-        0.0, "--pose-noise", min=0.0, help="σ of noise added to training poses (degraded model)"
-    ),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
-    checkpoint_every: int = typer.Option(1000, "--checkpoint-every", min=1),
-    threads: int | None = typer.Option(None, "--threads", min=1, help="torch CPU threads"),
-    fresh: bool = typer.Option(False, "--fresh", help="ignore an existing checkpoint in --out"),
+    no_augment: NoAugment = False,
+    pose_noise: PoseNoise = 0.0,
+    seed: Seed = 0,
+    checkpoint_every: CheckpointEvery = 1000,
+    threads: Threads = None,
+    fresh: Fresh = False,
 ) -> None:
     """Train the DDPM teacher (noise loss + physics terms)."""
     from evograsp.models.config import DenoiserConfig, EncoderConfig, ModelConfig, ScheduleConfig
-    from evograsp.training import PhysicsWeights, TrainConfig
+    from evograsp.training import PhysicsWeights
 
     _check_learning_rate(lr)
     _check_architecture(width, encoder_width, beta_schedule)
-
     model = ModelConfig(
         encoder=EncoderConfig(width=encoder_width),
         denoiser=DenoiserConfig(width=width, blocks=blocks),
         schedule=ScheduleConfig(beta_schedule=beta_schedule),
     )
-    cfg = TrainConfig(
+    _train(
+        threads,
+        fresh,
+        root=root,
+        out=out,
+        format=format,
+        no_augment=no_augment,
         stage="teacher",
-        data_format=format,
-        data_root=_data_root(root),
         split=split,
-        out=str(out),
         steps=steps,
         lr=lr,
         model=model,
         physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights(),
-        augment=not no_augment,
         pose_noise=pose_noise,
         seed=seed,
         checkpoint_every=checkpoint_every,
     )
-    _run(cfg, threads, fresh)
 
 
 @train_app.command("distill")
 def distill(
-    teacher: Path = typer.Option(..., "--teacher", help="teacher model folder"),
-    out: Path = typer.Option(..., "--out"),
-    root: Path | None = typer.Option(None, "--root"),
-    format: str = typer.Option("multidex", "--format"),
-    split: str = typer.Option("train", "--split"),
-    steps: int = typer.Option(10000, "--steps", min=1),
-    lr: float = typer.Option(1e-4, "--lr", help="peak learning rate (> 0)"),
+    teacher: Annotated[Path, typer.Option("--teacher", help="teacher model folder")],
+    out: Out,
+    root: Root = None,
+    format: Format = "multidex",
+    split: Split = "train",
+    steps: Steps = 10000,
+    lr: LearningRate = 1e-4,
     ema_decay: float = typer.Option(0.95, "--ema-decay", help="EMA decay of the target network, within [0, 1)"),
     skip: int = typer.Option(1, "--skip", min=1, help="teacher solver from t to t-skip"),
     no_physics: bool = typer.Option(False, "--no-physics", help="plain consistency distillation (no PGD)"),
     physics_scale: float = typer.Option(
         0.1, "--physics-scale", min=0.0, help="physics weights relative to the teacher's"
     ),
-    no_augment: bool = typer.Option(False, "--no-augment"),
-    pose_noise: float = typer.Option(0.0, "--pose-noise", min=0.0),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
-    checkpoint_every: int = typer.Option(1000, "--checkpoint-every", min=1),
-    threads: int | None = typer.Option(None, "--threads", min=1),
-    fresh: bool = typer.Option(False, "--fresh"),
+    no_augment: NoAugment = False,
+    pose_noise: PoseNoise = 0.0,
+    seed: Seed = 0,
+    checkpoint_every: CheckpointEvery = 1000,
+    threads: Threads = None,
+    fresh: Fresh = False,
 ) -> None:
     """Distil a consistency model from a teacher (L2 consistency + physics terms: L_PAD)."""
     from evograsp.errors import InputError
-    from evograsp.training import PhysicsWeights, TrainConfig
+    from evograsp.training import PhysicsWeights
 
     _check_learning_rate(lr)
     if not 0.0 <= ema_decay < 1.0:
         raise InputError(f"--ema-decay must be within [0, 1) (1 would freeze the target network), got {ema_decay}")
-
-    cfg = TrainConfig(
+    _train(
+        threads,
+        fresh,
+        root=root,
+        out=out,
+        format=format,
+        no_augment=no_augment,
         stage="distill",
         teacher=str(teacher),
-        data_format=format,
-        data_root=_data_root(root),
         split=split,
-        out=str(out),
         steps=steps,
         lr=lr,
         warmup=200,
         ema_decay=ema_decay,
         skip=skip,
         physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights().scaled(physics_scale),
-        augment=not no_augment,
         pose_noise=pose_noise,
         seed=seed,
         checkpoint_every=checkpoint_every,
     )
-    _run(cfg, threads, fresh)
 
 
 @train_app.command("export")
