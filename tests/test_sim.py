@@ -60,7 +60,7 @@ def test_protocol_is_frozen_and_versioned():
 
 def test_free_object_drifts_36_7_mm(box):
     """An object the hand does not touch drifts ≈ 36.7 mm in the first push (the anchors' figure)."""
-    res = evaluate_object(box, far_poses(1), workers=1, progress=False)
+    res = evaluate_object(box, far_poses(1), protocol=PROTOCOL_V1, workers=1, progress=False)
     p = PROTOCOL_V1
     a, c, T = p.acceleration, p.linear_damping, p.push_duration
     analytic = 1e3 * a / c * (T - (1 - math.exp(-c * T)) / c)
@@ -136,19 +136,33 @@ def _moved_away(g: GraspSet, distance: float) -> torch.Tensor:
     return out
 
 
-@pytest.mark.shared
-def test_real_grasps_pass_and_broken_ones_fail(real):
-    """Ground truth mostly holds; moved 5 cm away or with the fingers opened, ≥ 95 % fail Suc.6.
+def _moved_in(g: GraspSet, distance: float) -> torch.Tensor:
+    """Each hand moved ``distance`` along forearm root → object centre (into the object)."""
+    centres = torch.stack([torch.tensor(np.array(trimesh.load(g.objects[i].mesh).bounding_box.centroid), dtype=torch.float32)
+                           for i in g.object_index.tolist()])  # fmt: skip
+    out = g.poses.clone()
+    out[:, :3] += distance * torch.nn.functional.normalize(centres - out[:, :3], dim=1)
+    return out
 
-    The three variants run as one set (one pool of workers), each object listed once per variant."""
+
+@pytest.mark.slow
+@pytest.mark.shared
+@pytest.mark.parametrize("protocol", ["v1", "v2"])
+def test_real_grasps_pass_and_broken_ones_fail(real, protocol):
+    """Ground truth mostly holds; moved 5 cm away or with the fingers opened, ≥ 95 % fail Suc.6;
+    under v2 also the hand moved 2 cm into the object (v1 passes most of those: the bug v2 fixes).
+
+    The variants run as one set (one pool of workers), each object listed once per variant."""
     opened = real.poses.clone()
     opened[:, 11:] = 0.0  # every finger joint (wrist kept)
     variants = {"gt": real.poses, "away": _moved_away(real, 0.05), "open": opened}
+    if protocol == "v2":
+        variants["in"] = _moved_in(real, 0.02)
     k = len(real.objects)
     objects = [dataclasses.replace(o, name=f"{v}:{o.name}") for v in variants for o in real.objects]
     index = torch.cat([real.object_index + i * k for i in range(len(variants))])
     both = GraspSet(torch.cat(list(variants.values())), index, objects)
-    res = evaluate_set(both, workers=2, progress=False)
+    res = evaluate_set(both, protocol=protocol, workers=2, progress=False)
     for v in variants:
         part = [r for n, r in res.objects.items() if n.startswith(f"{v}:")]
         suc6 = np.concatenate([r.suc6 for r in part])
@@ -162,6 +176,7 @@ def test_real_grasps_pass_and_broken_ones_fail(real):
             assert suc6.mean() <= 0.05, (v, suc6)
 
 
+@pytest.mark.slow
 @pytest.mark.shared
 def test_deterministic_across_processes_and_workers(real, tmp_path):
     """Two separate processes, one serial and one with 2 worker processes: identical verdicts and bits."""
@@ -174,7 +189,8 @@ def test_deterministic_across_processes_and_workers(real, tmp_path):
         "    r = evaluate_set(GraspSet.load(sys.argv[1]), workers=int(sys.argv[2]), progress=False)\n"
         "    h = hashlib.sha256()\n"
         "    for o in r.objects.values():\n"
-        "        for a in (o.directions, o.displacement_mm, o.rotation_deg, o.squeeze_drift_mm, o.contacts, o.pen_mm):\n"
+        "        for a in (o.directions, o.displacement_mm, o.rotation_deg, o.squeeze_drift_mm, o.approach_drift_mm,\n"
+        "                  o.contacts, o.pen_mm, o.pregrasp_pen_mm):\n"
         "            h.update(np.ascontiguousarray(a).tobytes())\n"
         "    print(h.hexdigest(), int(sum(o.suc6.sum() for o in r.objects.values())))\n"
     )
@@ -193,7 +209,9 @@ def test_eval_cli_writes_json(box, tmp_path):
     res = json.loads(out.read_text())
     for key in ("protocol", "num_grasps", "suc6", "suc1", "pen_mm", "diversity", "grasps_per_s", "objects", "directions"):
         assert key in res
-    assert res["protocol"] == "v1" and res["num_grasps"] == 2 and res["suc6"] == 0.0
+    assert res["protocol"] == "v2" and res["num_grasps"] == 2 and res["suc6"] == 0.0
+    for key in ("suc6_ungated", "admissible", "approach_drift_mm", "max_penetration_mm", "pen_median_mm"):
+        assert key in res  # what v2 adds
     for key in ("protocol", "num_grasps", "suc6", "suc1", "pen_mm", "diversity", "grasps_per_s"):
         assert key in res["objects"]["box"]
     assert main(["eval"]) == 2
@@ -201,6 +219,7 @@ def test_eval_cli_writes_json(box, tmp_path):
     assert main(["eval", str(f), "--protocol", "v9"]) == 2
 
 
+@pytest.mark.slow
 def test_ray_backend_matches_serial(box):
     pytest.importorskip("ray")
     poses = far_poses(2, 0.3)

@@ -50,8 +50,13 @@ def _evolve_objects(base: str, objects: list[GraspObject], cfg: EvolveConfig, ou
 
 
 def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
+    """Per round, the mean over objects of ``key``; NaN for a round without it (eval_every > 1)."""
     rounds = min(len(v) for v in logs.values())
-    return [float(np.mean([logs[o][r][key] for o in logs if logs[o][r].get(key) is not None])) for r in range(rounds)]
+    out = []
+    for r in range(rounds):
+        vals = [logs[o][r][key] for o in logs if logs[o][r].get(key) is not None]
+        out.append(float(np.mean(vals)) if vals else float("nan"))
+    return out
 
 
 def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),

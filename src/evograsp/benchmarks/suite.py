@@ -51,7 +51,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
         evolution_steps: int = _D.steps, evolution_seed: int = _D.seed, evolution_mode: str = MODES[0],
         evolution_target: str = _D.target, evolution_reference: str = _D.reference, evolution_kl: float = _D.kl,
-        evolution_pull: float = _D.pull, protocol: str | None = None) -> dict:  # fmt: skip
+        evolution_pull: float = _D.pull, protocol: str | None = None, evolution_eval_every: int = _D.eval_every) -> dict:  # fmt: skip
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
@@ -60,7 +60,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
     evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
     evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps, steps=evolution_steps,
                            seed=evolution_seed, target=evolution_target, reference=evolution_reference,
-                           kl=evolution_kl, pull=evolution_pull)  # fmt: skip
+                           kl=evolution_kl, pull=evolution_pull, eval_every=evolution_eval_every)  # fmt: skip
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()

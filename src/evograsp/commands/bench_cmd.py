@@ -51,6 +51,12 @@ def bench(
         "bench/checkpoints/cm_degraded of the current directory, if there)",
     ),
     workers: int | None = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)"),
+    evolution_eval_every: int = typer.Option(
+        _D.eval_every,
+        "--evolution-eval-every",
+        help="held-out evaluation of the evolution benchmarks at round 0, every N rounds and the last",
+        min=1,
+    ),
     protocol: str | None = typer.Option(
         None,
         "--protocol",

@@ -28,6 +28,16 @@ MJCF_JOINT_NAMES: tuple[str, ...] = tuple(
     )
 )  # fmt: skip
 
+#: The palm's outward normal in the hand-root frame: the direction the hand approaches an object
+#: along (the fingers flex towards −y of the OpenAI ShadowHand's forearm frame).
+PALM_NORMAL: tuple[float, float, float] = (0.0, -1.0, 0.0)
+#: Canonical indices of the joints that close the hand (finger J3–J1 flexion, the thumb's J4, J2,
+#: J1): a pre-grasp opens them. Abduction (J4, LFJ5), THJ5's rotation and THJ3 keep the grasp's angle.
+FLEXION_JOINTS: tuple[int, ...] = tuple(
+    i for i, n in enumerate(JOINT_NAMES)
+    if (n[:2] in ("FF", "MF", "RF", "LF") and n[2:] in ("J3", "J2", "J1")) or n in ("THJ4", "THJ2", "THJ1")
+)  # fmt: skip
+
 FINGERTIP_BODIES = ("robot0:ffdistal", "robot0:mfdistal", "robot0:rfdistal", "robot0:lfdistal", "robot0:thdistal")
 
 

@@ -86,6 +86,8 @@ class EvolveConfig:
     #: held-out seeds: the same ones every round (False: round-to-round changes are the model's, not the
     #: draw's) or new ones each round (True); never a training seed either way
     eval_reseed: bool = False
+    #: held-out evaluation at round 0, every ``eval_every`` rounds and the last round (1: every round)
+    eval_every: int = 1
     lora: LoraSettings = field(default_factory=LoraSettings)
     #: how a set of objects is evolved: one adapter per object ("per-object") or one adapter on all of them
     #: ("dataset"); see :func:`evograsp.hpo.runs.plan_runs`. One object: the same either way.
@@ -128,6 +130,8 @@ class EvolveConfig:
             raise InputError("kl (the weight of the KL penalty) must be 0 or more")
         if self.replay < 0:
             raise InputError("replay must be 0 or more rounds")
+        if self.eval_every < 1:
+            raise InputError(f"eval_every must be at least 1, got {self.eval_every}")
         if min(self.num, self.eval_num, self.n_ft) < 1:
             raise InputError("num, eval_num and n_ft must be at least 1")
         if self.explore is not None and not 0.0 <= self.explore <= 1.0:

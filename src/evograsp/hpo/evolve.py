@@ -161,7 +161,7 @@ class Evolver:
 
     def _held_out(self, r: int) -> dict:
         """Round r's held-out evaluation (nothing without an evaluator)."""
-        if self.evaluator is None:
+        if self.evaluator is None or (r % self.cfg.eval_every and r != self.cfg.rounds):
             return {}
         return held_out(
             self.sampler,

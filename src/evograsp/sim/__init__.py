@@ -1,6 +1,6 @@
-"""The judge: a MuJoCo shake test of grasps (protocol v1) and its metrics.
+"""The judge: a MuJoCo shake test of grasps (protocol v2 by default; v1 selectable) and its metrics.
 
-``from evograsp.sim import PROTOCOL_V1, Protocol, evaluate_object, evaluate_set``. The names are
+``from evograsp.sim import PROTOCOL_V2, PROTOCOL_V1, Protocol, evaluate_object, evaluate_set``. The names are
 imported on first use, so a simulation worker process (which needs only :mod:`evograsp.sim.worker`,
 numpy and mujoco) never loads torch.
 """
@@ -13,6 +13,7 @@ _EXPORTS = {
     "Protocol": "evograsp.sim.protocol",
     "PROTOCOL_V1": "evograsp.sim.protocol",
     "PROTOCOL_V1_STRICT": "evograsp.sim.protocol",
+    "PROTOCOL_V2": "evograsp.sim.protocol",
     "PROTOCOLS": "evograsp.sim.protocol",
     "DEFAULT_PROTOCOL": "evograsp.sim.protocol",
     "get_protocol": "evograsp.sim.protocol",

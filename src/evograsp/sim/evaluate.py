@@ -28,6 +28,7 @@ from evograsp.physics import penetration_mm
 from evograsp.pose import JOINTS, POSE_DIM, matrix_to_quat, rot6d_to_matrix
 from evograsp.sim import worker
 from evograsp.sim.parallel import default_workers, run_chunks
+from evograsp.sim.pregrasp import pregrasp
 from evograsp.sim.protocol import DIRECTION_NAMES, PROTOCOL_V1, Protocol, get_protocol
 from evograsp.sim.shake import ShakeBatch
 from evograsp.sim.squeeze import squeeze_targets
@@ -44,8 +45,8 @@ class ObjectResult:
 
     name: str
     protocol: Protocol
-    suc6: np.ndarray  # (N,) bool, all six directions held
-    suc1: np.ndarray  # (N,) bool, at least one held
+    suc6: np.ndarray  # (N,) bool, all six directions held (and admissible)
+    suc1: np.ndarray  # (N,) bool, at least one held (and admissible)
     directions: np.ndarray  # (N, 6) bool, +x, −x, +y, −y, +z, −z
     displacement_mm: np.ndarray  # (N, 6) object motion during each push (NaN: not simulated)
     rotation_deg: np.ndarray  # (N, 6) object rotation during each push
@@ -57,10 +58,28 @@ class ObjectResult:
     limit_violation_rad: np.ndarray  # (N,) largest amount a joint was clamped by
     unstable: np.ndarray  # (N,) bool, the simulation blew up (fails)
     joints: np.ndarray  # (N, 24) simulated joint angles (clamped), NaN where invalid
+    approach_drift_mm: np.ndarray = None  # (N,) object motion during the approach and close (0: placed hand)
+    admissible: np.ndarray = None  # (N,) bool, penetration as generated within the protocol's bound
+    sim_suc6: np.ndarray = None  # (N,) bool, what the simulation alone says (before the admissibility gate)
+    sim_suc1: np.ndarray = None
+    pregrasp_pen_mm: np.ndarray = None  # (N,) depth of the pre-grasp hand inside the object (NaN: placed hand)
     error: str | None = None  # why the object could not be simulated (every grasp then fails)
     sim_seconds: float = 0.0  # worker CPU time spent simulating this object
     mass_kg: float = float("nan")
     volume_cm3: float = float("nan")
+
+    def __post_init__(self):
+        n = len(self.suc6)
+        if self.approach_drift_mm is None:
+            self.approach_drift_mm = np.full(n, np.nan)
+        if self.pregrasp_pen_mm is None:
+            self.pregrasp_pen_mm = np.full(n, np.nan)
+        if self.admissible is None:
+            self.admissible = self.valid.copy()
+        if self.sim_suc6 is None:
+            self.sim_suc6 = self.suc6.copy()
+        if self.sim_suc1 is None:
+            self.sim_suc1 = self.suc1.copy()
 
     def __len__(self) -> int:
         return len(self.suc6)
@@ -124,6 +143,9 @@ def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
     rate = lambda a: float(a.mean()) if n else float("nan")  # noqa: E731
     drift_all = cat("squeeze_drift_mm")
     drift = drift_all[np.isfinite(drift_all)]
+    app = cat("approach_drift_mm")
+    app = app[np.isfinite(app)]
+    gate = protocol.max_penetration
     return {
         "protocol": protocol.version,
         "num_grasps": n,
@@ -137,6 +159,13 @@ def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
         "contacts": _mean(np.where(np.isfinite(drift_all), cat("contacts"), np.nan)),  # over simulated grasps
         "squeeze_drift_mm": float(np.median(drift)) if len(drift) else float("nan"),
         "squeeze_held": rate(cat("squeeze_held")),
+        "approach_drift_mm": float(np.median(app)) if len(app) else float("nan"),
+        # what the simulation alone says, before the admissibility gate: the gap is what penetration bought
+        "suc6_ungated": rate(cat("sim_suc6")),
+        "suc1_ungated": rate(cat("sim_suc1")),
+        "admissible": rate(cat("admissible")),
+        "max_penetration_mm": None if gate is None else gate * 1e3,
+        "pen_median_mm": float(np.median(pen[np.isfinite(pen)])) if np.isfinite(pen).any() else float("nan"),
         "num_invalid": int((~valid).sum()),
         "num_clamped": int((cat("limit_violation_rad") > 1e-6).sum()),
         "num_unstable": int(cat("unstable").sum()),
@@ -154,6 +183,7 @@ class _Prepared:
     violation: np.ndarray
     pen: np.ndarray
     joints: np.ndarray
+    pre_pen: np.ndarray | None = None
     spec: worker.SceneSpec | None = None
     chunks: list = field(default_factory=list)
     error: str | None = None
@@ -226,7 +256,16 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
     with torch.no_grad():
         pen = [penetration_mm(hand, good[s : s + CHUNK * 32], g.sdf) for s in range(0, len(good), CHUNK * 32)]
         prep.pen[prep.valid] = torch.cat(pen).numpy() if pen else []
-    target = squeeze_targets(hand, good, g.sdf, protocol.squeeze_step, protocol.squeeze_distance)
+    target = squeeze_targets(hand, good, g.sdf, protocol.squeeze_offset, protocol.squeeze_distance)
+    pre_pos = pre_q = None
+    if protocol.execution == "approach":
+        pos, q = pregrasp(hand, good, protocol.pregrasp_distance, protocol.pregrasp_open, protocol.pregrasp_open_max)
+        pre = torch.cat([pos, good[:, 3:9], q], 1)
+        with torch.no_grad():
+            pre_pen = [penetration_mm(hand, pre[s : s + CHUNK * 32], g.sdf) for s in range(0, len(pre), CHUNK * 32)]
+        prep.pre_pen = np.full(n, np.nan)
+        prep.pre_pen[prep.valid] = torch.cat(pre_pen).numpy() if pre_pen else []
+        pre_pos, pre_q = pos.numpy(), q.numpy()
     key = hashlib.sha256(f"{g.key}:{protocol!r}".encode()).hexdigest()[:24]
     spec = worker.SceneSpec(key, canonical_hand_xml(visual_meshes=False), MJCF_JOINT_NAMES,
                             tuple(parts), protocol)  # fmt: skip
@@ -242,13 +281,21 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
     t, q0, qt = good[:, :3].numpy(), qc.numpy(), target.numpy()
     for s in range(0, len(idx), CHUNK):
         sl = slice(s, s + CHUNK)
-        prep.chunks.append(worker.Chunk(k, idx[sl], t[sl], quat[sl], q0[sl], qt[sl]))
+        pre = (None, None) if pre_pos is None else (pre_pos[sl], pre_q[sl])
+        prep.chunks.append(worker.Chunk(k, idx[sl], t[sl], quat[sl], q0[sl], qt[sl], *pre))
     return prep
 
 
 def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Protocol) -> ObjectResult:
+    sim6, sim1 = batch.passed.all(1), batch.passed.any(1)
+    admissible = prep.valid.copy()
+    if protocol.max_penetration is not None:
+        admissible &= np.nan_to_num(prep.pen, nan=np.inf) <= protocol.max_penetration * 1e3
+    if protocol.max_pregrasp_penetration is not None and prep.pre_pen is not None:
+        admissible &= np.nan_to_num(prep.pre_pen, nan=np.inf) <= protocol.max_pregrasp_penetration * 1e3
     return ObjectResult(
-        name=prep.name, protocol=protocol, suc6=batch.passed.all(1), suc1=batch.passed.any(1),
+        name=prep.name, protocol=protocol, suc6=sim6 & admissible, suc1=sim1 & admissible,
+        sim_suc6=sim6, sim_suc1=sim1, admissible=admissible, pregrasp_pen_mm=prep.pre_pen, approach_drift_mm=batch.approach_drift * 1e3,
         directions=batch.passed, displacement_mm=batch.displacement * 1e3, rotation_deg=np.degrees(batch.rotation),
         pen_mm=prep.pen, contacts=batch.contacts, valid=prep.valid, squeeze_drift_mm=batch.squeeze_drift * 1e3,
         squeeze_held=batch.held,
@@ -274,7 +321,7 @@ def _run(items: list[tuple], protocol: Protocol | str, workers: int | None, prog
     try:
         for obj, index, out, secs, _ in run_chunks(specs, chunks, workers, backend, bar.update if bar else None):
             b = batches[obj]
-            for name in ("displacement", "rotation", "passed", "squeeze_drift", "contacts", "held", "unstable"):
+            for name in ShakeBatch.FIELDS:
                 getattr(b, name)[index] = getattr(out, name)
             seconds[obj] += secs
     finally:

@@ -18,6 +18,7 @@ DIRECTIONS: tuple[tuple[float, float, float], ...] = (
     (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0),
 )  # fmt: skip
 DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
+EXECUTIONS = ("place", "approach")
 
 
 @dataclass(frozen=True)
@@ -47,15 +48,41 @@ class Protocol:
     # --- hand servos (one position actuator per joint) ----------------------------------------
     kp: float = 5.0  # N·m/rad
     force_limit: float = 3.0  # N·m
+    #: the two wrist joints' servo (None: as the fingers'): a wrist driven by an arm holds far more
+    #: than a finger joint, and a weak one lets the fingers' reaction turn the whole hand away
+    wrist_kp: float | None = None  # N·m/rad
+    wrist_force_limit: float | None = None  # N·m
     joint_damping: float = 0.1  # N·m·s/rad
     joint_armature: float = 0.001  # kg·m²
     joint_frictionloss: float = 0.001  # N·m, dry friction of each joint
     # --- hand points (penetration metric and squeeze rule) ------------------------------------
     hand_points: int = 2048  # fixed surface points of the canonical hand ...
     hand_points_seed: int = 0  # ... sampled with this seed
+    # --- execution (v2): pre-grasp → approach → close, before the squeeze ------------------------
+    #: "place": the hand is put at the grasp (v1). "approach": it starts at a pre-grasp, backed off
+    #: ``pregrasp_distance`` against the palm normal with its flexion joints opened, moves in over
+    #: ``approach_time``, then closes its fingers to the grasp's angles over ``close_time``.
+    execution: str = "place"
+    pregrasp_distance: float = 0.05  # m
+    pregrasp_open: float = 1.0  # share of each flexion joint's angle opened at the pre-grasp ...
+    pregrasp_open_max: float | None = None  # ... but at most this many rad (None: no cap)
+    #: m; a pre-grasp whose hand is deeper than this inside the object cannot be reached from outside:
+    #: the grasp fails (a hand cannot begin inside the object). None: not tested
+    max_pregrasp_penetration: float | None = None
+    approach_time: float = 0.2  # s
+    close_time: float = 0.3  # s
+    #: while the fingers close, the object is held where the approach left it (as on a support),
+    #: then released for the squeeze: a finger that arrives first does not push it away
+    support_while_closing: bool = False
+    #: the squeeze starts from the angles the fingers reached (a finger the surface stopped short of
+    #: its grasp angle presses with the squeeze torque only, not with kp × the shortfall)
+    squeeze_from_reached: bool = False
     # --- squeeze ------------------------------------------------------------------------------
     squeeze_distance: float = 0.005  # a finger link with a surface point this close to the object squeezes
     squeeze_step: float = 0.5  # rad, one signed gradient step of each such finger joint
+    #: N·m; when set, the squeeze offsets each squeezing joint's servo target by squeeze_torque / kp
+    #: (a blocked finger presses with this torque) instead of squeeze_step.
+    squeeze_torque: float | None = None
     squeeze_ramp: float = 1.0  # s, linear ramp of the servo targets from the grasp to the squeeze
     squeeze_hold: float = 0.5  # s, then held before the first push
     max_squeeze_drift: float | None = 0.02  # m; an object the squeeze moved this far is not held: all fail
@@ -66,6 +93,13 @@ class Protocol:
     reset_per_direction: bool = False  # restore the post-squeeze state before each direction
     max_displacement: float = 0.02  # m, object origin motion during one direction
     max_rotation: float | None = None  # rad, object rotation during one direction (None: not tested)
+    #: s; when set, a push is watched at this interval and fails as soon as the object has moved (or
+    #: turned) past the limit: the verdict is on the largest motion, not only the final one.
+    push_check_interval: float | None = None
+    # --- admissibility (v2) -------------------------------------------------------------------
+    #: m; a grasp whose hand, as generated, sinks deeper than this into the object is not a grasp a
+    #: hand can take: it fails whatever the simulation says (None: not tested).
+    max_penetration: float | None = None
 
     def __post_init__(self):
         if not self.version:
@@ -75,6 +109,17 @@ class Protocol:
                 raise InputError(f"protocol {self.version}: {f} must be positive, got {getattr(self, f)}")
         if self.timestep > 0.01:
             raise InputError(f"protocol {self.version}: timestep {self.timestep} s is too coarse (≤ 0.01 s)")
+        if self.execution not in EXECUTIONS:
+            raise InputError(f"protocol {self.version}: execution must be one of {', '.join(EXECUTIONS)}")
+        for f in ("squeeze_torque", "push_check_interval", "max_penetration", "max_squeeze_drift", "max_pregrasp_penetration"):
+            v = getattr(self, f)
+            if v is not None and not v > 0:
+                raise InputError(f"protocol {self.version}: {f} must be positive or None, got {v}")
+
+    @property
+    def squeeze_offset(self) -> float:
+        """rad: how far past the grasp each squeezing joint's servo target is set."""
+        return self.squeeze_step if self.squeeze_torque is None else self.squeeze_torque / self.kp
 
     @property
     def acceleration(self) -> float:
@@ -104,10 +149,22 @@ PROTOCOL_V1_STRICT = Protocol(
     max_rotation=0.2618,
 )  # fmt: skip
 
-PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT)}
+#: Protocol v2: executed like a robot (pre-grasp → approach → close → a bounded squeeze), held
+#: against the object's weight in each direction from the same settled grasp, and admissible only
+#: below a penetration depth as generated (docs/EVAL.md, "Protocol v2").
+PROTOCOL_V2 = Protocol(
+    version="v2", execution="approach", pregrasp_distance=0.05, pregrasp_open=1.0, approach_time=0.2,
+    close_time=0.6, support_while_closing=True, squeeze_from_reached=True, kp=20.0, force_limit=1.5,
+    wrist_kp=50.0, wrist_force_limit=10.0, squeeze_torque=1.0, squeeze_ramp=0.2, squeeze_hold=0.2,
+    max_squeeze_drift=0.02, fixed_mass=0.1, push_acceleration=9.81, reset_per_direction=True,
+    push_duration=0.3, push_check_interval=0.02, max_rotation=0.2618, max_penetration=0.005,
+    max_pregrasp_penetration=0.002,
+)  # fmt: skip
+
+PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2)}
 
 #: The protocol every command, label and benchmark uses unless told otherwise.
-DEFAULT_PROTOCOL = PROTOCOL_V1
+DEFAULT_PROTOCOL = PROTOCOL_V2
 
 
 def get_protocol(name: str | Protocol | None = None) -> Protocol:

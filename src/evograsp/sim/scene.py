@@ -25,6 +25,8 @@ from evograsp.sim.protocol import Protocol
 HAND_ROOT = "robot0:forearm"
 OBJECT_BODY = "object"
 OBJECT_ORIGIN_SITE = "object_origin"
+#: the first joints in canonical order are the wrist's (WRJ2, WRJ1)
+WRIST_JOINTS = 2
 
 
 @dataclass
@@ -36,6 +38,7 @@ class Scene:
     protocol: Protocol
     hand_qadr: np.ndarray  # (24,) qpos addresses of the hand joints, canonical order
     obj_qadr: int  # qpos address of the object's free joint (7 numbers)
+    obj_dofadr: int  # its qvel address (6 numbers)
     obj_body: int
     origin_site: int
     hand_bodies: np.ndarray  # (nbody,) True for bodies of the hand
@@ -73,17 +76,20 @@ def build_scene(hand_xml: str, joint_names: tuple[str, ...], parts: list[tuple[n
         if g.contype or g.conaffinity:  # collision geoms of the hand (visual ones are inert)
             g.friction = friction
             g.condim = p.condim
-    for name in joint_names:
+    for k, name in enumerate(joint_names):
+        wrist = k < WRIST_JOINTS
+        kp = p.wrist_kp if wrist and p.wrist_kp is not None else p.kp
+        limit = p.wrist_force_limit if wrist and p.wrist_force_limit is not None else p.force_limit
         j = spec.joint(name)
         j.damping = [p.joint_damping, 0.0, 0.0]  # MuJoCo 4: linear, quadratic, cubic coefficients
         j.armature = p.joint_armature
         j.frictionloss = p.joint_frictionloss
         a = spec.add_actuator(name=f"servo:{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        a.set_to_position(kp=p.kp)
+        a.set_to_position(kp=kp)
         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.ctrlrange = list(j.range)
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        a.forcerange = [-p.force_limit, p.force_limit]
+        a.forcerange = [-limit, limit]
 
     body = spec.worldbody.add_body(name=OBJECT_BODY)
     body.add_freejoint(name="object_free")
@@ -125,7 +131,7 @@ def build_scene(hand_xml: str, joint_names: tuple[str, ...], parts: list[tuple[n
     jids = [model.joint(n).id for n in joint_names]
     return Scene(
         model=model, data=mujoco.MjData(model), protocol=p,
-        hand_qadr=np.asarray(model.jnt_qposadr[jids]), obj_qadr=int(model.jnt_qposadr[jnt]), obj_body=obj,
+        hand_qadr=np.asarray(model.jnt_qposadr[jids]), obj_qadr=int(model.jnt_qposadr[jnt]), obj_dofadr=int(dof), obj_body=obj,
         origin_site=model.site(OBJECT_ORIGIN_SITE).id, hand_bodies=hand_bodies, mass=mass, volume=volume,
         joint_lower=model.jnt_range[jids, 0].copy(), joint_upper=model.jnt_range[jids, 1].copy(),
     )  # fmt: skip

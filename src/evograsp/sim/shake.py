@@ -2,15 +2,21 @@
 
 Sequence (all in the object frame, gravity off, hand root fixed):
 
-1. reset the data; hand joints at the grasp, servo targets at the grasp, object at rest;
+1. reset the data; object at rest. ``execution="place"`` (v1): hand joints and servo targets at the
+   grasp. ``execution="approach"`` (v2): the hand starts at its pre-grasp (root backed off, flexion
+   joints opened), its mocap root moves in a straight line to the grasp over ``approach_time``, then
+   the servo targets ramp to the grasp's angles over ``close_time``; a hand that would have to start
+   inside the object instead meets its surface and shoves it (the *approach drift*);
 2. squeeze: the servo targets ramp linearly to the squeeze targets over ``squeeze_ramp`` seconds and
    are held ``squeeze_hold`` seconds; the object's motion meanwhile is the *squeeze drift*;
 3. push: a force of ``acceleration × mass`` at the object's centre of mass along +x, −x, +y, −y, +z,
    −z in turn, ``push_duration`` each, with no reset between directions (unless
    ``reset_per_direction``); a direction passes if the object's origin moved less than
-   ``max_displacement`` during it (and, when set, turned less than ``max_rotation``).
+   ``max_displacement`` during it (and, when set, turned less than ``max_rotation``); with
+   ``push_check_interval`` the largest motion over the push counts, and a push stops at the first
+   check past a limit.
 
-If the squeeze moved the object ``max_squeeze_drift`` or more, the grasp did not hold the object
+If the execution (approach, close and squeeze together) moved the object ``max_squeeze_drift`` or more, the grasp did not hold the object
 where it put it (the squeeze dragged or shoved it into some other hold): every direction fails and
 the pushes are skipped.
 A simulation that MuJoCo flags as unstable (it resets the data by itself) fails every direction.
@@ -39,7 +45,8 @@ class ShakeBatch:
     displacement: np.ndarray  # (K, 6) m
     rotation: np.ndarray  # (K, 6) rad
     passed: np.ndarray  # (K, 6) bool
-    squeeze_drift: np.ndarray  # (K,) m
+    squeeze_drift: np.ndarray  # (K,) m, object motion during the squeeze (and hold)
+    approach_drift: np.ndarray  # (K,) m, during the approach and close (0 when the hand is placed)
     contacts: np.ndarray  # (K,) int, hand links touching the object after the squeeze
     held: np.ndarray  # (K,) bool, the squeeze moved the object less than max_squeeze_drift
     unstable: np.ndarray  # (K,) bool
@@ -47,7 +54,10 @@ class ShakeBatch:
     @staticmethod
     def empty(k: int) -> "ShakeBatch":
         return ShakeBatch(np.full((k, 6), np.nan), np.full((k, 6), np.nan), np.zeros((k, 6), bool),
-                          np.full(k, np.nan), np.zeros(k, np.int64), np.zeros(k, bool), np.zeros(k, bool))  # fmt: skip
+                          np.full(k, np.nan), np.full(k, np.nan), np.zeros(k, np.int64), np.zeros(k, bool),
+                          np.zeros(k, bool))  # fmt: skip
+
+    FIELDS = ("displacement", "rotation", "passed", "squeeze_drift", "approach_drift", "contacts", "held", "unstable")
 
 
 def _quat(scene: Scene) -> np.ndarray:
@@ -85,34 +95,83 @@ def _touching_links(scene: Scene) -> int:
     return len(links)
 
 
-def shake(scene: Scene, root_pos: np.ndarray, root_quat: np.ndarray, q0: np.ndarray, q_target: np.ndarray) -> ShakeBatch:
+def _push(scene: Scene, n_push: int, n_check: int) -> tuple[float, float, bool]:
+    """Step one push; → (displacement, rotation, unstable). With ``n_check < n_push`` the largest
+    motion over the checks counts and the push ends at the first check past a limit."""
+    m, d, p = scene.model, scene.data, scene.protocol
+    pos, quat = _origin(scene), _quat(scene)
+    disp = rot = 0.0
+    done = 0
+    while done < n_push:
+        n = min(n_check, n_push - done)
+        mujoco.mj_step(m, d, nstep=n)
+        done += n
+        if _unstable(d):
+            return np.nan, np.nan, True
+        disp = max(disp, float(np.linalg.norm(_origin(scene) - pos)))
+        rot = max(rot, _angle(quat, _quat(scene)))
+        if disp >= p.max_displacement or (p.max_rotation is not None and rot >= p.max_rotation):
+            break
+    return disp, rot, False
+
+
+def shake(scene: Scene, root_pos: np.ndarray, root_quat: np.ndarray, q0: np.ndarray, q_target: np.ndarray,
+          pre_pos: np.ndarray | None = None, q_pre: np.ndarray | None = None) -> ShakeBatch:  # fmt: skip
     """Run K grasps: root_pos (K, 3), root_quat (K, 4) (w, x, y, z), q0 / q_target (K, 24) in
-    canonical joint order (within the joint limits)."""
+    canonical joint order (within the joint limits); with ``execution="approach"`` also the
+    pre-grasp root positions ``pre_pos`` (K, 3) and joint angles ``q_pre`` (K, 24)."""
     m, d, p = scene.model, scene.data, scene.protocol
     k = len(q0)
     out = ShakeBatch.empty(k)
+    approach = p.execution == "approach"
+    if approach and (pre_pos is None or q_pre is None):
+        raise ValueError("execution 'approach' needs the pre-grasp (pre_pos, q_pre)")
     n_ramp, n_hold, n_push = p.steps(p.squeeze_ramp), p.steps(p.squeeze_hold), p.steps(p.push_duration)
+    n_check = p.steps(p.push_check_interval) if p.push_check_interval else n_push
     force = p.acceleration * scene.mass
     state = np.empty(mujoco.mj_stateSize(m, _STATE))
     ramp = np.arange(1, n_ramp + 1, dtype=np.float64) / n_ramp
+    if approach:
+        n_app, n_close = p.steps(p.approach_time), p.steps(p.close_time)
+        app = np.arange(1, n_app + 1, dtype=np.float64) / n_app
+        close = np.arange(1, n_close + 1, dtype=np.float64) / n_close
     for i in range(k):
         mujoco.mj_resetData(m, d)
-        d.mocap_pos[0] = root_pos[i]
         d.mocap_quat[0] = root_quat[i]
-        d.qpos[scene.hand_qadr] = q0[i]
-        d.ctrl[:] = q0[i]
+        start_q = q_pre[i] if approach else q0[i]
+        d.mocap_pos[0] = pre_pos[i] if approach else root_pos[i]
+        d.qpos[scene.hand_qadr] = start_q
+        d.ctrl[:] = start_q
         start = _origin(scene)
+        if approach:
+            move = root_pos[i] - pre_pos[i]
+            for s in app:
+                d.mocap_pos[0] = pre_pos[i] + s * move
+                mujoco.mj_step(m, d)
+            a, dof = scene.obj_qadr, scene.obj_dofadr
+            rest = d.qpos[a : a + 7].copy()
+            shut = q0[i] - q_pre[i]
+            for s in close:
+                d.ctrl[:] = q_pre[i] + s * shut
+                mujoco.mj_step(m, d)
+                if p.support_while_closing:
+                    d.qpos[a : a + 7], d.qvel[dof : dof + 6] = rest, 0.0
+        closed = _origin(scene)
         delta = q_target[i] - q0[i]
+        base = d.qpos[scene.hand_qadr].copy() if p.squeeze_from_reached else q0[i]
+        d.ctrl[:] = base
         for s in ramp:
-            d.ctrl[:] = q0[i] + s * delta
+            d.ctrl[:] = base + s * delta
             mujoco.mj_step(m, d)
         mujoco.mj_step(m, d, nstep=n_hold)
         if _unstable(d):
             out.unstable[i] = True
             continue
-        out.squeeze_drift[i] = float(np.linalg.norm(_origin(scene) - start))
+        end = _origin(scene)
+        out.approach_drift[i] = float(np.linalg.norm(closed - start))
+        out.squeeze_drift[i] = float(np.linalg.norm(end - closed))
         out.contacts[i] = _touching_links(scene)
-        out.held[i] = p.max_squeeze_drift is None or out.squeeze_drift[i] < p.max_squeeze_drift
+        out.held[i] = p.max_squeeze_drift is None or float(np.linalg.norm(end - start)) < p.max_squeeze_drift
         if not out.held[i]:
             continue
         if p.reset_per_direction:
@@ -120,13 +179,11 @@ def shake(scene: Scene, root_pos: np.ndarray, root_quat: np.ndarray, q0: np.ndar
         for j, direction in enumerate(DIRECTIONS):
             if p.reset_per_direction and j:
                 mujoco.mj_setState(m, d, state, _STATE)  # also clears the previous push force
-            pos, quat = _origin(scene), _quat(scene)
             d.xfrc_applied[scene.obj_body, :3] = force * np.asarray(direction)
-            mujoco.mj_step(m, d, nstep=n_push)
-            if _unstable(d):
+            disp, rot, bad = _push(scene, n_push, n_check)
+            if bad:
                 break
-            out.displacement[i, j] = float(np.linalg.norm(_origin(scene) - pos))
-            out.rotation[i, j] = _angle(quat, _quat(scene))
+            out.displacement[i, j], out.rotation[i, j] = disp, rot
         else:
             ok = out.displacement[i] < p.max_displacement
             if p.max_rotation is not None:

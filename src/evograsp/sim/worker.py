@@ -41,6 +41,8 @@ class Chunk:
     root_quat: np.ndarray  # (K, 4)
     q0: np.ndarray  # (K, 24)
     q_target: np.ndarray  # (K, 24)
+    pre_pos: np.ndarray | None = None  # (K, 3) pre-grasp root positions (execution "approach")
+    q_pre: np.ndarray | None = None  # (K, 24) pre-grasp joint angles
 
 
 _scenes: "OrderedDict[str, Scene]" = OrderedDict()
@@ -61,5 +63,5 @@ def run_chunk(spec: SceneSpec, chunk: Chunk) -> tuple[int, np.ndarray, ShakeBatc
     """→ (object, index, outcomes, CPU seconds spent, worker pid). CPU time, not wall time: it is the
     per-core cost, unaffected by other processes sharing the cores."""
     t0 = time.process_time()
-    out = shake(scene_for(spec), chunk.root_pos, chunk.root_quat, chunk.q0, chunk.q_target)
+    out = shake(scene_for(spec), chunk.root_pos, chunk.root_quat, chunk.q0, chunk.q_target, chunk.pre_pos, chunk.q_pre)
     return chunk.obj, chunk.index, out, time.process_time() - t0, os.getpid()

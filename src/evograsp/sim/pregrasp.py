@@ -1,0 +1,30 @@
+"""The pre-grasp a hand starts from when the protocol executes grasps like a robot (pure torch).
+
+Rule (protocol v2, ``docs/EVAL.md``): the hand root is backed off ``distance`` against the palm's
+outward normal (so the hand then approaches along it), and each flexion joint gives up the share
+``open_fraction`` of its angle (1: straight fingers and an open thumb). A flat hand backed off along
+its palm normal clears any convex object that lies in front of its palm at the grasp; the fingers
+then close onto the object from outside, as a robot's would.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from evograsp.hand.model import FLEXION_JOINTS, PALM_NORMAL, HandModel
+from evograsp.pose import JOINTS, rot6d_to_matrix
+
+
+def pregrasp(hand: HandModel, poses: torch.Tensor, distance: float, open_fraction: float,
+             open_max: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """→ pre-grasp root positions (B, 3) and joint angles (B, 24) for poses (B, 33) (joints within the limits)."""
+    rot = rot6d_to_matrix(poses[:, 3:9])
+    normal = rot @ torch.tensor(PALM_NORMAL, dtype=poses.dtype)
+    pos = poses[:, :3] - distance * normal
+    q = poses[:, JOINTS].clone()
+    flex = list(FLEXION_JOINTS)
+    opening = q[:, flex] * open_fraction
+    if open_max is not None:
+        opening = opening.clamp(-open_max, open_max)
+    q[:, flex] = q[:, flex] - opening
+    return pos, hand.clamp_joints(q)
