@@ -52,10 +52,33 @@ class Table:
         return format_table(self.columns, self.rows, title=f"### {self.title}\n")
 
 
+def portable(value):
+    """``value`` with every absolute path in it made machine-independent, so committed results name no
+    machine: relative to the current directory when inside it, ``<data>/…`` under a data root,
+    ``evograsp/…`` inside the installed package (the shipped models), else the last two parts."""
+    if isinstance(value, dict):
+        return {k: portable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [portable(v) for v in value]
+    if not (isinstance(value, str) and value.startswith("/")):
+        return value
+    import evograsp
+    from evograsp.paths import data_roots
+
+    path = Path(value)
+    bases = [(Path.cwd(), ""), *((r, "<data>/") for r in data_roots()), (Path(evograsp.__file__).parent, "evograsp/")]
+    for base, prefix in bases:
+        try:
+            return prefix + str(path.resolve().relative_to(base.resolve()))
+        except ValueError:
+            continue
+    return "/".join(path.parts[-2:])
+
+
 def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / f"{name}.json", data)
+    write_json(out_dir / f"{name}.json", portable(data))
     (out_dir / f"{name}.md").write_text("\n\n".join(t.markdown() for t in tables) + "\n")
     return out_dir / f"{name}.json"
 

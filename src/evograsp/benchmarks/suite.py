@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from evograsp.benchmarks import evolution, generation
-from evograsp.benchmarks.common import machine, test_objects
+from evograsp.benchmarks.common import machine, portable, test_objects
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
 
@@ -96,7 +96,7 @@ def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = 
         timings[name] = time.perf_counter() - t0
     from evograsp.sim import get_protocol
 
-    summary = {"protocol": get_protocol(protocol).version, "quick": quick, "sizes": sz.__dict__, "models": models.__dict__, "benchmarks": list(done), "seconds": timings, "machine": machine()}
+    summary = {"protocol": get_protocol(protocol).version, "quick": quick, "sizes": sz.__dict__, "models": portable(models.__dict__), "benchmarks": list(done), "seconds": timings, "machine": machine()}
     runs = out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
     with runs.open("a") as f:
         f.write(json.dumps(summary) + "\n")
