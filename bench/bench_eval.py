@@ -3,7 +3,8 @@
     python bench/bench_eval.py [--data-root ../shared/data] [--per-object 10] [--memory-grasps 1000] [--out FILE]
     python bench/bench_eval.py --convergence [--per-object 30]
 
-Default run: grasps/s per core (serial) and on 2 worker processes (parallel speedup) at protocol v1,
+Default run: grasps/s per core (serial) and on 2 worker processes (parallel speedup) under ``--protocol``
+(default: the current one, v2),
 then a ``--memory-grasps`` run on 2 workers whose peak worker RSS (sampled from /proc, Linux) is
 reported; prints a table and writes ``bench/results/eval.json``. ``--convergence``: the same grasps at dt 4 / 2 / 1 ms, verdict
 agreement with the finest, written to ``bench/results/eval_convergence.json`` (docs/EVAL.md).
@@ -98,14 +99,15 @@ def speed_and_memory(grasps, args) -> dict:
     import numpy as np
 
     from evograsp.console import print_table
-    from evograsp.sim import PROTOCOL_V1
+    from evograsp.sim import get_protocol
 
-    out = {"protocol": PROTOCOL_V1.version, "timestep_s": PROTOCOL_V1.timestep}
+    proto = get_protocol(args.protocol)
+    out = {"protocol": proto.version, "timestep_s": proto.timestep}
     rows = []
     if args.per_object:
         sub = _subset(grasps, args.per_object)
-        serial = _run(sub, PROTOCOL_V1, 1)
-        parallel = _run(sub, PROTOCOL_V1, 2)
+        serial = _run(sub, proto, 1)
+        parallel = _run(sub, proto, 2)
         same = all(np.array_equal(serial["res"].objects[n].displacement_mm, parallel["res"].objects[n].displacement_mm,
                                   equal_nan=True) for n in serial["res"].objects)  # fmt: skip
         for label, r in (("serial (1 worker)", serial), ("2 worker processes", parallel)):
@@ -120,14 +122,14 @@ def speed_and_memory(grasps, args) -> dict:
     if args.memory_grasps:
         big = _subset(grasps, 0, total=args.memory_grasps)
         with WorkerMemory() as mem_probe:
-            mem = _run(big, PROTOCOL_V1, 2)
+            mem = _run(big, proto, 2)
         parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         rows.append([f"{len(big)} grasps, 2 workers", len(big), mem["wall_s"], mem["grasps_per_s"], mem["grasps_per_cpu_s"]])
         out["memory_run"] = {"grasps": len(big), "wall_s": mem["wall_s"], "grasps_per_s": mem["grasps_per_s"],
                              "grasps_per_cpu_s": mem["grasps_per_cpu_s"], "suc6": mem["summary"]["suc6"],
                              "worker_peak_rss_mb": mem_probe.peak_mb, "parent_peak_rss_mb": parent_rss}  # fmt: skip
     print_table(["run", "grasps", "wall s", "grasps/s", "grasps per CPU-s"], rows,
-                title=f"shake test {PROTOCOL_V1.version}, dt {PROTOCOL_V1.timestep * 1e3:g} ms")  # fmt: skip
+                title=f"shake test {proto.version}, dt {proto.timestep * 1e3:g} ms")  # fmt: skip
     if "speedup_2_workers" in out:
         print(f"speedup on 2 workers: {out['speedup_2_workers']:.2f}x; parallel bit-identical to serial: "
               f"{out['parallel_identical_to_serial']}")  # fmt: skip
@@ -141,12 +143,13 @@ def convergence(grasps, args) -> dict:
     import numpy as np
 
     from evograsp.console import print_table
-    from evograsp.sim import PROTOCOL_V1
+    from evograsp.sim import get_protocol
 
+    base = get_protocol(args.protocol)
     sub = _subset(grasps, args.per_object)
     runs = {}
     for dt in (0.004, 0.002, 0.001):
-        proto = PROTOCOL_V1.with_(version=f"v1-dt{dt * 1e3:g}ms", timestep=dt)
+        proto = base if dt == base.timestep else base.with_(version=f"{base.version}-dt{dt * 1e3:g}ms", timestep=dt)
         runs[dt] = _run(sub, proto, 2)
     fine = runs[0.001]
     cat = lambda r, a: np.concatenate([getattr(o, a) for o in r["res"].objects.values()])  # noqa: E731
@@ -155,23 +158,24 @@ def convergence(grasps, args) -> dict:
         agree6 = float((cat(r, "suc6") == cat(fine, "suc6")).mean())
         agree_dir = float((cat(r, "directions") == cat(fine, "directions")).mean())
         s = r["summary"]
-        row = {"timestep_ms": dt * 1e3, "suc6": s["suc6"], "suc1": s["suc1"], "agree_suc6_with_1ms": agree6,
+        row = {"protocol": s["protocol"], "timestep_ms": dt * 1e3, "suc6": s["suc6"], "suc1": s["suc1"], "agree_suc6_with_1ms": agree6,
                "agree_directions_with_1ms": agree_dir, "squeeze_drift_mm": s["squeeze_drift_mm"],
                "grasps_per_cpu_s": r["grasps_per_cpu_s"], "unstable": s["num_unstable"]}  # fmt: skip
         table.append(row)
         rows.append([f"{dt * 1e3:g}", s["suc6"], s["suc1"], agree6, agree_dir, s["squeeze_drift_mm"], r["grasps_per_cpu_s"]])
     print_table(["dt ms", "Suc.6", "Suc.1", "Suc.6 verdicts = 1 ms", "directions = 1 ms", "drift mm", "grasps per CPU-s"],
-                rows, title=f"timestep convergence, {len(sub)} MultiDex test grasps")  # fmt: skip
-    return {"grasps": len(sub), "per_object": args.per_object, "rows": table}
+                rows, title=f"timestep convergence, {base.version}, {len(sub)} MultiDex test grasps")  # fmt: skip
+    return {"protocol": base.version, "grasps": len(sub), "per_object": args.per_object, "rows": table}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data-root", type=Path, default=None, help="folder holding MultiDex_UR (default: ../shared/data)")
+    ap.add_argument("--data-root", type=Path, default=None, help="folder holding MultiDex_UR (default: from $EVOGRASP_DATA)")
     ap.add_argument("--per-object", type=int, default=10, help="grasps per test object for the timed runs (0: skip)")
     ap.add_argument("--memory-grasps", type=int, default=1000, help="size of the memory run (0: skip)")
     ap.add_argument("--convergence", action="store_true", help="run the dt 4/2/1 ms study instead")
     ap.add_argument("--out", type=Path, default=None, help="JSON to write (default bench/results/eval*.json)")
+    ap.add_argument("--protocol", default=None, help="shake-test protocol (default: the current one)")
     args = ap.parse_args()
     from evograsp.console import write_json
     from evograsp.data import load_dataset

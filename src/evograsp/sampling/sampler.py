@@ -13,6 +13,7 @@ from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.pose import JOINTS
+from evograsp.sampling.projection import project_out
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
@@ -82,12 +83,14 @@ class GraspSampler:
         erf_reduce: str = "sum",
         refine_steps: int = 0,
         refine_size: float = 0.05,
+        project_steps: int = 0,
     ):
         self.model = model.eval()
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)
         self.hand = hand or load_hand(n_surface=512)
         self.guidance = PhysicsGuidance(self.hand, erf_weight, strength, erf_reduce)
         self.refine_steps, self.refine_size = refine_steps, refine_size
+        self.project_steps = project_steps
         self._cache: dict = {}
 
     def objects(self, objs: list[GraspObject]) -> ObjectBatch:
@@ -136,6 +139,9 @@ class GraspSampler:
             traj[-1] = x
         poses = to_pose(x)
         poses = torch.cat([poses[:, :9], self.hand.clamp_joints(poses[:, JOINTS])], -1)
+        if self.project_steps:
+            # on the metric's 2048 points (the guidance's 512 miss the points Pen. finds inside)
+            poses = project_out(load_hand(), poses, distance, self.project_steps)
         return SampleResult(
             poses, obj_index, torch.stack(traj), torch.stack(noises), ts, time.perf_counter() - start, guided
         )
