@@ -11,11 +11,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from tiny import tiny_model, write_meshes  # noqa: E402
-
-from evograsp.benchmarks import generation, suite  # noqa: E402
-from evograsp.cli import main  # noqa: E402
-from evograsp.objects import load_object  # noqa: E402
+from evograsp.benchmarks import generation, suite
+from evograsp.cli import main
+from evograsp.objects import load_object
+from tiny import tiny_model, write_meshes
 
 
 @pytest.fixture(scope="module")
@@ -33,12 +32,14 @@ def objects(tmp_path_factory):
 
 
 def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
-    data = generation.table1(str(models / "teacher"), str(models / "cm"), objects, tmp_path, num=2, workers=1,
-                             teacher_steps=3)  # fmt: skip
+    data = generation.table1(
+        str(models / "teacher"), str(models / "cm"), objects, tmp_path, num=2, workers=1, teacher_steps=3
+    )
     names = [r["name"] for r in data["rows"]]
     assert names[:2] == ["teacher DDPM-3 guided", "teacher DDPM-3 unguided"]
     assert [n for n in names if n.startswith("CM-") and "refine" not in n] == [
-        f"CM-{k} {m}" for m in ("guided", "unguided") for k in (1, 2, 4, 8)]  # fmt: skip
+        f"CM-{k} {m}" for m in ("guided", "unguided") for k in (1, 2, 4, 8)
+    ]
     assert any("refine" in n for n in names) and len(names) == 12
     for r in data["rows"]:
         assert 0.0 <= r["suc6"] <= r["suc1"] <= 1.0 and r["pen_mm"] >= 0.0 and r["time_per_object_s"] > 0.0
@@ -59,8 +60,12 @@ def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_pat
     assert (tmp_path / "steps_curve.png").stat().st_size > 1000 and (tmp_path / "table2.png").stat().st_size > 1000
     assert "![table2](table2.png)" in results
     t2 = json.loads((tmp_path / "table2.json").read_text())
-    assert [r["name"] for r in t2["rows"]][:4] == ["CM only", "+ PGD (physics in distillation)",
-                                                   "+ PGS (physics-guided sampling)", "+ PGD + PGS"]  # fmt: skip
+    assert [r["name"] for r in t2["rows"]][:4] == [
+        "CM only",
+        "+ PGD (physics in distillation)",
+        "+ PGS (physics-guided sampling)",
+        "+ PGD + PGS",
+    ]
     assert len((tmp_path / "runs.jsonl").read_text().splitlines()) == 2
     assert main(["bench", "--only", "table9", "--out", str(tmp_path)]) == 2
     assert main(["bench", "--only", "evolution", "--evolution-steps", "1", "--out", str(tmp_path)]) == 2
@@ -70,9 +75,15 @@ def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_pat
 def test_plots_redraw_from_the_result_json(tmp_path):
     from evograsp.benchmarks.plots import plot_all
 
-    logs = {o: [{"round": r, "eval_suc6": 0.5 + 0.1 * r * k, "eval_pen_mm": 5.0 - r} for r in range(3)] for k, o in enumerate("ab")}
+    logs = {
+        o: [{"round": r, "eval_suc6": 0.5 + 0.1 * r * k, "eval_pen_mm": 5.0 - r} for r in range(3)]
+        for k, o in enumerate("ab")
+    }
     evo = {"benchmark": "evolution", "per_object": logs, "suc6": [0.5, 0.55, 0.6], "pen_mm": [5.0, 4.0, 3.0]}
-    hyper = {"rounds": 2, "rows": [{"K": 4, "beta": b, "n_ft": 1, "suc6_gain": g} for b, g in ((0.1, 0.05), (1.0, -0.02))]}
+    hyper = {
+        "rounds": 2,
+        "rows": [{"K": 4, "beta": b, "n_ft": 1, "suc6_gain": g} for b, g in ((0.1, 0.05), (1.0, -0.02))],
+    }
     (tmp_path / "evolution.json").write_text(json.dumps(evo))
     (tmp_path / "hyperparameters.json").write_text(json.dumps(hyper))
     drawn = plot_all(tmp_path)
@@ -85,8 +96,13 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
     from evograsp.hpo import EvolveConfig
 
     cfg = EvolveConfig(rounds=2)
-    original = {"suc6": [0.6, 0.62, 0.65], "pen_mm": [7.0, 7.1, 7.2], "config": json.loads(json.dumps(cfg.to_dict())),
-                "objects": ["a"]}  # fmt: skip
+    original = {
+        "suc6": [0.6, 0.62, 0.65],
+        "pen_mm": [7.0, 7.1, 7.2],
+        "config": json.loads(json.dumps(cfg.to_dict())),
+        "objects": ["a"],
+        "protocol": "v2",
+    }
     degraded = compare_degraded({"suc6": [0.4, 0.55, 0.63], "pen_mm": [8.0, 7.5, 7.4]}, original, tmp_path)
     assert degraded["ends_above_original_start"] and not degraded["ends_above_original_evolved"]
     assert json.loads((tmp_path / "degraded.json").read_text())["original_start"] == 0.6
@@ -96,6 +112,7 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
     assert stored_curve(tmp_path, "evolution", cfg, [obj])["suc6"] == original["suc6"]
     assert stored_curve(tmp_path, "evolution", EvolveConfig(rounds=3), [obj]) is None  # another configuration
     assert stored_curve(tmp_path, "evolution", cfg, [type("O", (), {"name": "b"})()]) is None  # other objects
+    assert stored_curve(tmp_path, "evolution", cfg, [obj], protocol="v1") is None  # judged by another protocol
 
 
 def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, objects, tmp_path, monkeypatch):
@@ -117,13 +134,27 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:2]]
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
-    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_mode="dataset", evolution_target="endpoint",
-              evolution_reference="previous", evolution_kl=1.0)  # fmt: skip
+    suite.run(
+        m,
+        tmp_path,
+        quick=True,
+        only=("evolution",),
+        workers=1,
+        evolution_mode="dataset",
+        evolution_target="endpoint",
+        evolution_reference="previous",
+        evolution_kl=1.0,
+    )
     evo = json.loads((tmp_path / "evolution.json").read_text())
     assert evo["mode"] == "dataset" and list(evo["per_object"]) == [o.name for o in objs]
-    assert evo["config"]["target"] == "endpoint" and evo["config"]["reference"] == "previous" and evo["config"]["kl"] == 1.0
+    assert (
+        evo["config"]["target"] == "endpoint"
+        and evo["config"]["reference"] == "previous"
+        and evo["config"]["kl"] == 1.0
+    )
     assert [p.name for p in (tmp_path / "evolution").iterdir()] == ["dataset"]  # one run, one adapter
-    shared = [json.loads(l) for l in (tmp_path / "evolution" / "dataset" / "evolve.jsonl").read_text().splitlines()]
+    log = tmp_path / "evolution" / "dataset" / "evolve.jsonl"
+    shared = [json.loads(line) for line in log.read_text().splitlines()]
     for r, rec in enumerate(shared):  # each object's held-out means, and the curve is their mean
         per = [evo["per_object"][o.name][r]["eval_suc6"] for o in objs]
         assert per == [rec["eval_objects"][o.name]["suc6"] for o in objs]

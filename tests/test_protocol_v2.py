@@ -44,7 +44,7 @@ def test_v2_is_the_default_frozen_and_v1_stays_selectable():
     p = PROTOCOL_V2
     assert p.execution == "approach" and p.reset_per_direction and p.max_rotation and p.max_penetration
     assert p.acceleration * p.fixed_mass == pytest.approx(0.981)  # the object's own weight, 100 g under 1 g
-    # the bounded grip: a blocked finger presses with squeeze_torque (target offset torque / kp), never more than the limit
+    # the bounded grip: a blocked finger presses with squeeze_torque (target offset torque / kp), at most the limit
     assert p.squeeze_offset == pytest.approx(p.squeeze_torque / p.kp) and p.squeeze_torque <= p.force_limit
     with pytest.raises(InputError, match="execution"):
         Protocol(version="x", execution="teleport")
@@ -103,8 +103,15 @@ def test_summary_keeps_every_v1_key_and_adds_v2s(box):
     s = evaluate_object(box, far, workers=1, progress=False).summary()
     for key in ("protocol", "num_grasps", "suc6", "suc1", "pen_mm", "diversity", "grasps_per_s"):
         assert key in s
-    for key in ("suc6_ungated", "suc1_ungated", "admissible", "approach_drift_mm", "squeeze_drift_mm",
-                "max_penetration_mm", "pen_median_mm"):  # fmt: skip
+    for key in (
+        "suc6_ungated",
+        "suc1_ungated",
+        "admissible",
+        "approach_drift_mm",
+        "squeeze_drift_mm",
+        "max_penetration_mm",
+        "pen_median_mm",
+    ):
         assert key in s
     assert s["protocol"] == "v2" and s["max_penetration_mm"] == pytest.approx(5.0) and s["admissible"] == 1.0
     assert np.isnan(s["diversity"])

@@ -95,13 +95,20 @@ def test_bad_input_is_reported_not_fatal(box, tmp_path, monkeypatch):
     poses[1, 5] = float("nan")
     poses[2, 9 + 4] = 3.0  # FFJ2 far above its 1.571 limit
     missing = far_poses(1)
-    grasps = GraspSet(torch.cat([poses, missing]), torch.tensor([0, 0, 0, 1]),
-                      [ObjectRef("box", str(mesh)), ObjectRef("gone", str(tmp_path / "gone.stl"))])  # fmt: skip
+    grasps = GraspSet(
+        torch.cat([poses, missing]),
+        torch.tensor([0, 0, 0, 1]),
+        [ObjectRef("box", str(mesh)), ObjectRef("gone", str(tmp_path / "gone.stl"))],
+    )
     res = evaluate_set(grasps, workers=1, progress=False)
     b, gone = res.objects["box"], res.objects["gone"]
     assert b.valid.tolist() == [True, False, True] and not b.suc1.any()
     assert np.isnan(b.pen_mm[1]) and np.isnan(b.displacement_mm[1]).all()
-    assert b.limit_violation_rad[2] == pytest.approx(3.0 - 1.571, abs=1e-3) and b.clamped.tolist() == [False, False, True]
+    assert b.limit_violation_rad[2] == pytest.approx(3.0 - 1.571, abs=1e-3) and b.clamped.tolist() == [
+        False,
+        False,
+        True,
+    ]
     assert b.joints[2, 4] == pytest.approx(1.571)
     assert np.isfinite(b.displacement_mm[[0, 2]]).all()  # the others were simulated
     assert "not found" in gone.error and not gone.suc1.any()
@@ -117,7 +124,9 @@ def test_bad_input_is_reported_not_fatal(box, tmp_path, monkeypatch):
     monkeypatch.setattr("evograsp.objects.object.convex_decomposition", fail)
     lumpy = object_from_mesh(trimesh.creation.icosphere(2, 0.03), "lumpy")
     flat = object_from_mesh(trimesh.creation.box((0.05, 0.05, 0.01)), "flat")
-    flat._parts = [(np.array([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0.05, 0.05, 0]], float), np.array([[0, 1, 2], [1, 3, 2]]))]
+    flat._parts = [
+        (np.array([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0.05, 0.05, 0]], float), np.array([[0, 1, 2], [1, 3, 2]]))
+    ]
     for obj, msg in ((lumpy, "decomposition failed"), (flat, "cannot build the simulation")):
         with pytest.raises(InputError, match=msg):
             evaluate_object(obj, far_poses(1), workers=1, progress=False)
@@ -128,8 +137,12 @@ def _moved_away(g: GraspSet, distance: float) -> torch.Tensor:
     hand = load_hand()
     _, pos = hand.link_frames(g.poses)
     palm = pos[:, hand.body_names.index("robot0:palm")]
-    centres = torch.stack([torch.tensor(np.array(trimesh.load(g.objects[i].mesh).bounding_box.centroid), dtype=torch.float32)
-                           for i in g.object_index.tolist()])  # fmt: skip
+    centres = torch.stack(
+        [
+            torch.tensor(np.array(trimesh.load(g.objects[i].mesh).bounding_box.centroid), dtype=torch.float32)
+            for i in g.object_index.tolist()
+        ]
+    )
     away = torch.nn.functional.normalize(palm - centres, dim=1)
     out = g.poses.clone()
     out[:, :3] += distance * away
@@ -138,8 +151,12 @@ def _moved_away(g: GraspSet, distance: float) -> torch.Tensor:
 
 def _moved_in(g: GraspSet, distance: float) -> torch.Tensor:
     """Each hand moved ``distance`` along forearm root → object centre (into the object)."""
-    centres = torch.stack([torch.tensor(np.array(trimesh.load(g.objects[i].mesh).bounding_box.centroid), dtype=torch.float32)
-                           for i in g.object_index.tolist()])  # fmt: skip
+    centres = torch.stack(
+        [
+            torch.tensor(np.array(trimesh.load(g.objects[i].mesh).bounding_box.centroid), dtype=torch.float32)
+            for i in g.object_index.tolist()
+        ]
+    )
     out = g.poses.clone()
     out[:, :3] += distance * torch.nn.functional.normalize(centres - out[:, :3], dim=1)
     return out
@@ -172,8 +189,19 @@ def test_real_grasps_pass_and_broken_ones_fail(real, protocol):
             pen = np.concatenate([r.pen_mm for r in part])
             assert 0.5 < pen.mean() < 8.0  # MultiDex penetrates its meshes by a few mm
             assert np.concatenate([r.contacts for r in part]).mean() >= 2
-        else:
-            assert suc6.mean() <= 0.05, (v, suc6)
+        else:  # 24 grasps: a bound with room for one or two lucky copies of the calibration's rates
+            assert suc6.mean() <= (0.15 if v == "in" else 0.05), (v, suc6)
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_real_dexgraspnet_grasps_pass_v2(dexgraspnet_root):
+    """DexGraspNet's light-touch grasps hold under v2 (v1's position squeeze shoved most of them away)."""
+    g = load_dataset("dexgraspnet", dexgraspnet_root, limit=4)
+    res = evaluate_set(g, workers=2, progress=False)
+    suc6 = np.concatenate([r.suc6 for r in res.objects.values()])
+    assert len(suc6) == 20 and suc6.mean() >= 0.7, suc6
+    assert res.summary()["admissible"] >= 0.9
 
 
 @pytest.mark.slow
@@ -194,8 +222,10 @@ def test_deterministic_across_processes_and_workers(real, tmp_path):
         "            h.update(np.ascontiguousarray(a).tobytes())\n"
         "    print(h.hexdigest(), int(sum(o.suc6.sum() for o in r.objects.values())))\n"
     )
-    outs = [subprocess.run([sys.executable, "-c", script, str(path), w], capture_output=True, text=True, check=True).stdout
-            for w in ("1", "2")]  # fmt: skip
+    outs = [
+        subprocess.run([sys.executable, "-c", script, str(path), w], capture_output=True, text=True, check=True).stdout
+        for w in ("1", "2")
+    ]
     assert outs[0] == outs[1] and len(outs[0].split()[0]) == 64
 
 
@@ -207,7 +237,17 @@ def test_eval_cli_writes_json(box, tmp_path):
     out = tmp_path / "r.json"
     assert main(["eval", str(f), "--json", str(out), "--workers", "1"]) == 0
     res = json.loads(out.read_text())
-    for key in ("protocol", "num_grasps", "suc6", "suc1", "pen_mm", "diversity", "grasps_per_s", "objects", "directions"):
+    for key in (
+        "protocol",
+        "num_grasps",
+        "suc6",
+        "suc1",
+        "pen_mm",
+        "diversity",
+        "grasps_per_s",
+        "objects",
+        "directions",
+    ):
         assert key in res
     assert res["protocol"] == "v2" and res["num_grasps"] == 2 and res["suc6"] == 0.0
     for key in ("suc6_ungated", "admissible", "approach_drift_mm", "max_penetration_mm", "pen_median_mm"):

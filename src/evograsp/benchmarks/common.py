@@ -37,9 +37,15 @@ def machine() -> dict:
 
     import evograsp
 
-    return {"python": platform.python_version(), "torch": torch.__version__, "mujoco": mujoco.__version__,
-            "evograsp": evograsp.__version__, "cpu": platform.processor() or platform.machine(),
-            "threads": torch.get_num_threads(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}  # fmt: skip
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "mujoco": mujoco.__version__,
+        "evograsp": evograsp.__version__,
+        "cpu": platform.processor() or platform.machine(),
+        "threads": torch.get_num_threads(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
 
 
 @dataclass

@@ -17,8 +17,16 @@ import torch
 from evograsp.benchmarks.common import Table, machine, save_result
 from evograsp.benchmarks.plots import plot_evolution, plot_hyper
 from evograsp.hpo import (
-    EvolveConfig, Evolver, Region, RegionPreference, SimPreference, evolve_runs, plan_runs, sim_evaluator, touches_region,
-)  # fmt: skip
+    EvolveConfig,
+    Evolver,
+    Region,
+    RegionPreference,
+    SimPreference,
+    evolve_runs,
+    plan_runs,
+    sim_evaluator,
+    touches_region,
+)
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
@@ -30,20 +38,39 @@ def _version(protocol) -> str:
     return get_protocol(protocol).version
 
 
-def _evolve_objects(base: str, objects: list[GraspObject], cfg: EvolveConfig, out: Path, source_for, evaluator_for,
-                    fresh: bool = True, desc: str = "", mode: str = "per-object") -> dict[str, list[dict]]:  # fmt: skip
+def _evolve_objects(
+    base: str,
+    objects: list[GraspObject],
+    cfg: EvolveConfig,
+    out: Path,
+    source_for,
+    evaluator_for,
+    fresh: bool = True,
+    desc: str = "",
+    mode: str = "per-object",
+) -> dict[str, list[dict]]:
     """Per-round logs per object name. In dataset mode (an object-independent source and evaluator)
     each object's log is the shared run's with that object's held-out means as ``eval_*``."""
     cfg = replace(cfg, mode=mode)  # the mode is checked where every setting is
     plans = plan_runs(objects, cfg.mode, out, nested=True)
-    results = evolve_runs(base, plans, cfg, lambda plan: source_for(plan.objects[0]), lambda plan: evaluator_for(plan.objects[0]),
-                          fresh=fresh, desc=desc or "evolving objects")  # fmt: skip
+    results = evolve_runs(
+        base,
+        plans,
+        cfg,
+        lambda plan: source_for(plan.objects[0]),
+        lambda plan: evaluator_for(plan.objects[0]),
+        fresh=fresh,
+        desc=desc or "evolving objects",
+    )
     if cfg.mode == "dataset":
         (log,) = (res.records for res in results)
 
         def of(r: dict, name: str) -> dict:
             own = r.get("eval_objects", {}).get(name) or {k[5:]: v for k, v in r.items() if k.startswith("eval_")}
-            return {**{k: v for k, v in r.items() if not k.startswith("eval_")}, **{f"eval_{k}": v for k, v in own.items()}}
+            return {
+                **{k: v for k, v in r.items() if not k.startswith("eval_")},
+                **{f"eval_{k}": v for k, v in own.items()},
+            }
 
         return {o.name: [of(r, o.name) for r in log] for o in objects}
     return {res.plan.objects[0].name: res.records for res in results}
@@ -59,17 +86,55 @@ def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
     return out
 
 
-def evolution_curve(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
-                    name: str = "evolution", workers: int | None = None, mode: str = "per-object",
-                    protocol=None) -> dict:  # fmt: skip
-    logs = _evolve_objects(cm, objects, cfg, Path(out) / name, lambda o: SimPreference(protocol=protocol, workers=workers),
-                           lambda o: sim_evaluator(protocol, workers=workers), desc=name, mode=mode)  # fmt: skip
+def evolution_curve(
+    cm: str,
+    objects: list[GraspObject],
+    out: Path,
+    cfg: EvolveConfig | None = None,
+    name: str = "evolution",
+    workers: int | None = None,
+    mode: str = "per-object",
+    protocol=None,
+) -> dict:
+    cfg = cfg or EvolveConfig()
+    logs = _evolve_objects(
+        cm,
+        objects,
+        cfg,
+        Path(out) / name,
+        lambda o: SimPreference(protocol=protocol, workers=workers),
+        lambda o: sim_evaluator(protocol, workers=workers),
+        desc=name,
+        mode=mode,
+    )
     suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
-    data = {"benchmark": name, "protocol": _version(protocol), "model": cm, "config": cfg.to_dict(), "mode": mode, "objects": list(logs), "suc6": suc, "pen_mm": pen,
-            "suc6_gain": suc[-1] - suc[0], "pen_change_mm": pen[-1] - pen[0], "per_object": logs, "machine": machine()}  # fmt: skip
+    data = {
+        "benchmark": name,
+        "protocol": _version(protocol),
+        "model": cm,
+        "config": cfg.to_dict(),
+        "mode": mode,
+        "objects": list(logs),
+        "suc6": suc,
+        "pen_mm": pen,
+        "suc6_gain": suc[-1] - suc[0],
+        "pen_change_mm": pen[-1] - pen[0],
+        "per_object": logs,
+        "machine": machine(),
+    }
     rows = [[r, suc[r], pen[r]] for r in range(len(suc))]
-    save_result(out, name, data, [Table(f"{name}: held-out Suc.6 and Pen. per round (mean over {len(objects)} objects)",
-                                        ["round", "Suc.6", "Pen. (mm)"], rows)])  # fmt: skip
+    save_result(
+        out,
+        name,
+        data,
+        [
+            Table(
+                f"{name}: held-out Suc.6 and Pen. per round (mean over {len(objects)} objects)",
+                ["round", "Suc.6", "Pen. (mm)"],
+                rows,
+            )
+        ],
+    )
     plot_evolution(data, Path(out) / f"{name}.png")
     return data
 
@@ -78,14 +143,41 @@ def compare_degraded(degraded: dict, original: dict, out: Path) -> dict:
     """Fig. 6: the degraded model's curve against the original model's line (its round-0 Suc.6, not
     evolved) and against the original's own evolution curve; adds the verdicts to degraded.json."""
     deg, orig = degraded["suc6"], original["suc6"]
-    degraded = {**degraded, "original_suc6": orig, "original_start": orig[0], "ends_above_original_start": deg[-1] > orig[0],
-                "ends_above_original_evolved": deg[-1] > orig[-1]}  # fmt: skip
+    degraded = {
+        **degraded,
+        "original_suc6": orig,
+        "original_start": orig[0],
+        "ends_above_original_start": deg[-1] > orig[0],
+        "ends_above_original_evolved": deg[-1] > orig[-1],
+    }
     rows = [[r, deg[r], degraded["pen_mm"][r], orig[0], orig[r] if r < len(orig) else None] for r in range(len(deg))]
-    save_result(out, "degraded", degraded, [Table("Degraded model: held-out Suc.6 per round vs the original model",
-                                                  ["round", "Suc.6 degraded", "Pen. (mm) degraded", "Suc.6 original (start)",
-                                                   "Suc.6 original (evolving)"], rows)])  # fmt: skip
-    plot_curves({"degraded model (evolving)": deg, "original model (not evolved)": [orig[0]] * len(deg),
-                 "original model (evolving)": orig}, "held-out Suc.6", Path(out) / "degraded_vs_original.png")  # fmt: skip
+    save_result(
+        out,
+        "degraded",
+        degraded,
+        [
+            Table(
+                "Degraded model: held-out Suc.6 per round vs the original model",
+                [
+                    "round",
+                    "Suc.6 degraded",
+                    "Pen. (mm) degraded",
+                    "Suc.6 original (start)",
+                    "Suc.6 original (evolving)",
+                ],
+                rows,
+            )
+        ],
+    )
+    plot_curves(
+        {
+            "degraded model (evolving)": deg,
+            "original model (not evolved)": [orig[0]] * len(deg),
+            "original model (evolving)": orig,
+        },
+        "held-out Suc.6",
+        Path(out) / "degraded_vs_original.png",
+    )
     return degraded
 
 
@@ -125,8 +217,15 @@ def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int 
     return Region("sphere", tuple(float(x) for x in c), radius)
 
 
-def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: EvolveConfig = EvolveConfig(),
-                     workers: int | None = None, protocol=None) -> dict:  # fmt: skip
+def region_benchmark(
+    cm: str,
+    objects: list[GraspObject],
+    out: Path,
+    cfg: EvolveConfig | None = None,
+    workers: int | None = None,
+    protocol=None,
+) -> dict:
+    cfg = cfg or EvolveConfig()
     regions = {o.name: forbidden_region(cm, o) for o in objects}
 
     def evaluator_for(obj):
@@ -138,15 +237,41 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
 
         return evaluate
 
-    logs = _evolve_objects(cm, objects, cfg, Path(out) / "region", lambda o: RegionPreference(regions[o.name], SimPreference(protocol=protocol, workers=workers)),
-                           evaluator_for, desc="region preference")  # fmt: skip
+    logs = _evolve_objects(
+        cm,
+        objects,
+        cfg,
+        Path(out) / "region",
+        lambda o: RegionPreference(regions[o.name], SimPreference(protocol=protocol, workers=workers)),
+        evaluator_for,
+        desc="region preference",
+    )
     touch, suc = _mean_curve(logs, "eval_touching"), _mean_curve(logs, "eval_suc6")
-    data = {"benchmark": "region", "protocol": _version(protocol), "config": cfg.to_dict(), "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
-            "touching": touch, "suc6": suc, "touching_drop_relative": 1 - touch[-1] / max(touch[0], 1e-9),
-            "suc6_change": suc[-1] - suc[0], "per_object": logs, "machine": machine()}  # fmt: skip
+    data = {
+        "benchmark": "region",
+        "protocol": _version(protocol),
+        "config": cfg.to_dict(),
+        "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
+        "touching": touch,
+        "suc6": suc,
+        "touching_drop_relative": 1 - touch[-1] / max(touch[0], 1e-9),
+        "suc6_change": suc[-1] - suc[0],
+        "per_object": logs,
+        "machine": machine(),
+    }
     rows = [[r, touch[r], suc[r]] for r in range(len(touch))]
-    save_result(out, "region", data, [Table("Region preference: share of held-out grasps touching the forbidden region",
-                                            ["round", "touching", "Suc.6"], rows)])  # fmt: skip
+    save_result(
+        out,
+        "region",
+        data,
+        [
+            Table(
+                "Region preference: share of held-out grasps touching the forbidden region",
+                ["round", "touching", "Suc.6"],
+                rows,
+            )
+        ],
+    )
     plot_curves({"touching the region": touch, "Suc.6": suc}, "share", Path(out) / "region.png")
     return data
 
@@ -155,30 +280,76 @@ def region_benchmark(cm: str, objects: list[GraspObject], out: Path, cfg: Evolve
 HYPER_GRID = tuple((k, b, n) for k in (2, 4) for b in (0.1, 1.0, 2.0) for n in (1, 5))
 
 
-def hyperparameter_table(cm: str, objects: list[GraspObject], out: Path, base: EvolveConfig,
-                         grid=HYPER_GRID, workers: int | None = None, mode: str = "per-object", protocol=None) -> dict:  # fmt: skip
+def hyperparameter_table(
+    cm: str,
+    objects: list[GraspObject],
+    out: Path,
+    base: EvolveConfig,
+    grid=HYPER_GRID,
+    workers: int | None = None,
+    mode: str = "per-object",
+    protocol=None,
+) -> dict:
     results = []
     for k, beta, n_ft in grid:
         cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
         tag = f"K{k}_beta{beta:g}_nft{n_ft}"
-        logs = _evolve_objects(cm, objects, cfg, Path(out) / "hyper" / tag,
-                               lambda o: SimPreference(protocol=protocol, workers=workers),
-                               lambda o: sim_evaluator(protocol, workers=workers), desc=tag, mode=mode)  # fmt: skip
+        logs = _evolve_objects(
+            cm,
+            objects,
+            cfg,
+            Path(out) / "hyper" / tag,
+            lambda o: SimPreference(protocol=protocol, workers=workers),
+            lambda o: sim_evaluator(protocol, workers=workers),
+            desc=tag,
+            mode=mode,
+        )
         suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
-        results.append({"K": k, "beta": beta, "n_ft": n_ft, "suc6_start": suc[0], "suc6_end": suc[-1],
-                        "suc6_gain": suc[-1] - suc[0], "pen_start": pen[0], "pen_end": pen[-1]})  # fmt: skip
+        results.append(
+            {
+                "K": k,
+                "beta": beta,
+                "n_ft": n_ft,
+                "suc6_start": suc[0],
+                "suc6_end": suc[-1],
+                "suc6_gain": suc[-1] - suc[0],
+                "pen_start": pen[0],
+                "pen_end": pen[-1],
+            }
+        )
     # config: what the rows share (kl, pull, …); each row replaces K, β and N_ft
-    data = {"benchmark": "hyperparameters", "protocol": _version(protocol), "rounds": base.rounds, "mode": mode, "objects": [o.name for o in objects], "rows": results,
-            "config": base.to_dict(), "machine": machine()}  # fmt: skip
-    rows = [[r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results]
-    save_result(out, "hyperparameters", data, [Table(f"Hyperparameters ({base.rounds} rounds, {len(objects)} objects)",
-                                                     ["K", "β", "N_ft", "Suc.6 start", "Suc.6 end", "gain", "Pen. end (mm)"], rows)])  # fmt: skip
+    data = {
+        "benchmark": "hyperparameters",
+        "protocol": _version(protocol),
+        "rounds": base.rounds,
+        "mode": mode,
+        "objects": [o.name for o in objects],
+        "rows": results,
+        "config": base.to_dict(),
+        "machine": machine(),
+    }
+    rows = [
+        [r["K"], r["beta"], r["n_ft"], r["suc6_start"], r["suc6_end"], r["suc6_gain"], r["pen_end"]] for r in results
+    ]
+    save_result(
+        out,
+        "hyperparameters",
+        data,
+        [
+            Table(
+                f"Hyperparameters ({base.rounds} rounds, {len(objects)} objects)",
+                ["K", "β", "N_ft", "Suc.6 start", "Suc.6 end", "gain", "Pen. end (mm)"],
+                rows,
+            )
+        ],
+    )
     plot_hyper(data, Path(out) / "hyperparameters.png")
     return data
 
 
-def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject], mode: str = "per-object",
-                 protocol=None) -> dict | None:  # fmt: skip
+def stored_curve(
+    out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObject], mode: str = "per-object", protocol=None
+) -> dict | None:
     """A finished curve benchmark in ``out`` run with this configuration on these objects, else None."""
     import json
 
@@ -186,8 +357,12 @@ def stored_curve(out: Path, name: str, cfg: EvolveConfig, objects: list[GraspObj
     if not path.is_file():
         return None
     data = json.loads(path.read_text())
-    same = (data.get("config") == json.loads(json.dumps(cfg.to_dict())) and data.get("objects") == [o.name for o in objects]
-            and data.get("mode", "per-object") == mode and data.get("protocol", "v1") == _version(protocol))  # fmt: skip
+    same = (
+        data.get("config") == json.loads(json.dumps(cfg.to_dict()))
+        and data.get("objects") == [o.name for o in objects]
+        and data.get("mode", "per-object") == mode
+        and data.get("protocol", "v1") == _version(protocol)
+    )
     return data if same else None
 
 
@@ -202,8 +377,24 @@ def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3, protoco
     keys = ("time_sampling_s", "time_labelling_s", "time_finetuning_s")
     split = {k: float(np.median([r[k] for r in recs])) for k in keys}
     split["time_round_s"] = sum(split.values())
-    data = {"benchmark": "round_timing", "protocol": _version(protocol), "object": obj.name, "repeats": repeats, **split, "machine": machine()}
-    save_result(out, "round_timing", data, [Table("One evolution round (32 grasps, K = 4, sim labels, N_ft = 1), median",
-                                                  ["sampling (s)", "simulation (s)", "finetuning (s)", "round (s)"],
-                                                  [[split[k] for k in (*keys, "time_round_s")]])])  # fmt: skip
+    data = {
+        "benchmark": "round_timing",
+        "protocol": _version(protocol),
+        "object": obj.name,
+        "repeats": repeats,
+        **split,
+        "machine": machine(),
+    }
+    save_result(
+        out,
+        "round_timing",
+        data,
+        [
+            Table(
+                "One evolution round (32 grasps, K = 4, sim labels, N_ft = 1), median",
+                ["sampling (s)", "simulation (s)", "finetuning (s)", "round (s)"],
+                [[split[k] for k in (*keys, "time_round_s")]],
+            )
+        ],
+    )
     return data

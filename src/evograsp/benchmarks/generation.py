@@ -47,24 +47,41 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
         times.append(time.perf_counter() - t0)
         results.append(evaluate_object(obj, res.poses, protocol=protocol, workers=workers, progress=False))
     suc6 = np.concatenate([r.suc6 for r in results])
-    per_obj = {o.name: {"suc6": float(r.suc6.mean()), "suc1": float(r.suc1.mean()), "pen_mm": float(r.pen_mm.mean()),
-                        "time_s": t} for o, r, t in zip(objects, results, times)}  # fmt: skip
+    per_obj = {
+        o.name: {
+            "suc6": float(r.suc6.mean()),
+            "suc1": float(r.suc1.mean()),
+            "pen_mm": float(r.pen_mm.mean()),
+            "time_s": t,
+        }
+        for o, r, t in zip(objects, results, times)
+    }
     return {
-        "name": row.name, "model": row.model, "steps": row.steps, "guided": row.guided, "refine": row.refine,
-        "suc6": float(suc6.mean()), "suc1": float(np.concatenate([r.suc1 for r in results]).mean()),
+        "name": row.name,
+        "model": row.model,
+        "steps": row.steps,
+        "guided": row.guided,
+        "refine": row.refine,
+        "suc6": float(suc6.mean()),
+        "suc1": float(np.concatenate([r.suc1 for r in results]).mean()),
         "pen_mm": float(np.concatenate([r.pen_mm for r in results]).mean()),
         "diversity": float(np.mean([r.summary()["diversity"] for r in results if r.suc6.any()] or [np.nan])),
-        "time_per_object_s": float(np.mean(times)), "objects": per_obj,
-    }  # fmt: skip
+        "time_per_object_s": float(np.mean(times)),
+        "objects": per_obj,
+    }
 
 
-def run_rows(rows: list[Row], objects, num: int, seed: int, workers: int | None, desc: str, protocol=None) -> list[dict]:
+def run_rows(
+    rows: list[Row], objects, num: int, seed: int, workers: int | None, desc: str, protocol=None
+) -> list[dict]:
     return [measure_row(r, objects, num, seed, workers, protocol) for r in progress(rows, desc=desc, unit="row")]
 
 
 def table1_rows(teacher: str, cm: str, teacher_steps: int = 100) -> list[Row]:
-    rows = [Row(f"teacher DDPM-{teacher_steps} guided", teacher, teacher_steps, True),
-            Row(f"teacher DDPM-{teacher_steps} unguided", teacher, teacher_steps, False)]  # fmt: skip
+    rows = [
+        Row(f"teacher DDPM-{teacher_steps} guided", teacher, teacher_steps, True),
+        Row(f"teacher DDPM-{teacher_steps} unguided", teacher, teacher_steps, False),
+    ]
     for guided in (True, False):
         rows += [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in (1, 2, 4, 8)]
     # beyond the anchors: guided sampling followed by a short physics descent (`evograsp grasp`'s default)
@@ -84,33 +101,82 @@ def _table(title: str, results: list[dict], ref: str | None) -> Table:
     return Table(title, cols, rows)
 
 
-def table1(teacher: str, cm: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, teacher_steps=100,
-           protocol=None) -> dict:  # fmt: skip
+def table1(
+    teacher: str,
+    cm: str,
+    objects,
+    out: Path,
+    num: int = 32,
+    seed: int = 0,
+    workers=None,
+    teacher_steps=100,
+    protocol=None,
+) -> dict:
     version = _version(protocol)
     results = run_rows(table1_rows(teacher, cm, teacher_steps), objects, num, seed, workers, "table 1", protocol)
     ref = results[0]["name"]
-    data = {"benchmark": "table1", "protocol": version, "num_objects": len(objects), "grasps_per_object": num,
-            "rows": results, "machine": machine(), "reference_row": ref}  # fmt: skip
+    data = {
+        "benchmark": "table1",
+        "protocol": version,
+        "num_objects": len(objects),
+        "grasps_per_object": num,
+        "rows": results,
+        "machine": machine(),
+        "reference_row": ref,
+    }
     save_result(out, "table1", data, [_table(f"Table 1 — MultiDex test objects, protocol {version}", results, ref)])
     plot_methods(data, Path(out) / "table1.png")
     return data
 
 
-def table2(cm_plain: str, cm_pgd: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4,
-           protocol=None) -> dict:  # fmt: skip
-    rows = [Row("CM only", cm_plain, steps, False), Row("+ PGD (physics in distillation)", cm_pgd, steps, False),
-            Row("+ PGS (physics-guided sampling)", cm_plain, steps, True), Row("+ PGD + PGS", cm_pgd, steps, True),
-            Row(f"+ PGD + PGS + refine {DEFAULT_REFINE_STEPS} (beyond the paper)", cm_pgd, steps, True, DEFAULT_REFINE_STEPS)]  # fmt: skip
+def table2(
+    cm_plain: str,
+    cm_pgd: str,
+    objects,
+    out: Path,
+    num: int = 32,
+    seed: int = 0,
+    workers=None,
+    steps: int = 4,
+    protocol=None,
+) -> dict:
+    rows = [
+        Row("CM only", cm_plain, steps, False),
+        Row("+ PGD (physics in distillation)", cm_pgd, steps, False),
+        Row("+ PGS (physics-guided sampling)", cm_plain, steps, True),
+        Row("+ PGD + PGS", cm_pgd, steps, True),
+        Row(
+            f"+ PGD + PGS + refine {DEFAULT_REFINE_STEPS} (beyond the paper)", cm_pgd, steps, True, DEFAULT_REFINE_STEPS
+        ),
+    ]
     results = run_rows(rows, objects, num, seed, workers, "table 2", protocol)
-    data = {"benchmark": "table2", "protocol": _version(protocol), "steps": steps, "num_objects": len(objects), "grasps_per_object": num,
-            "rows": results, "machine": machine()}  # fmt: skip
-    save_result(out, "table2", data, [_table(f"Table 2 — ablation (CM-{steps}), protocol {_version(protocol)}", results, None)])
+    data = {
+        "benchmark": "table2",
+        "protocol": _version(protocol),
+        "steps": steps,
+        "num_objects": len(objects),
+        "grasps_per_object": num,
+        "rows": results,
+        "machine": machine(),
+    }
+    save_result(
+        out, "table2", data, [_table(f"Table 2 — ablation (CM-{steps}), protocol {_version(protocol)}", results, None)]
+    )
     plot_methods(data, Path(out) / "table2.png")
     return data
 
 
-def steps_curve(cm: str, objects, out: Path, num: int = 32, seed: int = 0, workers=None, steps=(1, 2, 4, 8, 16),
-                guided: bool = True, protocol=None) -> dict:  # fmt: skip
+def steps_curve(
+    cm: str,
+    objects,
+    out: Path,
+    num: int = 32,
+    seed: int = 0,
+    workers=None,
+    steps=(1, 2, 4, 8, 16),
+    guided: bool = True,
+    protocol=None,
+) -> dict:
     rows = [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in steps]
     results = run_rows(rows, objects, num, seed, workers, "steps curve", protocol)
     data = {"benchmark": "steps_curve", "protocol": _version(protocol), "rows": results, "machine": machine()}
@@ -143,8 +209,9 @@ def plot_steps(results: list[dict], path: Path) -> Path:
     return path
 
 
-def cross_dataset(cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4,
-                  protocol=None) -> dict:  # fmt: skip
+def cross_dataset(
+    cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4, protocol=None
+) -> dict:
     """The shipped model on an unseen dataset's objects (the DexGraspNet sample, each scale an object),
     next to that dataset's own grasps as the reference."""
     from evograsp.data import load_dataset
@@ -153,19 +220,40 @@ def cross_dataset(cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int
 
     gs = load_dataset("dexgraspnet", dexgraspnet_root)
     objects = [load_object(o.mesh, o.scale, name=o.name) for o in gs.objects]
-    model_rows = run_rows([Row(f"CM-{steps} guided + refine {DEFAULT_REFINE_STEPS}", cm, steps, True, DEFAULT_REFINE_STEPS),
-                           Row(f"CM-{steps} guided", cm, steps, True), Row(f"CM-{steps} unguided", cm, steps, False)],
-                          objects, num, seed, workers, "cross-dataset", protocol)  # fmt: skip
-    gt = [evaluate_object(o, gs.poses[gs.indices_of(k)][:num], protocol=protocol, workers=workers, progress=False)
-          for k, o in enumerate(objects)]  # fmt: skip
-    gt_row = {"name": "dataset grasps (reference)", "suc6": float(np.concatenate([r.suc6 for r in gt]).mean()),
-              "suc1": float(np.concatenate([r.suc1 for r in gt]).mean()),
-              "pen_mm": float(np.concatenate([r.pen_mm for r in gt]).mean()),
-              "diversity": float(np.mean([r.summary()["diversity"] for r in gt if r.suc6.any()] or [np.nan])),
-              "time_per_object_s": float("nan")}  # fmt: skip
+    model_rows = run_rows(
+        [
+            Row(f"CM-{steps} guided + refine {DEFAULT_REFINE_STEPS}", cm, steps, True, DEFAULT_REFINE_STEPS),
+            Row(f"CM-{steps} guided", cm, steps, True),
+            Row(f"CM-{steps} unguided", cm, steps, False),
+        ],
+        objects,
+        num,
+        seed,
+        workers,
+        "cross-dataset",
+        protocol,
+    )
+    gt = [
+        evaluate_object(o, gs.poses[gs.indices_of(k)][:num], protocol=protocol, workers=workers, progress=False)
+        for k, o in enumerate(objects)
+    ]
+    gt_row = {
+        "name": "dataset grasps (reference)",
+        "suc6": float(np.concatenate([r.suc6 for r in gt]).mean()),
+        "suc1": float(np.concatenate([r.suc1 for r in gt]).mean()),
+        "pen_mm": float(np.concatenate([r.pen_mm for r in gt]).mean()),
+        "diversity": float(np.mean([r.summary()["diversity"] for r in gt if r.suc6.any()] or [np.nan])),
+        "time_per_object_s": float("nan"),
+    }
     results = [gt_row, *model_rows]
-    data = {"benchmark": "cross_dataset", "protocol": _version(protocol), "dataset": "dexgraspnet sample", "objects": [o.name for o in objects],
-            "rows": results, "machine": machine()}  # fmt: skip
+    data = {
+        "benchmark": "cross_dataset",
+        "protocol": _version(protocol),
+        "dataset": "dexgraspnet sample",
+        "objects": [o.name for o in objects],
+        "rows": results,
+        "machine": machine(),
+    }
     title = f"Cross-dataset: unseen DexGraspNet objects, protocol {_version(protocol)}"
     save_result(out, "cross_dataset", data, [_table(title, results, None)])
     return data

@@ -77,8 +77,13 @@ def plot_hyper(data: dict, path: Path) -> Path:
 
 
 #: region.png is drawn by the benchmark itself (two curves on one axis)
-PLOTTERS = {"table1": plot_methods, "table2": plot_methods, "evolution": plot_evolution, "degraded": plot_evolution,
-            "hyperparameters": plot_hyper}  # fmt: skip
+PLOTTERS = {
+    "table1": plot_methods,
+    "table2": plot_methods,
+    "evolution": plot_evolution,
+    "degraded": plot_evolution,
+    "hyperparameters": plot_hyper,
+}
 
 
 def plot_all(folder: Path) -> list[Path]:

@@ -42,61 +42,128 @@ class Sizes:
     teacher_steps: int = 100
 
     @staticmethod
-    def of(quick: bool) -> "Sizes":
-        return Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1, eval_grasps=8) if quick else Sizes(
-            objects=None, grasps=32, rounds=10, hyper_objects=2, hyper_rounds=3)  # fmt: skip
+    def of(quick: bool) -> Sizes:
+        return (
+            Sizes(objects=3, grasps=8, rounds=2, hyper_objects=1, hyper_rounds=1, eval_grasps=8)
+            if quick
+            else Sizes(objects=None, grasps=32, rounds=10, hyper_objects=2, hyper_rounds=3)
+        )
 
 
-def run(models: Models, out: Path, quick: bool = False, only: tuple[str, ...] = BENCHMARKS, root=None,
-        dexgraspnet_root=None, workers: int | None = None, rounds: int | None = None,
-        evolution_steps: int = _D.steps, evolution_seed: int = _D.seed, evolution_mode: str = MODES[0],
-        evolution_target: str = _D.target, evolution_reference: str = _D.reference, evolution_kl: float = _D.kl,
-        evolution_pull: float = _D.pull, protocol: str | None = None, evolution_eval_every: int = _D.eval_every) -> dict:  # fmt: skip
+def run(
+    models: Models,
+    out: Path,
+    quick: bool = False,
+    only: tuple[str, ...] = BENCHMARKS,
+    root=None,
+    dexgraspnet_root=None,
+    workers: int | None = None,
+    rounds: int | None = None,
+    evolution_steps: int = _D.steps,
+    evolution_seed: int = _D.seed,
+    evolution_mode: str = MODES[0],
+    evolution_target: str = _D.target,
+    evolution_reference: str = _D.reference,
+    evolution_kl: float = _D.kl,
+    evolution_pull: float = _D.pull,
+    protocol: str | None = None,
+    evolution_eval_every: int = _D.eval_every,
+) -> dict:
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
         sz = replace(sz, rounds=rounds)
     objs = test_objects(root, sz.objects)
     evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
-    evo_cfg = EvolveConfig(rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps, steps=evolution_steps,
-                           seed=evolution_seed, target=evolution_target, reference=evolution_reference,
-                           kl=evolution_kl, pull=evolution_pull, eval_every=evolution_eval_every)  # fmt: skip
+    evo_cfg = EvolveConfig(
+        rounds=sz.rounds,
+        num=sz.grasps,
+        eval_num=sz.eval_grasps,
+        steps=evolution_steps,
+        seed=evolution_seed,
+        target=evolution_target,
+        reference=evolution_reference,
+        kl=evolution_kl,
+        pull=evolution_pull,
+        eval_every=evolution_eval_every,
+    )
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()
         if name == "table1":
-            done[name] = generation.table1(models.teacher, models.cm, objs, out, sz.grasps, workers=workers,
-                                           teacher_steps=sz.teacher_steps, protocol=protocol)  # fmt: skip
+            done[name] = generation.table1(
+                models.teacher,
+                models.cm,
+                objs,
+                out,
+                sz.grasps,
+                workers=workers,
+                teacher_steps=sz.teacher_steps,
+                protocol=protocol,
+            )
         elif name == "table2" and models.cm_plain:
-            done[name] = generation.table2(models.cm_plain, models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
+            done[name] = generation.table2(
+                models.cm_plain, models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol
+            )
         elif name == "steps":
             done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
         elif name == "evolution":
-            done[name] = evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode,
-                                                   protocol=protocol)  # fmt: skip
+            done[name] = evolution.evolution_curve(
+                models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode, protocol=protocol
+            )
         elif name == "degraded" and models.cm_degraded:
-            done[name] = evolution.evolution_curve(models.cm_degraded, evo_objs, out, evo_cfg, name="degraded", workers=workers,
-                                                   mode=evolution_mode, protocol=protocol)  # fmt: skip
+            done[name] = evolution.evolution_curve(
+                models.cm_degraded,
+                evo_objs,
+                out,
+                evo_cfg,
+                name="degraded",
+                workers=workers,
+                mode=evolution_mode,
+                protocol=protocol,
+            )
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
-            base = (done.get("evolution") or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode, protocol)
-                    or evolution.evolution_curve(models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode,
-                                                 protocol=protocol))  # fmt: skip
+            base = (
+                done.get("evolution")
+                or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode, protocol)
+                or evolution.evolution_curve(
+                    models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode, protocol=protocol
+                )
+            )
             done[name] = evolution.compare_degraded(done[name], base, out)
         elif name == "region":
-            done[name] = evolution.region_benchmark(models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg,
-                                                     workers=workers, protocol=protocol)  # fmt: skip
+            done[name] = evolution.region_benchmark(
+                models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg, workers=workers, protocol=protocol
+            )
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)
-            done[name] = evolution.hyperparameter_table(models.cm, hyper_objects(objs, sz.hyper_objects, done, out), out, base,
-                                                         workers=workers, mode=evolution_mode, protocol=protocol)  # fmt: skip
+            done[name] = evolution.hyperparameter_table(
+                models.cm,
+                hyper_objects(objs, sz.hyper_objects, done, out),
+                out,
+                base,
+                workers=workers,
+                mode=evolution_mode,
+                protocol=protocol,
+            )
         elif name == "round_timing":
             done[name] = evolution.round_timing(models.cm, objs[0], out, protocol=protocol)
         elif name == "cross_dataset" and dexgraspnet_root:
-            done[name] = generation.cross_dataset(models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol)
+            done[name] = generation.cross_dataset(
+                models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol
+            )
         timings[name] = time.perf_counter() - t0
     from evograsp.sim import get_protocol
 
-    summary = {"protocol": get_protocol(protocol).version, "quick": quick, "sizes": sz.__dict__, "models": portable(models.__dict__), "benchmarks": list(done), "seconds": timings, "machine": machine()}
+    summary = {
+        "protocol": get_protocol(protocol).version,
+        "quick": quick,
+        "sizes": sz.__dict__,
+        "models": portable(models.__dict__),
+        "benchmarks": list(done),
+        "seconds": timings,
+        "machine": machine(),
+    }
     runs = out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
     with runs.open("a") as f:
         f.write(json.dumps(summary) + "\n")

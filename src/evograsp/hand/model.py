@@ -56,7 +56,7 @@ class HandPoints:
     blocks: tuple[tuple[int, int], ...]  # (body, count) in storage order
 
     @staticmethod
-    def build(body, local, normal=None, dtype=torch.float32) -> "HandPoints":
+    def build(body, local, normal=None, dtype=torch.float32) -> HandPoints:
         body = torch.as_tensor(np.asarray(body), dtype=torch.long)
         order = torch.argsort(body, stable=True)
         body = body[order]
@@ -68,7 +68,7 @@ class HandPoints:
     def __len__(self) -> int:
         return int(self.body.shape[0])
 
-    def to(self, dtype=None, device=None) -> "HandPoints":
+    def to(self, dtype=None, device=None) -> HandPoints:
         conv = lambda t: None if t is None else t.to(device=device, dtype=dtype)  # noqa: E731
         return HandPoints(self.body.to(device), conv(self.local), conv(self.normal), self.blocks)
 
@@ -117,12 +117,17 @@ class HandModel:
     def device(self) -> torch.device:
         return self.joint_lower.device
 
-    def to(self, dtype: torch.dtype | None = None, device: torch.device | str | None = None) -> "HandModel":
+    def to(self, dtype: torch.dtype | None = None, device: torch.device | str | None = None) -> HandModel:
         return HandModel(
-            self.tree.to(dtype, device), self.joint_lower.to(device, dtype), self.joint_upper.to(device, dtype),
-            self.surface.to(dtype, device), self.contacts.to(dtype, device), self.keypoints.to(dtype, device),
-            self.keypoint_pairs.to(device), self.geoms,
-        )  # fmt: skip
+            self.tree.to(dtype, device),
+            self.joint_lower.to(device, dtype),
+            self.joint_upper.to(device, dtype),
+            self.surface.to(dtype, device),
+            self.contacts.to(dtype, device),
+            self.keypoints.to(dtype, device),
+            self.keypoint_pairs.to(device),
+            self.geoms,
+        )
 
     def clamp_joints(self, q: torch.Tensor) -> torch.Tensor:
         return torch.minimum(torch.maximum(q, self.joint_lower), self.joint_upper)

@@ -13,8 +13,8 @@ from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.pose import JOINTS
-from evograsp.sampling.projection import project_out
 from evograsp.sampling.guidance import PhysicsGuidance
+from evograsp.sampling.projection import project_out
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
 #: polishing steps after guided sampling in ``evograsp grasp`` and the demo (measured in docs/RESULTS.md);

@@ -29,7 +29,7 @@ from evograsp.pose import JOINTS, POSE_DIM, matrix_to_quat, rot6d_to_matrix
 from evograsp.sim import worker
 from evograsp.sim.parallel import default_workers, run_chunks
 from evograsp.sim.pregrasp import pregrasp
-from evograsp.sim.protocol import DIRECTION_NAMES, PROTOCOL_V1, Protocol, get_protocol
+from evograsp.sim.protocol import DIRECTION_NAMES, Protocol, get_protocol
 from evograsp.sim.shake import ShakeBatch
 from evograsp.sim.squeeze import squeeze_targets
 
@@ -134,13 +134,18 @@ def _mean(x: np.ndarray) -> float:
 
 
 def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
-    cat = lambda a: np.concatenate([getattr(r, a) for r in results]) if results else np.zeros(0)  # noqa: E731
+    def cat(attr: str) -> np.ndarray:
+        return np.concatenate([getattr(r, attr) for r in results]) if results else np.zeros(0)
+
     suc6, suc1, valid, pen = cat("suc6"), cat("suc1"), cat("valid"), cat("pen_mm")
     n = len(suc6)
     dirs = np.concatenate([r.directions for r in results]) if results else np.zeros((0, 6), bool)
     joints = np.concatenate([r.joints for r in results]) if results else np.zeros((0, 24))
     ok = joints[suc6]
-    rate = lambda a: float(a.mean()) if n else float("nan")  # noqa: E731
+
+    def rate(a: np.ndarray) -> float:
+        return float(a.mean()) if n else float("nan")
+
     drift_all = cat("squeeze_drift_mm")
     drift = drift_all[np.isfinite(drift_all)]
     app = cat("approach_drift_mm")
@@ -267,12 +272,13 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
         prep.pre_pen[prep.valid] = torch.cat(pre_pen).numpy() if pre_pen else []
         pre_pos, pre_q = pos.numpy(), q.numpy()
     key = hashlib.sha256(f"{g.key}:{protocol!r}".encode()).hexdigest()[:24]
-    spec = worker.SceneSpec(key, canonical_hand_xml(visual_meshes=False), MJCF_JOINT_NAMES,
-                            tuple(parts), protocol)  # fmt: skip
+    spec = worker.SceneSpec(key, canonical_hand_xml(visual_meshes=False), MJCF_JOINT_NAMES, tuple(parts), protocol)
     try:
         scene = worker.scene_for(spec)  # compiled here once: a broken mesh fails here, not in a worker
     except Exception as e:  # MuJoCo raises ValueError with its compiler message
-        prep.error = f"{prep.name}: cannot build the simulation: {str(e).splitlines()[0] if str(e) else type(e).__name__}"
+        prep.error = (
+            f"{prep.name}: cannot build the simulation: {str(e).splitlines()[0] if str(e) else type(e).__name__}"
+        )
         return prep
     prep.spec, prep.mass, prep.volume = spec, scene.mass, scene.volume * 1e6
     rot = rot6d_to_matrix(good[:, 3:9])
@@ -294,14 +300,31 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
     if protocol.max_pregrasp_penetration is not None and prep.pre_pen is not None:
         admissible &= np.nan_to_num(prep.pre_pen, nan=np.inf) <= protocol.max_pregrasp_penetration * 1e3
     return ObjectResult(
-        name=prep.name, protocol=protocol, suc6=sim6 & admissible, suc1=sim1 & admissible,
-        sim_suc6=sim6, sim_suc1=sim1, admissible=admissible, pregrasp_pen_mm=prep.pre_pen, approach_drift_mm=batch.approach_drift * 1e3,
-        directions=batch.passed, displacement_mm=batch.displacement * 1e3, rotation_deg=np.degrees(batch.rotation),
-        pen_mm=prep.pen, contacts=batch.contacts, valid=prep.valid, squeeze_drift_mm=batch.squeeze_drift * 1e3,
+        name=prep.name,
+        protocol=protocol,
+        suc6=sim6 & admissible,
+        suc1=sim1 & admissible,
+        sim_suc6=sim6,
+        sim_suc1=sim1,
+        admissible=admissible,
+        pregrasp_pen_mm=prep.pre_pen,
+        approach_drift_mm=batch.approach_drift * 1e3,
+        directions=batch.passed,
+        displacement_mm=batch.displacement * 1e3,
+        rotation_deg=np.degrees(batch.rotation),
+        pen_mm=prep.pen,
+        contacts=batch.contacts,
+        valid=prep.valid,
+        squeeze_drift_mm=batch.squeeze_drift * 1e3,
         squeeze_held=batch.held,
-        limit_violation_rad=prep.violation, unstable=batch.unstable, joints=prep.joints, error=prep.error,
-        sim_seconds=seconds, mass_kg=prep.mass, volume_cm3=prep.volume,
-    )  # fmt: skip
+        limit_violation_rad=prep.violation,
+        unstable=batch.unstable,
+        joints=prep.joints,
+        error=prep.error,
+        sim_seconds=seconds,
+        mass_kg=prep.mass,
+        volume_cm3=prep.volume,
+    )
 
 
 def _run(items: list[tuple], protocol: Protocol | str, workers: int | None, progress: bool, backend: str) -> SetResult:
@@ -336,8 +359,14 @@ def _run(items: list[tuple], protocol: Protocol | str, workers: int | None, prog
     return SetResult(protocol, merged, time.perf_counter() - t0, workers)
 
 
-def evaluate_object(obj: GraspObject | ObjectRef | str | Path, poses: torch.Tensor, protocol: Protocol | str | None = None,
-                    workers: int | None = None, progress: bool = True, backend: str = "process") -> ObjectResult:  # fmt: skip
+def evaluate_object(
+    obj: GraspObject | ObjectRef | str | Path,
+    poses: torch.Tensor,
+    protocol: Protocol | str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    backend: str = "process",
+) -> ObjectResult:
     """Shake-test canonical ``poses`` (N, 33) of one object. ``workers=None``: one per core.
 
     A missing or undecomposable mesh raises :class:`~evograsp.errors.InputError` here (a set
@@ -349,12 +378,16 @@ def evaluate_object(obj: GraspObject | ObjectRef | str | Path, poses: torch.Tens
     return out
 
 
-def evaluate_set(grasps: GraspSet, protocol: Protocol | str | None = None, workers: int | None = None,
-                 progress: bool = True, backend: str = "process") -> SetResult:  # fmt: skip
+def evaluate_set(
+    grasps: GraspSet,
+    protocol: Protocol | str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    backend: str = "process",
+) -> SetResult:
     """Shake-test every grasp of a :class:`GraspSet`, all objects sharing one pool of workers."""
     items = [(ref, grasps.poses[grasps.indices_of(k)]) for k, ref in enumerate(grasps.objects)]
     items = [it for it in items if len(it[1])]
     res = _run(items, protocol, workers, progress, backend)
     res.skipped_objects = list(grasps.info.get("skipped_objects", []))
     return res
-

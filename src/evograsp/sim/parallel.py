@@ -25,8 +25,13 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_chunks(specs: Sequence[SceneSpec], chunks: Sequence[Chunk], workers: int, backend: str = "process",
-               on_done: Callable[[int], None] | None = None) -> Iterator[tuple]:  # fmt: skip
+def run_chunks(
+    specs: Sequence[SceneSpec],
+    chunks: Sequence[Chunk],
+    workers: int,
+    backend: str = "process",
+    on_done: Callable[[int], None] | None = None,
+) -> Iterator[tuple]:
     """Yield :func:`~evograsp.sim.worker.run_chunk` results, in completion order."""
     if backend not in BACKENDS:
         raise InputError(f"unknown backend '{backend}' (use one of {', '.join(BACKENDS)})")

@@ -15,8 +15,9 @@ from evograsp.hand.model import FLEXION_JOINTS, PALM_NORMAL, HandModel
 from evograsp.pose import JOINTS, rot6d_to_matrix
 
 
-def pregrasp(hand: HandModel, poses: torch.Tensor, distance: float, open_fraction: float,
-             open_max: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+def pregrasp(
+    hand: HandModel, poses: torch.Tensor, distance: float, open_fraction: float, open_max: float | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """→ pre-grasp root positions (B, 3) and joint angles (B, 24) for poses (B, 33) (joints within the limits)."""
     rot = rot6d_to_matrix(poses[:, 3:9])
     normal = rot @ torch.tensor(PALM_NORMAL, dtype=poses.dtype)

@@ -15,8 +15,13 @@ from evograsp.errors import InputError
 
 #: Push directions in the anchor's order: +x, −x, +y, −y, +z, −z (object frame).
 DIRECTIONS: tuple[tuple[float, float, float], ...] = (
-    (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0),
-)  # fmt: skip
+    (1.0, 0.0, 0.0),
+    (-1.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0),
+    (0.0, -1.0, 0.0),
+    (0.0, 0.0, 1.0),
+    (0.0, 0.0, -1.0),
+)
 DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 EXECUTIONS = ("place", "approach")
 
@@ -111,7 +116,13 @@ class Protocol:
             raise InputError(f"protocol {self.version}: timestep {self.timestep} s is too coarse (≤ 0.01 s)")
         if self.execution not in EXECUTIONS:
             raise InputError(f"protocol {self.version}: execution must be one of {', '.join(EXECUTIONS)}")
-        for f in ("squeeze_torque", "push_check_interval", "max_penetration", "max_squeeze_drift", "max_pregrasp_penetration"):
+        for f in (
+            "squeeze_torque",
+            "push_check_interval",
+            "max_penetration",
+            "max_squeeze_drift",
+            "max_pregrasp_penetration",
+        ):
             v = getattr(self, f)
             if v is not None and not v > 0:
                 raise InputError(f"protocol {self.version}: {f} must be positive or None, got {v}")
@@ -129,9 +140,9 @@ class Protocol:
         return self.push_per_volume / self.density
 
     def steps(self, seconds: float) -> int:
-        return max(1, int(round(seconds / self.timestep)))
+        return max(1, round(seconds / self.timestep))
 
-    def with_(self, **changes) -> "Protocol":
+    def with_(self, **changes) -> Protocol:
         """A variant (e.g. another timestep for a convergence study); give it a new ``version``."""
         return dataclasses.replace(self, **changes)
 
@@ -145,21 +156,42 @@ PROTOCOL_V1 = Protocol(version="v1")
 #: A stricter test for model selection: a fixed 100 g object pushed at 1 g (9.81 m/s²), the state
 #: reset before each direction, and the object must also turn less than 15° per direction.
 PROTOCOL_V1_STRICT = Protocol(
-    version="v1-strict", fixed_mass=0.1, push_acceleration=9.81, reset_per_direction=True,
+    version="v1-strict",
+    fixed_mass=0.1,
+    push_acceleration=9.81,
+    reset_per_direction=True,
     max_rotation=0.2618,
-)  # fmt: skip
+)
 
 #: Protocol v2: executed like a robot (pre-grasp → approach → close → a bounded squeeze), held
 #: against the object's weight in each direction from the same settled grasp, and admissible only
 #: below a penetration depth as generated (docs/EVAL.md, "Protocol v2").
 PROTOCOL_V2 = Protocol(
-    version="v2", execution="approach", pregrasp_distance=0.05, pregrasp_open=1.0, approach_time=0.2,
-    close_time=0.6, support_while_closing=True, squeeze_from_reached=True, kp=20.0, force_limit=1.5,
-    wrist_kp=50.0, wrist_force_limit=10.0, squeeze_torque=1.0, squeeze_ramp=0.2, squeeze_hold=0.2,
-    max_squeeze_drift=0.02, fixed_mass=0.1, push_acceleration=9.81, reset_per_direction=True,
-    push_duration=0.3, push_check_interval=0.02, max_rotation=0.2618, max_penetration=0.005,
+    version="v2",
+    execution="approach",
+    pregrasp_distance=0.05,
+    pregrasp_open=1.0,
+    approach_time=0.2,
+    close_time=0.6,
+    support_while_closing=True,
+    squeeze_from_reached=True,
+    kp=20.0,
+    force_limit=1.5,
+    wrist_kp=50.0,
+    wrist_force_limit=10.0,
+    squeeze_torque=1.0,
+    squeeze_ramp=0.2,
+    squeeze_hold=0.2,
+    max_squeeze_drift=0.02,
+    fixed_mass=0.1,
+    push_acceleration=9.81,
+    reset_per_direction=True,
+    push_duration=0.3,
+    push_check_interval=0.02,
+    max_rotation=0.2618,
+    max_penetration=0.005,
     max_pregrasp_penetration=0.002,
-)  # fmt: skip
+)
 
 PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2)}
 

@@ -62,8 +62,9 @@ def _options(spec: mujoco.MjSpec, p: Protocol) -> None:
     o.ccd_tolerance = p.ccd_tolerance
 
 
-def build_scene(hand_xml: str, joint_names: tuple[str, ...], parts: list[tuple[np.ndarray, np.ndarray]],
-                protocol: Protocol) -> Scene:  # fmt: skip
+def build_scene(
+    hand_xml: str, joint_names: tuple[str, ...], parts: list[tuple[np.ndarray, np.ndarray]], protocol: Protocol
+) -> Scene:
     """Compile the scene. ``parts``: convex pieces (V (n, 3) metres, F (m, 3)) in the object frame;
     ``joint_names``: the MJCF joints in canonical order."""
     p = protocol
@@ -130,8 +131,17 @@ def build_scene(hand_xml: str, joint_names: tuple[str, ...], parts: list[tuple[n
         hand_bodies[b] = r == hand_root
     jids = [model.joint(n).id for n in joint_names]
     return Scene(
-        model=model, data=mujoco.MjData(model), protocol=p,
-        hand_qadr=np.asarray(model.jnt_qposadr[jids]), obj_qadr=int(model.jnt_qposadr[jnt]), obj_dofadr=int(dof), obj_body=obj,
-        origin_site=model.site(OBJECT_ORIGIN_SITE).id, hand_bodies=hand_bodies, mass=mass, volume=volume,
-        joint_lower=model.jnt_range[jids, 0].copy(), joint_upper=model.jnt_range[jids, 1].copy(),
-    )  # fmt: skip
+        model=model,
+        data=mujoco.MjData(model),
+        protocol=p,
+        hand_qadr=np.asarray(model.jnt_qposadr[jids]),
+        obj_qadr=int(model.jnt_qposadr[jnt]),
+        obj_dofadr=int(dof),
+        obj_body=obj,
+        origin_site=model.site(OBJECT_ORIGIN_SITE).id,
+        hand_bodies=hand_bodies,
+        mass=mass,
+        volume=volume,
+        joint_lower=model.jnt_range[jids, 0].copy(),
+        joint_upper=model.jnt_range[jids, 1].copy(),
+    )

@@ -16,7 +16,8 @@ Sequence (all in the object frame, gravity off, hand root fixed):
    ``push_check_interval`` the largest motion over the push counts, and a push stops at the first
    check past a limit.
 
-If the execution (approach, close and squeeze together) moved the object ``max_squeeze_drift`` or more, the grasp did not hold the object
+If the execution (approach, close and squeeze together) moved the object ``max_squeeze_drift`` or more,
+the grasp did not hold the object
 where it put it (the squeeze dragged or shoved it into some other hold): every direction fails and
 the pushes are skipped.
 A simulation that MuJoCo flags as unstable (it resets the data by itself) fails every direction.
@@ -52,10 +53,17 @@ class ShakeBatch:
     unstable: np.ndarray  # (K,) bool
 
     @staticmethod
-    def empty(k: int) -> "ShakeBatch":
-        return ShakeBatch(np.full((k, 6), np.nan), np.full((k, 6), np.nan), np.zeros((k, 6), bool),
-                          np.full(k, np.nan), np.full(k, np.nan), np.zeros(k, np.int64), np.zeros(k, bool),
-                          np.zeros(k, bool))  # fmt: skip
+    def empty(k: int) -> ShakeBatch:
+        return ShakeBatch(
+            np.full((k, 6), np.nan),
+            np.full((k, 6), np.nan),
+            np.zeros((k, 6), bool),
+            np.full(k, np.nan),
+            np.full(k, np.nan),
+            np.zeros(k, np.int64),
+            np.zeros(k, bool),
+            np.zeros(k, bool),
+        )
 
     FIELDS = ("displacement", "rotation", "passed", "squeeze_drift", "approach_drift", "contacts", "held", "unstable")
 
@@ -115,8 +123,15 @@ def _push(scene: Scene, n_push: int, n_check: int) -> tuple[float, float, bool]:
     return disp, rot, False
 
 
-def shake(scene: Scene, root_pos: np.ndarray, root_quat: np.ndarray, q0: np.ndarray, q_target: np.ndarray,
-          pre_pos: np.ndarray | None = None, q_pre: np.ndarray | None = None) -> ShakeBatch:  # fmt: skip
+def shake(
+    scene: Scene,
+    root_pos: np.ndarray,
+    root_quat: np.ndarray,
+    q0: np.ndarray,
+    q_target: np.ndarray,
+    pre_pos: np.ndarray | None = None,
+    q_pre: np.ndarray | None = None,
+) -> ShakeBatch:
     """Run K grasps: root_pos (K, 3), root_quat (K, 4) (w, x, y, z), q0 / q_target (K, 24) in
     canonical joint order (within the joint limits); with ``execution="approach"`` also the
     pre-grasp root positions ``pre_pos`` (K, 3) and joint angles ``q_pre`` (K, 24)."""

@@ -21,8 +21,9 @@ FINGER_JOINTS = slice(2, 24)
 ZERO_GRADIENT = 1e-9
 
 
-def squeeze_targets(hand: HandModel, poses: torch.Tensor, distance: Distance, step: float, threshold: float,
-                    batch: int = 256) -> torch.Tensor:  # fmt: skip
+def squeeze_targets(
+    hand: HandModel, poses: torch.Tensor, distance: Distance, step: float, threshold: float, batch: int = 256
+) -> torch.Tensor:
     """Servo targets (B, 24) for poses (B, 33) within the joint limits: each finger joint moved by
     ``step`` rad in the sign of d/dq Σ_near nᵢ·pᵢ, where near = |distance(pᵢ)| < ``threshold``, then
     clamped to the limits."""

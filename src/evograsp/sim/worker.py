@@ -45,7 +45,7 @@ class Chunk:
     q_pre: np.ndarray | None = None  # (K, 24) pre-grasp joint angles
 
 
-_scenes: "OrderedDict[str, Scene]" = OrderedDict()
+_scenes: OrderedDict[str, Scene] = OrderedDict()
 
 
 def scene_for(spec: SceneSpec) -> Scene:
