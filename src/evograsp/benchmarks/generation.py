@@ -15,7 +15,8 @@ from evograsp.benchmarks.plots import plot_methods
 from evograsp.console import progress
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
-from evograsp.sampling import DEFAULT_REFINE_STEPS, GraspSampler
+from evograsp.sampling import DEFAULT_PROJECT_STEPS as P
+from evograsp.sampling import GraspSampler
 
 
 def _version(protocol) -> str:
@@ -31,13 +32,14 @@ class Row:
     steps: int
     guided: bool
     refine: int = 0  # physics descent steps after guided sampling (0: the anchors' rule only)
+    project: int = 0  # steps of the projection out of the object that ends sampling
 
 
 def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, workers: int | None, protocol=None) -> dict:
     """Sample ``num`` grasps per object (timed, one object at a time), judge them, aggregate."""
     from evograsp.sim import evaluate_object
 
-    sampler = GraspSampler(GraspModel.from_pretrained(row.model), refine_steps=row.refine)
+    sampler = GraspSampler(GraspModel.from_pretrained(row.model), refine_steps=row.refine, project_steps=row.project)
     sampler.sample(objects[0], 2, steps=min(row.steps, 2), guided=row.guided, seed=seed)  # warm-up
     times, results = [], []
     for k, obj in enumerate(objects):
@@ -62,6 +64,7 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
         "steps": row.steps,
         "guided": row.guided,
         "refine": row.refine,
+        "project": row.project,
         "suc6": float(suc6.mean()),
         "suc1": float(np.concatenate([r.suc1 for r in results]).mean()),
         "pen_mm": float(np.concatenate([r.pen_mm for r in results]).mean()),
@@ -85,7 +88,7 @@ def table1_rows(teacher: str, cm: str, teacher_steps: int = 100) -> list[Row]:
     for guided in (True, False):
         rows += [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in (1, 2, 4, 8)]
     # beyond the anchors: guided sampling followed by a short physics descent (`evograsp grasp`'s default)
-    rows += [Row(f"CM-{k} guided + refine {DEFAULT_REFINE_STEPS}", cm, k, True, DEFAULT_REFINE_STEPS) for k in (4, 8)]
+    rows += [Row(f"CM-{k} guided + project {P}", cm, k, True, project=P) for k in (4, 8)]
     return rows
 
 
@@ -145,9 +148,7 @@ def table2(
         Row("+ PGD (physics in distillation)", cm_pgd, steps, False),
         Row("+ PGS (physics-guided sampling)", cm_plain, steps, True),
         Row("+ PGD + PGS", cm_pgd, steps, True),
-        Row(
-            f"+ PGD + PGS + refine {DEFAULT_REFINE_STEPS} (beyond the paper)", cm_pgd, steps, True, DEFAULT_REFINE_STEPS
-        ),
+        Row(f"+ PGD + PGS + project {P} (beyond the paper)", cm_pgd, steps, True, project=P),
     ]
     results = run_rows(rows, objects, num, seed, workers, "table 2", protocol)
     data = {
@@ -222,7 +223,7 @@ def cross_dataset(
     objects = [load_object(o.mesh, o.scale, name=o.name) for o in gs.objects]
     model_rows = run_rows(
         [
-            Row(f"CM-{steps} guided + refine {DEFAULT_REFINE_STEPS}", cm, steps, True, DEFAULT_REFINE_STEPS),
+            Row(f"CM-{steps} guided + project {P}", cm, steps, True, project=P),
             Row(f"CM-{steps} guided", cm, steps, True),
             Row(f"CM-{steps} unguided", cm, steps, False),
         ],

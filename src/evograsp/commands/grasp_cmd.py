@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from evograsp.hpo.config import MAX_SEED
+from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
 
 
 def register(app: typer.Typer) -> None:
@@ -29,7 +30,13 @@ def grasp(
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
     solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
     refine: int = typer.Option(
-        10, "--refine", min=0, help="physics descent steps on the final guided sample (0: the anchors' rule only)"
+        0, "--refine", min=0, help="physics descent steps on the final guided sample (v1's default was 10)"
+    ),
+    project: int = typer.Option(
+        DEFAULT_PROJECT_STEPS,
+        "--project",
+        min=0,
+        help="steps of the projection out of the object that ends sampling (0: the model's output as is)",
     ),
 ) -> None:
     from evograsp.data import GraspSet, ObjectRef
@@ -41,7 +48,7 @@ def grasp(
     net = load_model(model)
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
-    res = GraspSampler(net, refine_steps=refine_steps).sample(
+    res = GraspSampler(net, refine_steps=refine_steps, project_steps=project).sample(
         obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver
     )
     gs = GraspSet(
@@ -55,6 +62,7 @@ def grasp(
             "steps": steps,
             "guided": not no_guidance,
             "refine_steps": refine_steps,
+            "project_steps": project,
             "seed": seed,
             "timesteps": res.timesteps,
             "seconds": res.seconds,

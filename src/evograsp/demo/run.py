@@ -13,7 +13,8 @@ from evograsp.demo.objects import demo_objects
 from evograsp.demo.report import write_report
 from evograsp.models import GraspModel
 from evograsp.models.shipped import shipped_model_path
-from evograsp.sampling import DEFAULT_REFINE_STEPS, GraspSampler
+from evograsp.sampling import DEFAULT_PROJECT_STEPS, GraspSampler
+from evograsp.sim import get_protocol
 
 
 @dataclass(frozen=True)
@@ -24,7 +25,7 @@ class DemoConfig:
     rounds: int = 3
     evolve_object: str = "bottle"
     teacher_steps: int = 100
-    refine_steps: int = DEFAULT_REFINE_STEPS
+    project_steps: int = DEFAULT_PROJECT_STEPS
     seed: int = 0
     workers: int | None = None
 
@@ -48,7 +49,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
     cm = GraspModel.from_pretrained(cm_path)
-    sampler = GraspSampler(cm, refine_steps=cfg.refine_steps)  # refinement applies to guided sampling only
+    sampler = GraspSampler(cm, project_steps=cfg.project_steps)  # the grasp command's output, as a user gets it
     rows, views = [], []
     t_start = time.perf_counter()
     sampler.sample(objs[0], 2, steps=2, guided=True, seed=cfg.seed)  # warm-up: the timed calls below are steady-state
@@ -97,6 +98,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
         cm_path, [evo_obj], SimPreference(workers=cfg.workers), evo_cfg, evo_dir, sim_evaluator(workers=cfg.workers)
     ).run()
     summary = {
+        "protocol": get_protocol().version,
         "config": cfg.__dict__,
         "results": rows,
         "speed": speed,

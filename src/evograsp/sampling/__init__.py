@@ -2,6 +2,7 @@
 
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.sampler import (
+    DEFAULT_PROJECT_STEPS,
     DEFAULT_REFINE_STEPS,
     SOLVERS,
     GraspSampler,
@@ -11,6 +12,7 @@ from evograsp.sampling.sampler import (
 )
 
 __all__ = [
+    "DEFAULT_PROJECT_STEPS",
     "DEFAULT_REFINE_STEPS",
     "SOLVERS",
     "GraspSampler",

@@ -13,13 +13,10 @@ from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.pose import JOINTS
+from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS, DEFAULT_REFINE_STEPS  # noqa: F401 (re-exported)
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.projection import project_out
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
-
-#: polishing steps after guided sampling in ``evograsp grasp`` and the demo (measured in docs/RESULTS.md);
-#: the library default stays 0 so that evolution scores exactly the transitions it sampled
-DEFAULT_REFINE_STEPS = 10
 
 
 @dataclass

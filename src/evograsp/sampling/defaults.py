@@ -1,0 +1,9 @@
+"""Sampling defaults that commands show in their ``--help`` (torch-free, so the CLI imports nothing heavy)."""
+
+#: physics descent steps after guided sampling (``evograsp grasp --refine``): v1's default was 10; under
+#: protocol v2 they sink the hand deeper (bench/results/guidance.json), so the command's default is 0
+DEFAULT_REFINE_STEPS = 10
+#: projection steps out of the object (sampling.projection) in ``evograsp grasp`` and the demo: chosen
+#: under protocol v2 on 10 MultiDex *training* objects (bench/bench_guidance.py); the library default
+#: stays 0 so that evolution scores exactly the transitions it sampled
+DEFAULT_PROJECT_STEPS = 30
