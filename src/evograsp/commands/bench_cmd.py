@@ -158,6 +158,7 @@ def bench(
         evolution_kl=evolution_kl,
         evolution_pull=evolution_pull,
         protocol=protocol,
+        evolution_eval_every=evolution_eval_every,
     )
     print((out / "results.md").read_text())
     skipped = [n for n in names if n not in summary["benchmarks"]]
