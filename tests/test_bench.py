@@ -31,6 +31,7 @@ def objects(tmp_path_factory):
     return [load_object(p) for p in write_meshes(tmp_path_factory.mktemp("bench_meshes"))[:1]]
 
 
+@pytest.mark.slow
 def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
     data = generation.table1(
         str(models / "teacher"), str(models / "cm"), objects, tmp_path, num=2, workers=1, teacher_steps=3
@@ -50,6 +51,7 @@ def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
     assert (tmp_path / "table1.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_path, monkeypatch):
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), str(models / "plain"))
@@ -115,6 +117,7 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
     assert stored_curve(tmp_path, "evolution", cfg, [obj], protocol="v1") is None  # judged by another protocol
 
 
+@pytest.mark.slow
 def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, objects, tmp_path, monkeypatch):
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), cm_degraded=str(models / "plain"))
@@ -130,6 +133,7 @@ def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, object
     assert "degraded_vs_original.png" in (tmp_path / "results.md").read_text()
 
 
+@pytest.mark.slow
 def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_path, monkeypatch):
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:2]]
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
@@ -165,6 +169,7 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-kl", "-1"]) == 2
 
 
+@pytest.mark.slow
 def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_path, monkeypatch):
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:1]]
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)

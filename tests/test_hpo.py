@@ -181,6 +181,7 @@ def test_log_ratio_is_zero_at_the_reference_and_scores_the_next_sample(base, obj
         EvolveConfig(target="final")
 
 
+@pytest.mark.slow
 def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, obj, tmp_path):
     from evograsp.models import GraspModel
 
@@ -349,6 +350,7 @@ def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
     torch.random.set_rng_state(state)
 
 
+@pytest.mark.slow
 def test_replay_reuses_earlier_rounds_and_resumes_exactly(base, obj, tmp_path):
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     cfg = EvolveConfig(rounds=3, num=8, steps=2, lr=3e-3, lr_max=1e-2, guided=False, replay=2)

@@ -88,6 +88,7 @@ def test_squeeze_moves_only_near_finger_joints(box):
     assert (target >= hand.joint_lower).all() and (target <= hand.joint_upper).all()
 
 
+@pytest.mark.slow
 def test_bad_input_is_reported_not_fatal(box, tmp_path, monkeypatch):
     mesh = tmp_path / "box.stl"
     box.mesh.export(mesh)

@@ -59,7 +59,7 @@ class LabelSession:
             model_path=self.base_path,
             model_sha256=self.digest,
             adapter_round=r - 1,
-            seed=self.cfg.seed * 100_003 + r,  # Evolver.propose's seed for round r
+            seed=self.evolver.proposal_seed(r),  # the seed Evolver.propose drew round r with
             adapter_path=adapter,
             run_dir=self.run_dir,
         )

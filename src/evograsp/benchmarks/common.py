@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import platform
 import time
 from dataclasses import dataclass
@@ -87,7 +86,3 @@ def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Pa
     write_json(out_dir / f"{name}.json", portable(data))
     (out_dir / f"{name}.md").write_text("\n\n".join(t.markdown() for t in tables) + "\n")
     return out_dir / f"{name}.json"
-
-
-def load_result(path: Path) -> dict:
-    return json.loads(Path(path).read_text())

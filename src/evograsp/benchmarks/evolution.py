@@ -29,6 +29,8 @@ from evograsp.hpo import (
 )
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
+from evograsp.physics.terms import CONTACT_TOLERANCE
+from evograsp.plotting import pyplot, save_figure
 from evograsp.sampling import GraspSampler
 
 
@@ -182,12 +184,7 @@ def compare_degraded(degraded: dict, original: dict, out: Path) -> dict:
 
 
 def plot_curves(curves: dict[str, list[float]], ylabel: str, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig, ax = pyplot().subplots(figsize=(5.5, 3.6))
     for label, ys in curves.items():
         flat = len(set(ys)) == 1 and len(ys) > 1
         ax.plot(range(len(ys)), ys, "--" if flat else "o-", label=label)
@@ -195,10 +192,7 @@ def plot_curves(curves: dict[str, list[float]], ylabel: str, path: Path) -> Path
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int = 64, seed: int = 0) -> Region:
@@ -208,7 +202,7 @@ def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int 
 
     res = GraspSampler(GraspModel.from_pretrained(cm)).sample(obj, num, steps=4, guided=True, seed=seed)
     pts = load_hand().surface_points(res.poses).detach()
-    contact = pts[obj.sdf(pts).detach() < 0.005]
+    contact = pts[obj.sdf(pts).detach() < CONTACT_TOLERANCE]
     if len(contact) == 0:
         c = obj.points[0]
     else:

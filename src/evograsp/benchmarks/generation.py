@@ -15,6 +15,7 @@ from evograsp.benchmarks.plots import plot_methods
 from evograsp.console import progress
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
+from evograsp.plotting import pyplot, save_figure
 from evograsp.sampling import DEFAULT_PROJECT_STEPS as P
 from evograsp.sampling import GraspSampler
 
@@ -188,13 +189,8 @@ def steps_curve(
 
 
 def plot_steps(results: list[dict], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     k = [r["steps"] for r in results]
-    fig, ax1 = plt.subplots(figsize=(5.5, 3.6))
+    fig, ax1 = pyplot().subplots(figsize=(5.5, 3.6))
     ax1.plot(k, [r["suc6"] for r in results], "o-", color="tab:blue", label="Suc.6")
     ax1.set_xscale("log", base=2)
     ax1.set_xticks(k, [str(x) for x in k])
@@ -204,10 +200,7 @@ def plot_steps(results: list[dict], path: Path) -> Path:
     ax2.plot(k, [r["time_per_object_s"] for r in results], "s--", color="tab:red", label="time")
     ax2.set_ylabel("time per object, 32 grasps (s)", color="tab:red")
     ax1.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def cross_dataset(

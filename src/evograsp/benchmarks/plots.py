@@ -7,21 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+from evograsp.plotting import pyplot as _plt
+from evograsp.plotting import save_figure
 
 
 def plot_methods(data: dict, path: Path) -> Path:
@@ -40,7 +27,7 @@ def plot_methods(data: dict, path: Path) -> Path:
     ax.set_ylabel("Suc.6")
     ax.grid(alpha=0.3)
     fig.colorbar(sc, ax=ax, label="Pen. (mm)")
-    return _save(plt, fig, path)
+    return save_figure(fig, path)
 
 
 def plot_evolution(data: dict, path: Path) -> Path:
@@ -58,7 +45,7 @@ def plot_evolution(data: dict, path: Path) -> Path:
         a.grid(alpha=0.3)
     ax[0].legend()
     fig.suptitle(f"{data['benchmark']}: {len(data['per_object'])} objects (grey: each object)", fontsize=10)
-    return _save(plt, fig, path)
+    return save_figure(fig, path)
 
 
 def plot_hyper(data: dict, path: Path) -> Path:
@@ -73,7 +60,7 @@ def plot_hyper(data: dict, path: Path) -> Path:
     ax.set_ylabel(f"Suc.6 gain after {data['rounds']} rounds")
     ax.tick_params(axis="x", rotation=45, labelsize=8)
     ax.grid(axis="y", alpha=0.3)
-    return _save(plt, fig, path)
+    return save_figure(fig, path)
 
 
 #: region.png is drawn by the benchmark itself (two curves on one axis)
