@@ -38,10 +38,10 @@ def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
     )
     names = [r["name"] for r in data["rows"]]
     assert names[:2] == ["teacher DDPM-3 guided", "teacher DDPM-3 unguided"]
-    assert [n for n in names if n.startswith("CM-") and "refine" not in n] == [
+    assert [n for n in names if n.startswith("CM-") and "project" not in n] == [
         f"CM-{k} {m}" for m in ("guided", "unguided") for k in (1, 2, 4, 8)
     ]
-    assert any("refine" in n for n in names) and len(names) == 12
+    assert any("project" in n for n in names) and len(names) == 12
     for r in data["rows"]:
         assert 0.0 <= r["suc6"] <= r["suc1"] <= 1.0 and r["pen_mm"] >= 0.0 and r["time_per_object_s"] > 0.0
         assert set(r["objects"]) == {objects[0].name}

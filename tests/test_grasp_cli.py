@@ -52,9 +52,8 @@ def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
     q = ga.poses[:, 9:]
     assert (q >= hand.joint_lower - 1e-6).all() and (q <= hand.joint_upper + 1e-6).all()
     meta = ga.info
-    assert (
-        meta["guided"] and meta["refine_steps"] == 10 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
-    )
+    assert meta["guided"] and meta["refine_steps"] == 0 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
+    assert meta["project_steps"] == 30  # the output ends with the projection out of the object
     meta_c = gc.info
     assert not meta_c["guided"] and meta_c["refine_steps"] == 0
 

@@ -71,15 +71,18 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
             if guided:
                 views.append((obj, res.poses, ev))
     # speed: the teacher (DDPM, guided) against the consistency model, same object, same grasp count
+    # the models' own speed: neither side post-processes (the projection costs the same after either)
     teacher = GraspSampler(GraspModel.from_pretrained(teacher_path))
+    raw = GraspSampler(cm)
     obj = objs[0]
     teacher.objects([obj])
+    raw.objects([obj])
     speed = []
     for label, smp, steps, guided in progress(
         [
             (f"teacher DDPM-{cfg.teacher_steps} guided", teacher, cfg.teacher_steps, True),
-            (f"CM-{cfg.steps} guided", sampler, cfg.steps, True),
-            (f"CM-{cfg.steps} real-time", sampler, cfg.steps, False),
+            (f"CM-{cfg.steps} guided", raw, cfg.steps, True),
+            (f"CM-{cfg.steps} real-time", raw, cfg.steps, False),
         ],
         desc="speed",
         unit="model",
