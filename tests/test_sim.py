@@ -198,10 +198,11 @@ def test_real_grasps_pass_and_broken_ones_fail(real, protocol):
 @pytest.mark.shared
 def test_real_dexgraspnet_grasps_pass_v2(dexgraspnet_root):
     """DexGraspNet's light-touch grasps hold under v2 (v1's position squeeze shoved most of them away)."""
-    g = load_dataset("dexgraspnet", dexgraspnet_root, limit=4)
+    g = load_dataset("dexgraspnet", dexgraspnet_root, limit=12)
+    g = g.subset(g.indices_of(2))  # one scale (0.1; each scale costs a convex decomposition of its own)
     res = evaluate_set(g, workers=2, progress=False)
     suc6 = np.concatenate([r.suc6 for r in res.objects.values()])
-    assert len(suc6) == 20 and suc6.mean() >= 0.7, suc6
+    assert len(suc6) == 12 and suc6.mean() >= 0.7, suc6
     assert res.summary()["admissible"] >= 0.9
 
 
