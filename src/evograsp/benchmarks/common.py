@@ -86,3 +86,10 @@ def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Pa
     write_json(out_dir / f"{name}.json", portable(data))
     (out_dir / f"{name}.md").write_text("\n\n".join(t.markdown() for t in tables) + "\n")
     return out_dir / f"{name}.json"
+
+
+def protocol_version(protocol=None) -> str:
+    """The version string a benchmark records: ``protocol``'s, or the default protocol's."""
+    from evograsp.sim import get_protocol
+
+    return get_protocol(protocol).version

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from evograsp.benchmarks.common import Table, machine, save_result
+from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
 from evograsp.benchmarks.plots import plot_evolution, plot_hyper
 from evograsp.hpo import (
     EvolveConfig,
@@ -32,12 +32,6 @@ from evograsp.objects import GraspObject
 from evograsp.physics.terms import CONTACT_TOLERANCE
 from evograsp.plotting import pyplot, save_figure
 from evograsp.sampling import GraspSampler
-
-
-def _version(protocol) -> str:
-    from evograsp.sim import get_protocol
-
-    return get_protocol(protocol).version
 
 
 def _evolve_objects(
@@ -112,7 +106,7 @@ def evolution_curve(
     suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
     data = {
         "benchmark": name,
-        "protocol": _version(protocol),
+        "protocol": protocol_version(protocol),
         "model": cm,
         "config": cfg.to_dict(),
         "mode": mode,
@@ -243,7 +237,7 @@ def region_benchmark(
     touch, suc = _mean_curve(logs, "eval_touching"), _mean_curve(logs, "eval_suc6")
     data = {
         "benchmark": "region",
-        "protocol": _version(protocol),
+        "protocol": protocol_version(protocol),
         "config": cfg.to_dict(),
         "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
         "touching": touch,
@@ -314,7 +308,7 @@ def hyperparameter_table(
     # config: what the rows share (kl, pull, …); each row replaces K, β and N_ft
     data = {
         "benchmark": "hyperparameters",
-        "protocol": _version(protocol),
+        "protocol": protocol_version(protocol),
         "rounds": base.rounds,
         "mode": mode,
         "objects": [o.name for o in objects],
@@ -355,7 +349,7 @@ def stored_curve(
         data.get("config") == json.loads(json.dumps(cfg.to_dict()))
         and data.get("objects") == [o.name for o in objects]
         and data.get("mode", "per-object") == mode
-        and data.get("protocol", "v1") == _version(protocol)
+        and data.get("protocol", "v1") == protocol_version(protocol)
     )
     return data if same else None
 
@@ -373,7 +367,7 @@ def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3, protoco
     split["time_round_s"] = sum(split.values())
     data = {
         "benchmark": "round_timing",
-        "protocol": _version(protocol),
+        "protocol": protocol_version(protocol),
         "object": obj.name,
         "repeats": repeats,
         **split,

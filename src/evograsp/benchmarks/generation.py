@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evograsp.benchmarks.common import Table, machine, save_result
+from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
 from evograsp.benchmarks.plots import plot_methods
 from evograsp.console import progress
 from evograsp.models import GraspModel
@@ -18,12 +18,6 @@ from evograsp.objects import GraspObject
 from evograsp.plotting import pyplot, save_figure
 from evograsp.sampling import DEFAULT_PROJECT_STEPS as P
 from evograsp.sampling import GraspSampler
-
-
-def _version(protocol) -> str:
-    from evograsp.sim import get_protocol
-
-    return get_protocol(protocol).version
 
 
 @dataclass(frozen=True)
@@ -116,7 +110,7 @@ def table1(
     teacher_steps=100,
     protocol=None,
 ) -> dict:
-    version = _version(protocol)
+    version = protocol_version(protocol)
     results = run_rows(table1_rows(teacher, cm, teacher_steps), objects, num, seed, workers, "table 1", protocol)
     ref = results[0]["name"]
     data = {
@@ -154,7 +148,7 @@ def table2(
     results = run_rows(rows, objects, num, seed, workers, "table 2", protocol)
     data = {
         "benchmark": "table2",
-        "protocol": _version(protocol),
+        "protocol": protocol_version(protocol),
         "steps": steps,
         "num_objects": len(objects),
         "grasps_per_object": num,
@@ -162,7 +156,10 @@ def table2(
         "machine": machine(),
     }
     save_result(
-        out, "table2", data, [_table(f"Table 2 — ablation (CM-{steps}), protocol {_version(protocol)}", results, None)]
+        out,
+        "table2",
+        data,
+        [_table(f"Table 2 — ablation (CM-{steps}), protocol {protocol_version(protocol)}", results, None)],
     )
     plot_methods(data, Path(out) / "table2.png")
     return data
@@ -181,8 +178,8 @@ def steps_curve(
 ) -> dict:
     rows = [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in steps]
     results = run_rows(rows, objects, num, seed, workers, "steps curve", protocol)
-    data = {"benchmark": "steps_curve", "protocol": _version(protocol), "rows": results, "machine": machine()}
-    title = f"Fig. 7 — sampling steps vs success and time, protocol {_version(protocol)}"
+    data = {"benchmark": "steps_curve", "protocol": protocol_version(protocol), "rows": results, "machine": machine()}
+    title = f"Fig. 7 — sampling steps vs success and time, protocol {protocol_version(protocol)}"
     save_result(out, "steps_curve", data, [_table(title, results, None)])
     plot_steps(results, Path(out) / "steps_curve.png")
     return data
@@ -242,12 +239,12 @@ def cross_dataset(
     results = [gt_row, *model_rows]
     data = {
         "benchmark": "cross_dataset",
-        "protocol": _version(protocol),
+        "protocol": protocol_version(protocol),
         "dataset": "dexgraspnet sample",
         "objects": [o.name for o in objects],
         "rows": results,
         "machine": machine(),
     }
-    title = f"Cross-dataset: unseen DexGraspNet objects, protocol {_version(protocol)}"
+    title = f"Cross-dataset: unseen DexGraspNet objects, protocol {protocol_version(protocol)}"
     save_result(out, "cross_dataset", data, [_table(title, results, None)])
     return data

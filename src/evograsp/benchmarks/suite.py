@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from evograsp.benchmarks import evolution, generation
-from evograsp.benchmarks.common import machine, portable, test_objects
+from evograsp.benchmarks.common import machine, portable, protocol_version, test_objects
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
 
@@ -153,10 +153,8 @@ def run(
                 models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol
             )
         timings[name] = time.perf_counter() - t0
-    from evograsp.sim import get_protocol
-
     summary = {
-        "protocol": get_protocol(protocol).version,
+        "protocol": protocol_version(protocol),
         "quick": quick,
         "sizes": sz.__dict__,
         "models": portable(models.__dict__),

@@ -10,6 +10,7 @@ simulated gets an ``error`` and failed verdicts; the other objects are evaluated
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import time
 from dataclasses import dataclass, field
@@ -58,28 +59,15 @@ class ObjectResult:
     limit_violation_rad: np.ndarray  # (N,) largest amount a joint was clamped by
     unstable: np.ndarray  # (N,) bool, the simulation blew up (fails)
     joints: np.ndarray  # (N, 24) simulated joint angles (clamped), NaN where invalid
-    approach_drift_mm: np.ndarray = None  # (N,) object motion during the approach and close (0: placed hand)
-    admissible: np.ndarray = None  # (N,) bool, penetration as generated within the protocol's bound
-    sim_suc6: np.ndarray = None  # (N,) bool, what the simulation alone says (before the admissibility gate)
-    sim_suc1: np.ndarray = None
-    pregrasp_pen_mm: np.ndarray = None  # (N,) depth of the pre-grasp hand inside the object (NaN: placed hand)
+    approach_drift_mm: np.ndarray  # (N,) object motion during the approach and close (0: placed hand)
+    admissible: np.ndarray  # (N,) bool, penetration as generated within the protocol's bound
+    sim_suc6: np.ndarray  # (N,) bool, what the simulation alone says (before the admissibility gate)
+    sim_suc1: np.ndarray
+    pregrasp_pen_mm: np.ndarray  # (N,) depth of the pre-grasp hand inside the object (NaN: placed hand)
     error: str | None = None  # why the object could not be simulated (every grasp then fails)
     sim_seconds: float = 0.0  # worker CPU time spent simulating this object
     mass_kg: float = float("nan")
     volume_cm3: float = float("nan")
-
-    def __post_init__(self):
-        n = len(self.suc6)
-        if self.approach_drift_mm is None:
-            self.approach_drift_mm = np.full(n, np.nan)
-        if self.pregrasp_pen_mm is None:
-            self.pregrasp_pen_mm = np.full(n, np.nan)
-        if self.admissible is None:
-            self.admissible = self.valid.copy()
-        if self.sim_suc6 is None:
-            self.sim_suc6 = self.suc6.copy()
-        if self.sim_suc1 is None:
-            self.sim_suc1 = self.suc1.copy()
 
     def __len__(self) -> int:
         return len(self.suc6)
@@ -188,7 +176,7 @@ class _Prepared:
     violation: np.ndarray
     pen: np.ndarray
     joints: np.ndarray
-    pre_pen: np.ndarray | None = None
+    pre_pen: np.ndarray  # NaN unless the protocol executes from a pre-grasp
     spec: worker.SceneSpec | None = None
     chunks: list = field(default_factory=list)
     error: str | None = None
@@ -235,6 +223,13 @@ def _one_thread():
         torch.set_num_threads(n)
 
 
+def _penetration(hand, poses: torch.Tensor, sdf) -> np.ndarray:
+    """Max depth (mm) of the hand inside the object per pose, in batches (bounded memory)."""
+    with torch.no_grad():
+        pen = [penetration_mm(hand, poses[s : s + CHUNK * 32], sdf) for s in range(0, len(poses), CHUNK * 32)]
+    return torch.cat(pen).numpy() if pen else np.zeros(0)
+
+
 def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
     if poses.ndim != 2 or poses.shape[1] != POSE_DIM:
         raise InputError(f"grasp poses must have shape (N, {POSE_DIM}), got {tuple(poses.shape)}")
@@ -250,7 +245,7 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
     violation[valid.numpy()] = (q - qc).abs().amax(1).numpy() if len(q) else 0.0
     joints = np.full((n, 24), np.nan)
     joints[valid.numpy()] = qc.numpy()
-    prep = _Prepared(_object_name(obj), n, valid.numpy(), violation, np.full(n, np.nan), joints)
+    prep = _Prepared(_object_name(obj), n, valid.numpy(), violation, np.full(n, np.nan), joints, np.full(n, np.nan))
     try:
         g = _as_object(obj)
         prep.name = g.name
@@ -258,18 +253,12 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
     except EvograspError as e:
         prep.error = str(e)
         return prep
-    with torch.no_grad():
-        pen = [penetration_mm(hand, good[s : s + CHUNK * 32], g.sdf) for s in range(0, len(good), CHUNK * 32)]
-        prep.pen[prep.valid] = torch.cat(pen).numpy() if pen else []
+    prep.pen[prep.valid] = _penetration(hand, good, g.sdf)
     target = squeeze_targets(hand, good, g.sdf, protocol.squeeze_offset, protocol.squeeze_distance)
     pre_pos = pre_q = None
     if protocol.execution == "approach":
         pos, q = pregrasp(hand, good, protocol.pregrasp_distance, protocol.pregrasp_open, protocol.pregrasp_open_max)
-        pre = torch.cat([pos, good[:, 3:9], q], 1)
-        with torch.no_grad():
-            pre_pen = [penetration_mm(hand, pre[s : s + CHUNK * 32], g.sdf) for s in range(0, len(pre), CHUNK * 32)]
-        prep.pre_pen = np.full(n, np.nan)
-        prep.pre_pen[prep.valid] = torch.cat(pre_pen).numpy() if pre_pen else []
+        prep.pre_pen[prep.valid] = _penetration(hand, torch.cat([pos, good[:, 3:9], q], 1), g.sdf)
         pre_pos, pre_q = pos.numpy(), q.numpy()
     key = hashlib.sha256(f"{g.key}:{protocol!r}".encode()).hexdigest()[:24]
     spec = worker.SceneSpec(key, canonical_hand_xml(visual_meshes=False), MJCF_JOINT_NAMES, tuple(parts), protocol)
@@ -297,7 +286,7 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
     admissible = prep.valid.copy()
     if protocol.max_penetration is not None:
         admissible &= np.nan_to_num(prep.pen, nan=np.inf) <= protocol.max_penetration * 1e3
-    if protocol.max_pregrasp_penetration is not None and prep.pre_pen is not None:
+    if protocol.max_pregrasp_penetration is not None and protocol.execution == "approach":
         admissible &= np.nan_to_num(prep.pre_pen, nan=np.inf) <= protocol.max_pregrasp_penetration * 1e3
     return ObjectResult(
         name=prep.name,
@@ -344,8 +333,8 @@ def _run(items: list[tuple], protocol: Protocol | str, workers: int | None, prog
     try:
         for obj, index, out, secs, _ in run_chunks(specs, chunks, workers, backend, bar.update if bar else None):
             b = batches[obj]
-            for name in ShakeBatch.FIELDS:
-                getattr(b, name)[index] = getattr(out, name)
+            for f in dataclasses.fields(ShakeBatch):
+                getattr(b, f.name)[index] = getattr(out, f.name)
             seconds[obj] += secs
     finally:
         if bar is not None:

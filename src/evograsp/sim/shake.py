@@ -65,8 +65,6 @@ class ShakeBatch:
             np.zeros(k, bool),
         )
 
-    FIELDS = ("displacement", "rotation", "passed", "squeeze_drift", "approach_drift", "contacts", "held", "unstable")
-
 
 def _quat(scene: Scene) -> np.ndarray:
     a = scene.obj_qadr
@@ -174,7 +172,6 @@ def shake(
         closed = _origin(scene)
         delta = q_target[i] - q0[i]
         base = d.qpos[scene.hand_qadr].copy() if p.squeeze_from_reached else q0[i]
-        d.ctrl[:] = base
         for s in ramp:
             d.ctrl[:] = base + s * delta
             mujoco.mj_step(m, d)
