@@ -8,7 +8,10 @@ import typer
 
 data_app = typer.Typer(help="Benchmark datasets: check and convert.", no_args_is_help=True)
 
-FORMAT_HELP = "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt)"
+FORMAT_HELP = (
+    "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt), "
+    "grasps (a canonical grasp file as --root)"
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -75,3 +78,61 @@ def convert(
     grasps = load_dataset(format, root, split=split, limit=limit)
     grasps.save(out)
     print(f"wrote {len(grasps)} grasps of {len(grasps.objects)} objects to {out}")
+
+
+@data_app.command("synth")
+def synth(
+    out: Path = typer.Option(..., "--out", help="run folder (resumable: shards per object, grasps.safetensors)"),
+    meshes: Path | None = typer.Option(None, "--meshes", help="a folder of meshes (searched recursively)"),
+    procedural: int = typer.Option(0, "--procedural", min=0, help="also N built-in procedural training objects"),
+    procedural_start: int = typer.Option(0, "--procedural-start", min=0, help="index of the first procedural object"),
+    scale: float = typer.Option(1.0, "--scale", help="factor from the --meshes' units to metres"),
+    num: int = typer.Option(32, "--num", min=1, help="grasps proposed per object and proposer"),
+    proposer: list[str] = typer.Option(["model"], "--proposer", help="model and/or optimizer (repeat the option)"),
+    model: Path | None = typer.Option(None, "--model", help="model folder of the model proposer (default: shipped)"),
+    steps: int = typer.Option(4, "--steps", min=1, help="sampling steps of the model proposer"),
+    project: int | None = typer.Option(None, "--project", min=0, help="projection steps out of the object"),
+    optimizer_steps: int = typer.Option(200, "--optimizer-steps", min=1),
+    hand: str = typer.Option("shadow", "--hand", help="shadow, leap or allegro"),
+    protocol: str | None = typer.Option(None, "--protocol", help="protocol of the judge (default: the current one)"),
+    seed: int = typer.Option(0, "--seed", min=0),
+    workers: int | None = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
+    backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
+    fresh: bool = typer.Option(False, "--fresh", help="discard what --out holds and start over"),
+) -> None:
+    """Make grasps for any meshes and procedural objects: propose, refine, judge (v2), keep the successes."""
+    from evograsp.console import print_table
+    from evograsp.errors import InputError
+    from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
+    from evograsp.sim import get_protocol
+    from evograsp.synth.engine import SynthConfig, synthesize
+    from evograsp.synth.sources import mesh_objects, procedural_objects
+
+    if meshes is None and procedural == 0:
+        raise InputError("nothing to synthesise on: give --meshes DIR and/or --procedural N")
+    cfg = SynthConfig(
+        num=num,
+        proposers=tuple(proposer),
+        model=str(model) if model else "",
+        steps=steps,
+        project_steps=DEFAULT_PROJECT_STEPS if project is None else project,
+        optimizer_steps=optimizer_steps,
+        protocol=get_protocol(protocol).version,
+        seed=seed,
+        hand=hand,
+    )
+    objects = []
+    if meshes is not None:
+        found, excluded = mesh_objects(meshes, scale)
+        if excluded:
+            print(f"left out {len(excluded)} evaluation objects: {', '.join(excluded)}")
+        objects += found
+    objects += procedural_objects("train", procedural, out / "meshes", procedural_start)
+    res = synthesize(objects, out, cfg, workers=workers, backend=backend, fresh=fresh)
+    s = res.summary
+    rows = [[p, v["proposed"], v["kept"], v["success_rate"]] for p, v in s["proposers"].items()]
+    print_table(
+        ["proposer", "proposed", "kept", "success rate"], rows, title=f"{s['finished']} of {s['objects']} objects"
+    )
+    print(f"kept {s['kept']} grasps, {s['kept_per_cpu_s']:.3g} per CPU-second; {len(s['skipped'])} objects skipped")
+    print(f"wrote {out / 'grasps.safetensors'}")

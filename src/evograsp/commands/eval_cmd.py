@@ -8,7 +8,10 @@ import typer
 
 from evograsp.errors import InputError
 
-FORMAT_HELP = "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt)"
+FORMAT_HELP = (
+    "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt), "
+    "grasps (a canonical grasp file as --root)"
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -30,7 +33,7 @@ def eval_grasps(
 ) -> None:
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""
     from evograsp.console import print_table, write_json
-    from evograsp.data import GraspSet, load_dataset
+    from evograsp.data import load_dataset
     from evograsp.sim import evaluate_set, get_protocol
 
     if (grasps is None) == (format is None):
@@ -41,12 +44,7 @@ def eval_grasps(
         raise InputError(f"--limit must be at least 1, got {limit}")
     proto = get_protocol(protocol)
     if grasps is not None:
-        data = GraspSet.load(grasps)
-        if limit:
-            import torch
-
-            keep = torch.cat([data.indices_of(k)[:limit] for k in range(len(data.objects))])
-            data = data.subset(keep.sort().values)
+        data = load_dataset("grasps", grasps, limit=limit)
         source = str(grasps)
     else:
         data = load_dataset(format, root, split=split, limit=limit)

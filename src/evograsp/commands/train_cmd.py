@@ -73,15 +73,43 @@ Seed = Annotated[int, typer.Option("--seed", min=0, max=MAX_SEED)]
 CheckpointEvery = Annotated[int, typer.Option("--checkpoint-every", min=1)]
 Threads = Annotated[int | None, typer.Option("--threads", min=1, help="torch CPU threads")]
 Fresh = Annotated[bool, typer.Option("--fresh", help="ignore an existing checkpoint in --out")]
+ExtraData = Annotated[
+    list[Path] | None,
+    typer.Option("--extra-data", help="a canonical grasp file trained on beside --root (repeatable; data synth's)"),
+]
+Init = Annotated[Path | None, typer.Option("--init", help="model folder to start from (finetune) instead of scratch")]
 
 
-def _train(threads: int | None, fresh: bool, *, root: Path | None, out: Path, format: str, no_augment: bool, **cfg):
+def _train(
+    threads: int | None,
+    fresh: bool,
+    *,
+    root: Path | None,
+    out: Path,
+    format: str,
+    no_augment: bool,
+    extra_data: list[Path] | None,
+    init: Path | None,
+    **cfg,
+):
     """Train with the :class:`~evograsp.training.TrainConfig` of the shared options and ``cfg``."""
     import torch
 
+    from evograsp.errors import InputError
     from evograsp.training import TrainConfig, Trainer
 
-    config = TrainConfig(data_format=format, data_root=_data_root(root), out=str(out), augment=not no_augment, **cfg)
+    for p in [*(extra_data or []), *([init / "model.safetensors"] if init else [])]:
+        if not p.is_file():
+            raise InputError(f"not found: {p}")
+    config = TrainConfig(
+        data_format=format,
+        data_root=_data_root(root),
+        out=str(out),
+        augment=not no_augment,
+        extra_data=tuple(str(p) for p in extra_data or ()),
+        init=str(init) if init else "",
+        **cfg,
+    )
     if threads:
         torch.set_num_threads(threads)
     print(f"model written to {Trainer(config).train(resume=not fresh)}")
@@ -108,6 +136,8 @@ def teacher(
     checkpoint_every: CheckpointEvery = 1000,
     threads: Threads = None,
     fresh: Fresh = False,
+    extra_data: ExtraData = None,
+    init: Init = None,
 ) -> None:
     """Train the DDPM teacher (noise loss + physics terms)."""
     from evograsp.models.config import DenoiserConfig, EncoderConfig, ModelConfig, ScheduleConfig
@@ -127,6 +157,8 @@ def teacher(
         out=out,
         format=format,
         no_augment=no_augment,
+        extra_data=extra_data,
+        init=init,
         stage="teacher",
         split=split,
         steps=steps,
@@ -160,6 +192,8 @@ def distill(
     checkpoint_every: CheckpointEvery = 1000,
     threads: Threads = None,
     fresh: Fresh = False,
+    extra_data: ExtraData = None,
+    init: Init = None,
 ) -> None:
     """Distil a consistency model from a teacher (L2 consistency + physics terms: L_PAD)."""
     from evograsp.errors import InputError
@@ -175,6 +209,8 @@ def distill(
         out=out,
         format=format,
         no_augment=no_augment,
+        extra_data=extra_data,
+        init=init,
         stage="distill",
         teacher=str(teacher),
         split=split,

@@ -7,11 +7,12 @@ from pathlib import Path
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import InputError
 
-FORMATS = ("multidex", "dexgraspnet", "dga")
+FORMATS = ("multidex", "dexgraspnet", "dga", "grasps")
 
 
 def load_dataset(fmt: str, root: str | Path, split: str = "all", limit: int | None = None) -> GraspSet:
-    """Load a benchmark dataset into the canonical format. ``limit``: at most that many grasps per object."""
+    """Load a benchmark dataset into the canonical format (``grasps``: ``root`` is a canonical grasp
+    file). ``limit``: at most that many grasps per object."""
     from evograsp.data.dexgraspnet import load_dexgraspnet
     from evograsp.data.dga import load_dga
     from evograsp.data.multidex import load_multidex
@@ -20,6 +21,16 @@ def load_dataset(fmt: str, root: str | Path, split: str = "all", limit: int | No
     if split not in SPLITS:
         raise InputError(f"unknown split '{split}' (use one of {', '.join(SPLITS)})")
     root = Path(root)
+    if fmt == "grasps":  # a canonical grasp file (e.g. written by ``data synth``); it has no splits
+        if split != "all":
+            raise InputError(f"a canonical grasp file has no '{split}' split (use --split all)")
+        grasps = GraspSet.load(root)
+        if limit:
+            import torch
+
+            keep = torch.cat([grasps.indices_of(k)[:limit] for k in range(len(grasps.objects))])
+            grasps = grasps.subset(keep.sort().values)
+        return grasps
     if not root.is_dir():
         raise InputError(f"data root not found: {root}")
     loaders = {"multidex": load_multidex, "dexgraspnet": load_dexgraspnet, "dga": load_dga}

@@ -57,8 +57,14 @@ class TrainConfig(JsonConfig):
     skip: int = 1
     #: the teacher's architecture and schedule (a student copies its teacher's)
     model: ModelConfig = field(default_factory=ModelConfig)
+    #: canonical grasp files trained on beside the dataset (e.g. ``data synth``'s grasps.safetensors)
+    extra_data: tuple[str, ...] = ()
+    #: a model folder to start from (finetuning): its weights and normaliser, instead of a fresh
+    #: network (teacher) or the teacher's weights (distill)
+    init: str = ""
 
     def __post_init__(self):
+        object.__setattr__(self, "extra_data", tuple(self.extra_data))
         if self.stage not in STAGES:
             raise InputError(f"stage must be one of {STAGES}")
         if self.stage == "distill" and not self.teacher:

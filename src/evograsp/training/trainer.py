@@ -22,6 +22,8 @@ import torch.distributed as dist
 
 from evograsp.console import progress
 from evograsp.data import GraspSet, load_dataset
+from evograsp.data.merge import concat_sets
+from evograsp.errors import InputError
 from evograsp.hand import load_hand
 from evograsp.models import GraspModel, ModelConfig
 from evograsp.physics import physics_terms
@@ -48,9 +50,9 @@ def init_distributed() -> tuple[int, int]:
 
 
 def load_training_grasps(cfg: TrainConfig) -> GraspSet:
-    if cfg.data_format == "grasps":
-        return GraspSet.load(cfg.data_root)
-    return load_dataset(cfg.data_format, cfg.data_root, split=cfg.split)
+    split = "all" if cfg.data_format == "grasps" else cfg.split
+    main = load_dataset(cfg.data_format, cfg.data_root, split=split)
+    return concat_sets([main, *(GraspSet.load(p) for p in cfg.extra_data)])
 
 
 def lr_lambda(cfg: TrainConfig):
@@ -71,16 +73,23 @@ class Trainer:
         self.out = Path(cfg.out)
         torch.manual_seed(cfg.seed)
         grasps = load_training_grasps(cfg)
+        init = GraspModel.from_pretrained(cfg.init) if cfg.init else None
         if cfg.stage == "teacher":
-            self.model = GraspModel(ModelConfig.from_dict({**cfg.model.to_dict(), "kind": "teacher"}))
+            # a finetuned teacher keeps the architecture of the model it starts from
+            base = init.config.to_dict() if init is not None else cfg.model.to_dict()
+            self.model = GraspModel(ModelConfig.from_dict({**base, "kind": "teacher"}))
             self.teacher = None
         else:
             self.teacher = GraspModel.from_pretrained(cfg.teacher).eval().requires_grad_(False)
             student_cfg = ModelConfig.from_dict({**self.teacher.config.to_dict(), "kind": "consistency"})
             self.model = GraspModel(student_cfg)
             self.model.load_state_dict(self.teacher.state_dict())
+        if init is not None:
+            if init.config.to_dict() | {"kind": ""} != self.model.config.to_dict() | {"kind": ""}:
+                raise InputError(f"--init {cfg.init}: its architecture differs from the model being trained")
+            self.model.load_state_dict(init.state_dict())
         self.data = GraspTrainData(grasps, self.model.config, cfg.pose_noise, cfg.seed)
-        if cfg.stage == "teacher":
+        if cfg.stage == "teacher" and init is None:
             poses, cents = (
                 self.data.all_poses_rotated(torch.Generator().manual_seed(cfg.seed))
                 if cfg.augment

@@ -1,0 +1,349 @@
+"""The grasp data engine: propose → refine → judge → keep, per object, resumable.
+
+For every object and proposer, ``num`` grasps are proposed (the current model's guided few-step
+samples, or the optimizer from random starts), refined by the projection out of the object, and
+judged with the default protocol (v2). Every proposal is kept in the object's shard with its
+provenance (proposer, energies, verdicts); the successes (Suc.6: admissible and held in all six
+directions) are merged into ``grasps.safetensors``, the canonical format that ``data check``,
+``eval``, ``view`` and ``train --format grasps`` read.
+
+Run folder::
+
+    synth_config.json     the settings; a resumed run must use the same ones
+    meshes/               procedural meshes (STL), referred to by the grasp files
+    objects/<name>.safetensors   one shard per finished object: every proposal and its verdicts
+    skipped.json          objects that could not be used, with the one-line reason
+    grasps.safetensors    the kept grasps of every finished object
+    summary.json          proposals, kept, success rate per proposer, throughput
+
+An object is finished when its shard exists (written atomically, after its judgement), so an
+interrupted run resumes at the first unfinished object and makes the same grasps it would have.
+Objects are judged a group at a time so the workers share one pool (``workers``, ``backend`` as
+``evograsp eval``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from evograsp.console import progress
+from evograsp.data.format import GraspSet, ObjectRef
+from evograsp.errors import InputError
+from evograsp.jsonio import JsonConfig, read_json, write_json
+from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
+from evograsp.synth.sources import SynthObject, evaluation_object
+
+PROPOSERS = ("model", "optimizer")
+CONFIG_FILE = "synth_config.json"
+GRASPS_FILE = "grasps.safetensors"
+#: verdicts stored per proposal (``extra.<name>``), from the judge's per-grasp arrays
+VERDICTS = ("suc6", "suc1", "admissible", "pen_mm", "pregrasp_pen_mm", "squeeze_drift_mm", "approach_drift_mm")
+
+
+@dataclass(frozen=True)
+class SynthConfig(JsonConfig):
+    #: grasps proposed per object and proposer
+    num: int = 32
+    proposers: tuple[str, ...] = ("model",)
+    #: model folder of the ``model`` proposer ("" = the shipped consistency model)
+    model: str = ""
+    steps: int = 4
+    project_steps: int = DEFAULT_PROJECT_STEPS
+    optimizer_steps: int = 200
+    #: protocol version of the judge ("" = the default)
+    protocol: str = ""
+    seed: int = 0
+    hand: str = "shadow"
+    #: objects judged together by one pool of workers
+    group: int = 4
+
+    def __post_init__(self):
+        object.__setattr__(self, "proposers", tuple(self.proposers))
+        if self.num < 1:
+            raise InputError(f"--num must be at least 1, got {self.num}")
+        bad = [p for p in self.proposers if p not in PROPOSERS]
+        if bad or not self.proposers:
+            raise InputError(f"--proposer must be one of {', '.join(PROPOSERS)}, got {', '.join(bad) or 'none'}")
+        if len(set(self.proposers)) != len(self.proposers):
+            raise InputError("each --proposer once")
+        if self.steps < 1 or self.project_steps < 0 or self.optimizer_steps < 1 or self.group < 1:
+            raise InputError("--steps, --optimizer-steps and the group size must be positive, --project ≥ 0")
+        if self.hand != "shadow" and "model" in self.proposers:
+            raise InputError(
+                f"the model proposer makes ShadowHand grasps; for --hand {self.hand} use --proposer optimizer"
+            )
+
+    @staticmethod
+    def from_dict(d: dict) -> SynthConfig:
+        names = {f.name for f in dataclasses.fields(SynthConfig)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(f"synth config: unknown settings {', '.join(unknown)}")
+        return SynthConfig(**d)
+
+
+@dataclass
+class SynthResult:
+    out: Path
+    summary: dict
+    kept: GraspSet | None
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+def object_seed(seed: int, name: str, proposer: str) -> int:
+    """A proposal seed that depends on the object and proposer only (not on the order or grouping)."""
+    h = hashlib.sha256(f"{seed}:{proposer}:{name}".encode()).digest()
+    return int.from_bytes(h[:7], "little")
+
+
+def _shard_path(out: Path, name: str) -> Path:
+    safe = "".join(c if c.isalnum() or c in "+-_." else "_" for c in name)
+    return out / "objects" / f"{safe}.safetensors"
+
+
+def _relative(path: str, base: Path) -> str:
+    """``path`` relative to ``base`` where possible (portable run folders), else absolute."""
+    try:
+        return os.path.relpath(path, base)
+    except ValueError:  # another drive (Windows)
+        return str(Path(path).resolve())
+
+
+class _Proposers:
+    """The proposers, built once per run (the model and hand load lazily)."""
+
+    def __init__(self, cfg: SynthConfig):
+        self.cfg = cfg
+        self._sampler = None
+        self._hand = None
+
+    def hand(self):
+        if self._hand is None:
+            from evograsp.hand import load_hand
+
+            self._hand = load_hand() if self.cfg.hand == "shadow" else load_hand(hand=self.cfg.hand)
+        return self._hand
+
+    def propose(self, proposer: str, obj, name: str) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        seed = object_seed(self.cfg.seed, name, proposer)
+        if proposer == "model":
+            if self._sampler is None:
+                from evograsp.models.shipped import load_model
+                from evograsp.sampling import GraspSampler
+
+                model = load_model(self.cfg.model or None)
+                self._sampler = GraspSampler(model, project_steps=self.cfg.project_steps)
+            res = self._sampler.sample(obj, self.cfg.num, steps=self.cfg.steps, guided=True, seed=seed)
+            return res.poses, {}
+        from evograsp.sampling.projection import project_out
+        from evograsp.synth.optimizer import optimize_grasps
+
+        hand = self.hand()
+        poses, energies = optimize_grasps(hand, obj, self.cfg.num, seed=seed, steps=self.cfg.optimizer_steps)
+        if self.cfg.project_steps:
+            poses = project_out(hand, poses, obj.sdf, self.cfg.project_steps)
+        return poses, energies
+
+
+def _check_config(out: Path, cfg: SynthConfig, fresh: bool) -> None:
+    path = out / CONFIG_FILE
+    if path.exists() and not fresh:
+        old = SynthConfig.from_dict(read_json(path))
+        if old != cfg:
+            diff = [f.name for f in dataclasses.fields(cfg) if getattr(old, f.name) != getattr(cfg, f.name)]
+            raise InputError(
+                f"{out} holds a synthesis with other settings ({', '.join(diff)}): resume with the same ones, "
+                "pass --fresh to start over, or choose another --out"
+            )
+    if fresh:
+        for p in (out / "objects").glob("*.safetensors"):
+            p.unlink()
+        for name in (GRASPS_FILE, "skipped.json", "summary.json"):
+            (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "objects").mkdir(exist_ok=True)
+    cfg.save(path)
+
+
+def _judge(cfg: SynthConfig, items: list[tuple], workers, backend) -> dict:
+    """Judge the group's proposals together; returns name → ObjectResult."""
+    from evograsp.sim import evaluate_set
+
+    refs, poses, index = [], [], []
+    for k, (so, _, p, _, _) in enumerate(items):
+        refs.append(ObjectRef(so.name, so.mesh, so.scale))
+        poses.append(p)
+        index.append(torch.full((len(p),), k, dtype=torch.long))
+    grasps = GraspSet(torch.cat(poses), torch.cat(index), refs)
+    kw = {} if cfg.hand == "shadow" else {"hand": cfg.hand}
+    res = evaluate_set(grasps, protocol=cfg.protocol or None, workers=workers, progress=False, backend=backend, **kw)
+    return res.objects
+
+
+def _write_shard(out: Path, cfg: SynthConfig, so: SynthObject, poses, proposer_ids, energies, cpu, result) -> Path:
+    n = len(poses)
+    extras = {"proposer": torch.as_tensor(proposer_ids, dtype=torch.int64)}
+    for v in VERDICTS:
+        extras[v] = torch.as_tensor(np.asarray(getattr(result, v)), dtype=torch.float32 if "mm" in v else torch.bool)
+    extras["displacement_mm"] = torch.as_tensor(result.displacement_mm, dtype=torch.float32)
+    extras["rotation_deg"] = torch.as_tensor(result.rotation_deg, dtype=torch.float32)
+    for k, v in energies.items():
+        extras[f"energy.{k}"] = v.float()
+    mesh = _relative(so.mesh, out / "objects")
+    shard = GraspSet(
+        poses.float(),
+        torch.zeros(n, dtype=torch.long),
+        [ObjectRef(so.name, mesh, so.scale)],
+        extras,
+        info={
+            "source": so.source,
+            "proposers": list(cfg.proposers),
+            "protocol": result.protocol.version,
+            "sim_seconds": float(result.sim_seconds),
+            "propose_cpu_s": float(cpu),
+            "error": result.error,
+        },
+    )
+    return shard.save(_shard_path(out, so.name))
+
+
+def _propose_object(props: _Proposers, cfg: SynthConfig, so: SynthObject):
+    from evograsp.objects import load_object
+
+    obj = load_object(so.mesh, so.scale, name=so.name)
+    poses, ids, energies = [], [], {}
+    for j, proposer in enumerate(cfg.proposers):
+        p, e = props.propose(proposer, obj, so.name)
+        poses.append(p.detach())
+        ids.append(torch.full((len(p),), j, dtype=torch.long))
+        for k, v in e.items():
+            energies.setdefault(k, []).append((j, v.detach()))
+    poses = torch.cat(poses)
+    # energies of one proposer: NaN for the others' grasps
+    merged = {}
+    for k, parts in energies.items():
+        col = torch.full((len(poses),), float("nan"))
+        offsets = np.cumsum([0] + [cfg.num] * len(cfg.proposers))
+        for j, v in parts:
+            col[offsets[j] : offsets[j + 1]] = v.reshape(-1)
+        merged[k] = col
+    return poses, torch.cat(ids), merged
+
+
+def synthesize(
+    objects: list[SynthObject],
+    out: str | Path,
+    cfg: SynthConfig = SynthConfig(),
+    workers: int | None = None,
+    backend: str = "process",
+    fresh: bool = False,
+    show_progress: bool = True,
+) -> SynthResult:
+    """Make, judge and keep grasps for ``objects`` into the run folder ``out`` (see the module doc)."""
+    out = Path(out)
+    refused = [o.name for o in objects if evaluation_object(o.name)]
+    if refused:
+        raise InputError(f"evaluation objects are never synthesised on: {', '.join(refused)}")
+    names = [o.name for o in objects]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise InputError(f"two objects share a name: {', '.join(dup)}")
+    _check_config(out, cfg, fresh)
+    skipped_path = out / "skipped.json"
+    skipped: dict[str, str] = read_json(skipped_path) if skipped_path.exists() else {}
+    todo = [o for o in objects if not _shard_path(out, o.name).exists() and o.name not in skipped]
+    props = _Proposers(cfg)
+    bar = progress(total=len(objects), desc="synth", unit="obj", initial=len(objects) - len(todo))
+    if not show_progress:
+        bar.disable = True
+    for g in range(0, len(todo), cfg.group):
+        items = []
+        for so in todo[g : g + cfg.group]:
+            c0 = time.process_time()
+            try:
+                poses, ids, energies = _propose_object(props, cfg, so)
+            except InputError as e:
+                skipped[so.name] = str(e)
+                print(f"skipped {so.name}: {e}", flush=True)
+                bar.update(1)
+                continue
+            items.append((so, ids, poses, energies, time.process_time() - c0))
+        if items:
+            results = _judge(cfg, items, workers, backend)
+            for so, ids, poses, energies, cpu in items:
+                r = results[so.name]
+                if r.error:
+                    skipped[so.name] = r.error
+                    print(f"skipped {so.name}: {r.error}", flush=True)
+                else:
+                    _write_shard(out, cfg, so, poses, ids, energies, cpu, r)
+                bar.update(1)
+        write_json(skipped_path, skipped)
+    bar.close()
+    kept, summary = collect(out, objects, cfg, skipped)
+    write_json(out / "summary.json", summary)
+    return SynthResult(out, summary, kept, skipped)
+
+
+def collect(out: Path, objects: list[SynthObject], cfg: SynthConfig, skipped: dict[str, str]):
+    """Merge the finished shards' successes into ``grasps.safetensors``; the run's summary."""
+    per = {p: {"proposed": 0, "kept": 0} for p in cfg.proposers}
+    poses, index, refs, extras = [], [], [], {}
+    per_object, sim_seconds, propose_seconds = {}, 0.0, 0.0
+    for so in objects:
+        path = _shard_path(out, so.name)
+        if not path.exists():
+            continue
+        shard = GraspSet.load(path)
+        keep = shard.extras["suc6"].bool()
+        sim_seconds += float(shard.info.get("sim_seconds", 0.0))
+        propose_seconds += float(shard.info.get("propose_cpu_s", 0.0))
+        for j, p in enumerate(cfg.proposers):
+            mine = shard.extras["proposer"] == j
+            per[p]["proposed"] += int(mine.sum())
+            per[p]["kept"] += int((mine & keep).sum())
+        per_object[so.name] = {"proposed": len(shard), "kept": int(keep.sum())}
+        if not keep.any():
+            continue
+        k = len(refs)
+        refs.append(ObjectRef(so.name, _relative(so.mesh, out), so.scale))
+        poses.append(shard.poses[keep])
+        index.append(torch.full((int(keep.sum()),), k, dtype=torch.long))
+        for name, v in shard.extras.items():
+            extras.setdefault(name, []).append(v[keep])
+    for p in per.values():
+        p["success_rate"] = p["kept"] / p["proposed"] if p["proposed"] else float("nan")
+    kept = None
+    if poses:
+        common = {k: torch.cat(v) for k, v in extras.items() if len(v) == len(poses)}
+        kept = GraspSet(
+            torch.cat(poses),
+            torch.cat(index),
+            refs,
+            common,
+            info={"synth": cfg.to_dict(), "proposers": list(cfg.proposers), "kind": "evograsp.synth"},
+        )
+        kept.save(out / GRASPS_FILE)
+    n_kept = sum(p["kept"] for p in per.values())
+    summary = {
+        "config": cfg.to_dict(),
+        "objects": len(objects),
+        "finished": len(per_object),
+        "skipped": dict(skipped),
+        "proposers": per,
+        "kept": n_kept,
+        # CPU seconds: proposing + refining in the main process, simulating in the workers
+        "propose_cpu_s": propose_seconds,
+        "sim_cpu_s": sim_seconds,
+        "kept_per_cpu_s": n_kept / (sim_seconds + propose_seconds) if sim_seconds > 0 else float("nan"),
+        "per_object": per_object,
+    }
+    return kept, summary
