@@ -38,8 +38,9 @@ def evaluation_object(name: str) -> bool:
 
 
 def mesh_objects(folder: str | Path, scale: float = 1.0) -> tuple[list[SynthObject], list[str]]:
-    """The meshes under ``folder`` (recursively), named by file stem (``<parent>+<stem>`` where two
-    share a stem); evaluation objects are left out and returned by name as the second value."""
+    """The meshes under ``folder`` (recursively), named by file stem (``<top folder>+<stem>`` where two
+    share a stem, as MultiDex names its objects); evaluation objects are left out and returned by name
+    as the second value (conservatively: a mesh whose stem alone names one is left out too)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"--meshes: not a folder: {folder}")
@@ -49,7 +50,7 @@ def mesh_objects(folder: str | Path, scale: float = 1.0) -> tuple[list[SynthObje
     stems = [p.stem for p in files]
     out, excluded = [], []
     for p in files:
-        name = p.stem if stems.count(p.stem) == 1 else f"{p.parent.name}+{p.stem}"
+        name = p.stem if stems.count(p.stem) == 1 else f"{p.relative_to(folder).parts[0]}+{p.stem}"
         if evaluation_object(name) or evaluation_object(p.stem):
             excluded.append(name)
             continue
