@@ -49,15 +49,19 @@ def matrix_to_rot6d(rot: torch.Tensor) -> torch.Tensor:
 
 
 def make_pose(trans: torch.Tensor, rot: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
-    """Assemble (..., 33) poses from translation (..., 3), rotation matrices (..., 3, 3), joints (..., 24)."""
+    """Assemble (..., 9 + J) poses from translation (..., 3), rotation matrices (..., 3, 3), joints (..., J)
+    (J = 24 for the ShadowHand)."""
     return torch.cat([trans, matrix_to_rot6d(rot), joints], dim=-1)
 
 
-def split_pose(pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(..., 33) → translation (..., 3), rotation matrix (..., 3, 3), joints (..., 24)."""
-    if pose.shape[-1] != POSE_DIM:
-        raise ValueError(f"a pose has {POSE_DIM} numbers, got shape {tuple(pose.shape)}")
-    return pose[..., TRANS], rot6d_to_matrix(pose[..., ROT]), pose[..., JOINTS]
+def split_pose(pose: torch.Tensor, num_joints: int = NUM_JOINTS) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(..., 9 + num_joints) → translation (..., 3), rotation matrix (..., 3, 3), joints (..., num_joints).
+
+    ``num_joints`` defaults to the ShadowHand's 24 (a 33-number pose); another hand passes its own."""
+    dim = 9 + num_joints
+    if pose.shape[-1] != dim:
+        raise ValueError(f"a pose has {dim} numbers, got shape {tuple(pose.shape)}")
+    return pose[..., TRANS], rot6d_to_matrix(pose[..., ROT]), pose[..., JOINTS if dim == POSE_DIM else slice(9, None)]
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:

@@ -212,3 +212,134 @@ def keypoints(geoms: list[Geom], body_names: tuple[str, ...]) -> tuple[np.ndarra
     finger = np.array(finger)
     mask = (finger[:, None] != finger[None, :]) & np.triu(np.ones((len(finger),) * 2, bool), 1)
     return np.array(bodies), np.array(pts), mask
+
+
+# --- any hand: the rules that derive the point sets from the MJCF alone ----------------------------------
+#
+# The ShadowHand's sets above follow its body names and capsule axes. For any other hand they come from the
+# geometry and the kinematics (``finger``: which finger each body is on, from the tree; ``closing``: how a
+# body-frame point moves when every flexion joint closes at unit rate, evaluated at the open hand).
+
+
+def _hull(g: Geom) -> tuple[np.ndarray, np.ndarray]:
+    """The convex hull of a mesh geom (MuJoCo collides a mesh's hull, so that is its surface)."""
+    import trimesh
+
+    hull = trimesh.Trimesh(g.vertices, g.faces, process=False).convex_hull
+    return np.asarray(hull.vertices), np.asarray(hull.faces)
+
+
+def hull_geoms(geoms: list[Geom]) -> list[Geom]:
+    """``geoms`` with every mesh replaced by its convex hull."""
+    out = []
+    for g in geoms:
+        if g.type == MESH:
+            v, f = _hull(g)
+            g = Geom(g.name, g.body, g.type, g.size, g.pos, g.rot, v, f)
+        out.append(g)
+    return out
+
+
+def sample_surface_any(geoms: list[Geom], n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` points with outward normals spread over all collision geoms in proportion to their area,
+    each geom getting at least 4 (a hand without a forearm: no geom dominates). Meshes must be convex
+    (:func:`hull_geoms`). Returns body index (n,), points (n, 3), normals (n, 3) in body frames."""
+    rng = np.random.default_rng(seed)
+    areas = np.array([g.area() for g in geoms])
+    if n < 4 * len(geoms):
+        raise ValueError(f"{n} surface points are fewer than 4 per collision geom ({len(geoms)} geoms)")
+    counts = np.maximum(4, np.floor(areas / areas.sum() * n)).astype(int)
+    while counts.sum() > n:
+        counts[np.argmax(counts)] -= 1
+    counts[np.argmax(areas)] += n - counts.sum()
+    bodies, pts, nrms = [], [], []
+    for g, k in zip(geoms, counts):
+        p, nr = {CAPSULE: _sample_capsule, BOX: _sample_box, MESH: _sample_mesh}[g.type](g, int(k), rng)
+        bodies.append(np.full(int(k), g.body))
+        pts.append(g.to_body(p))
+        nrms.append(g.dir_to_body(nr))
+    return np.concatenate(bodies), np.concatenate(pts), np.concatenate(nrms)
+
+
+def farthest_points(pts: np.ndarray, k: int) -> np.ndarray:
+    """Indices of ``k`` points of ``pts`` spread by farthest-point sampling, from the one nearest the
+    centroid (deterministic)."""
+    if len(pts) <= k:
+        return np.arange(len(pts))
+    chosen = [int(np.argmin(np.linalg.norm(pts - pts.mean(0), axis=1)))]
+    dist = np.linalg.norm(pts - pts[chosen[0]], axis=1)
+    for _ in range(k - 1):
+        chosen.append(int(np.argmax(dist)))
+        dist = np.minimum(dist, np.linalg.norm(pts - pts[chosen[-1]], axis=1))
+    return np.array(chosen)
+
+
+#: a surface point is palmar when its outward normal is within 45° of the way it moves as the hand closes
+PALMAR_COS = np.cos(np.pi / 4)
+#: a palm point is a contact candidate when its normal is within ~25° of the palm normal and it lies on
+#: the palm's front (within this many metres of the foremost such point along the palm normal)
+PALM_COS, PALM_FRONT = 0.9, 0.004
+
+
+def contact_candidates_any(
+    body: np.ndarray,
+    local: np.ndarray,
+    normal: np.ndarray,
+    closing: np.ndarray,
+    palm_normal_local: np.ndarray,
+    per_link: int = 8,
+    on_palm: int = 16,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Contact candidates of any hand from a dense surface sample (body (N,), local and normal (N, 3) in
+    body frames) and ``closing`` (N, 3), each point's closing velocity in its body frame (zero on the
+    palm and on links no flexion joint moves):
+
+    * on each finger link, ``per_link`` points spread over its palmar side (normal within 45° of the
+      closing velocity) — the side that meets an object as the finger closes;
+    * on the palm (body 0), ``on_palm`` points spread over its front face (normal along the palm normal).
+    """
+    bodies, pts = [], []
+    speed = np.linalg.norm(closing, axis=1)
+    palmar = (normal * closing).sum(1) > PALMAR_COS * np.maximum(speed, 1e-12)
+    for b in np.unique(body):
+        sel = body == b
+        if b == 0:
+            along = local[sel] @ palm_normal_local
+            front = (normal[sel] @ palm_normal_local > PALM_COS) & (along > along.max() - PALM_FRONT)
+            cand, k = local[sel][front], on_palm
+        else:
+            cand, k = local[sel & palmar & (speed > 1e-9)], per_link
+        pick = farthest_points(cand, k)
+        bodies.append(np.full(len(pick), b))
+        pts.append(cand[pick])
+    return np.concatenate(bodies), np.concatenate(pts)
+
+
+#: a link longer than this gets two more self-penetration keypoints along its longest axis
+LONG_LINK = 0.03
+
+
+def keypoints_any(
+    body: np.ndarray, local: np.ndarray, finger: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Self-penetration keypoints of any hand from a surface sample: on each finger link the centre of
+    its points' bounding box and, on a link longer than 3 cm, two more at ±¼ of its length along its
+    longest axis. ``finger[b]`` is the finger of tree body ``b`` (−1: palm). Returns as :func:`keypoints`."""
+    bodies, pts, fing = [], [], []
+    for b in np.unique(body):
+        if finger[b] < 0:
+            continue
+        p = local[body == b]
+        lo, hi = p.min(0), p.max(0)
+        centre, extent = (lo + hi) / 2, hi - lo
+        ks = [centre]
+        if extent.max() > LONG_LINK:
+            axis = np.eye(3)[int(np.argmax(extent))] * extent.max() / 4
+            ks += [centre - axis, centre + axis]
+        for k in ks:
+            bodies.append(b)
+            pts.append(k)
+            fing.append(finger[b])
+    fing = np.array(fing)
+    mask = (fing[:, None] != fing[None, :]) & np.triu(np.ones((len(fing),) * 2, bool), 1)
+    return np.array(bodies), np.array(pts), mask

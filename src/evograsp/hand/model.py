@@ -1,4 +1,8 @@
-"""The canonical ShadowHand as a batched PyTorch module-free object: FK, joint limits, point sets."""
+"""A hand as a batched PyTorch module-free object: FK, joint limits, point sets.
+
+:func:`load_hand` builds the canonical ShadowHand by default and any registered hand by name
+(:mod:`evograsp.hand.registry`); the constants below are the ShadowHand's.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +13,11 @@ import mujoco
 import numpy as np
 import torch
 
+from evograsp.errors import InputError
 from evograsp.hand import geometry
 from evograsp.hand.assets import ROOT_BODY, canonical_hand_xml
 from evograsp.hand.kinematics import KinematicTree, forward_kinematics
+from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
 from evograsp.pose import JOINT_NAMES, NUM_JOINTS, split_pose
 
 #: MJCF joint names (OpenAI naming, J0 = distal) in canonical order: canonical ``JOINT_NAMES[i]`` is
@@ -88,14 +94,15 @@ class HandPoints:
 
 @dataclass(frozen=True)
 class HandModel:
-    """The canonical hand. Stateless: every method is a pure function of its arguments.
+    """A hand (the canonical ShadowHand unless built for another). Stateless: every method is a pure
+    function of its arguments. Poses are (B, :attr:`pose_dim`): translation 3, rot6d 6, the joints.
 
     Build it with :func:`load_hand`; move it with :meth:`to`.
     """
 
     tree: KinematicTree
-    joint_lower: torch.Tensor  # (24,)
-    joint_upper: torch.Tensor  # (24,)
+    joint_lower: torch.Tensor  # (num_joints,)
+    joint_upper: torch.Tensor  # (num_joints,)
     surface: HandPoints
     contacts: HandPoints
     keypoints: HandPoints
@@ -104,6 +111,23 @@ class HandModel:
 
     joint_names: tuple[str, ...] = JOINT_NAMES
     mjcf_joint_names: tuple[str, ...] = MJCF_JOINT_NAMES
+    description: HandDescription | None = field(default=None, repr=False)  # None: the ShadowHand's
+
+    def __post_init__(self):
+        if self.description is None:
+            object.__setattr__(self, "description", get_hand(DEFAULT_HAND))
+
+    @property
+    def name(self) -> str:
+        return self.description.name
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def pose_dim(self) -> int:
+        return 9 + self.num_joints
 
     @property
     def body_names(self) -> tuple[str, ...]:
@@ -127,18 +151,21 @@ class HandModel:
             self.keypoints.to(dtype, device),
             self.keypoint_pairs.to(device),
             self.geoms,
+            self.joint_names,
+            self.mjcf_joint_names,
+            self.description,
         )
 
     def clamp_joints(self, q: torch.Tensor) -> torch.Tensor:
         return torch.minimum(torch.maximum(q, self.joint_lower), self.joint_upper)
 
     def link_frames(self, pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Frames of all bodies in the object frame: pose (B, 33) → rot (B, nb, 3, 3), pos (B, nb, 3)."""
-        t, r, q = split_pose(pose)
+        """Frames of all bodies in the object frame: pose (B, pose_dim) → rot (B, nb, 3, 3), pos (B, nb, 3)."""
+        t, r, q = split_pose(pose, self.num_joints)
         return forward_kinematics(self.tree, r, t, q)
 
     def transform(self, pose: torch.Tensor, points: HandPoints, frames=None) -> torch.Tensor:
-        """Object-frame positions of link-fixed ``points``: (B, 33) → (B, N, 3)."""
+        """Object-frame positions of link-fixed ``points``: (B, pose_dim) → (B, N, 3)."""
         rot, pos = self.link_frames(pose) if frames is None else frames
         return points.apply(rot, pos)
 
@@ -156,15 +183,21 @@ class HandModel:
         return self.transform(pose, self.keypoints, frames)
 
     def fingertips(self, pose: torch.Tensor, frames=None) -> torch.Tensor:
-        """(B, 5, 3) origins of the five distal links."""
+        """(B, F, 3) origins of the hand's fingertip bodies (the ShadowHand: its five distal links)."""
         _, pos = self.link_frames(pose) if frames is None else frames
-        idx = [self.body_names.index(b) for b in FINGERTIP_BODIES]
+        idx = [self.body_names.index(b) for b in self.description.fingertip_bodies]
         return pos[:, idx]
 
 
-@functools.lru_cache(maxsize=8)
-def load_hand(n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.float32) -> HandModel:
-    """The canonical hand with ``n_surface`` surface points sampled with ``seed``."""
+@functools.lru_cache(maxsize=16)
+def load_hand(
+    n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.float32, hand: str = DEFAULT_HAND
+) -> HandModel:
+    """The hand named ``hand`` (default: the canonical ShadowHand) with ``n_surface`` surface points
+    sampled with ``seed``."""
+    desc = get_hand(hand)
+    if desc.name != "shadow":
+        return _load_any(desc, n_surface, seed, dtype)
     model = mujoco.MjModel.from_xml_string(canonical_hand_xml(visual_meshes=False))
     tree = KinematicTree.from_mujoco(model, ROOT_BODY)
     index = {model.body(n).id: i for i, n in enumerate(tree.body_names)}
@@ -188,4 +221,67 @@ def load_hand(n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.f
         keypoints=kpts,
         keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
         geoms=tuple(geoms),
+    )
+
+
+#: dense surface sample the contact candidates of a hand other than the ShadowHand are chosen from
+CANDIDATE_SAMPLE = 8192
+
+
+def _closing_velocity(model, data, desc: HandDescription, tree: KinematicTree, body, local) -> np.ndarray:
+    """Body-frame velocity (N, 3) of each point when every flexion joint closes at 1 rad/s, at the open hand."""
+    data.qpos[:] = desc.open_joints
+    mujoco.mj_kinematics(model, data)
+    mids = [model.body(n).id for n in tree.body_names]
+    jids = [model.joint(n).id for n in desc.mjcf_joint_names]
+    sign = dict(zip(desc.flexion_joints, desc.closing_sign))
+    out = np.zeros_like(local)
+    for b in np.unique(body):
+        sel = body == b
+        rot, pos = data.xmat[mids[b]].reshape(3, 3), data.xpos[mids[b]]
+        world = local[sel] @ rot.T + pos
+        vel = np.zeros_like(world)
+        i = b
+        while i > 0:  # the hinges between this body and the root
+            j = tree.joint[i]
+            if j >= 0 and j in sign:
+                jid = jids[j]
+                vel += sign[j] * np.cross(data.xaxis[jid], world - data.xanchor[jid])
+            i = tree.parent[i]
+        out[sel] = vel @ rot
+    return out
+
+
+def _load_any(desc: HandDescription, n_surface: int, seed: int, dtype: torch.dtype) -> HandModel:
+    """A hand other than the ShadowHand: its point sets follow the generic rules of :mod:`geometry`."""
+    model = mujoco.MjModel.from_xml_string(desc.xml())
+    tree = KinematicTree.from_mujoco(model, desc.root_body)
+    jids = [model.joint(n).id for n in desc.mjcf_joint_names]
+    if sorted(jids) != jids or len(jids) != model.njnt:
+        raise InputError(f"hand {desc.name}: the pose's joint order must be the MJCF's and name every joint")
+    index = {model.body(n).id: i for i, n in enumerate(tree.body_names)}
+    geoms = geometry.hull_geoms(geometry.collision_geoms(model, index))
+    sb, sp, sn = geometry.sample_surface_any(geoms, n_surface, seed)
+    db, dp, dn = geometry.sample_surface_any(geoms, CANDIDATE_SAMPLE, seed=0)
+    closing = _closing_velocity(model, mujoco.MjData(model), desc, tree, db, dp)
+    cb, cp = geometry.contact_candidates_any(db, dp, dn, closing, np.asarray(desc.palm_normal))
+    finger = []  # a finger is a subtree hanging from the root
+    for i, p in enumerate(tree.parent):
+        finger.append(-1 if p < 0 else (i if p == 0 else finger[p]))
+    kb, kp, mask = geometry.keypoints_any(db, dp, tuple(finger))
+    kpts = HandPoints.build(kb, kp, None, dtype)
+    assert torch.equal(kpts.body, torch.as_tensor(kb))  # keypoints_any emits them by body already
+    rng = model.jnt_range[jids]
+    return HandModel(
+        tree=tree.to(dtype),
+        joint_lower=torch.tensor(rng[:, 0], dtype=dtype),
+        joint_upper=torch.tensor(rng[:, 1], dtype=dtype),
+        surface=HandPoints.build(sb, sp, sn, dtype),
+        contacts=HandPoints.build(cb, cp, None, dtype),
+        keypoints=kpts,
+        keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
+        geoms=tuple(geoms),
+        joint_names=desc.joint_names,
+        mjcf_joint_names=desc.mjcf_joint_names,
+        description=desc,
     )

@@ -11,7 +11,9 @@ e.g. an :class:`~evograsp.objects.sdf.SDFGrid` or an :class:`SDFBank` bound to p
 * **SRF** (self-penetration repulsion): per grasp, Σ max(0, threshold − ‖k_i − k_j‖) over keypoint pairs
   on different fingers (threshold 2 cm).
 
-All three are in metres (SRF: metres summed over pairs). :func:`penetration_mm` is ERF in mm.
+All three are in metres (SRF: metres summed over pairs). :func:`penetration_mm` is ERF in mm. They take any
+:class:`~evograsp.hand.HandModel` (the ShadowHand or another registered hand): every point set they use is
+the hand's own (docs/HANDS.md gives the rule for a hand other than the ShadowHand).
 """
 
 from __future__ import annotations
@@ -78,19 +80,19 @@ def srf(hand: HandModel, pose: torch.Tensor, threshold: float = SRF_THRESHOLD, f
 
 
 def physics_terms(hand: HandModel, pose: torch.Tensor, distance: Distance, erf_reduce: str = "max") -> PhysicsTerms:
-    """All three terms, sharing one forward-kinematics pass. pose (B, 33) → three (B,) tensors."""
+    """All three terms, sharing one forward-kinematics pass. pose (B, hand.pose_dim) → three (B,) tensors."""
     frames = hand.link_frames(pose)
     pen = erf(hand, pose, distance, frames=frames) if erf_reduce == "max" else erf_total(hand, pose, distance, frames)
     return PhysicsTerms(spf(hand, pose, distance, frames=frames), pen, srf(hand, pose, frames=frames))
 
 
 def penetration_mm(hand: HandModel, pose: torch.Tensor, distance: Distance) -> torch.Tensor:
-    """Per grasp, the max depth (mm) of hand surface points inside the object. (B, 33) → (B,)."""
+    """Per grasp, the max depth (mm) of hand surface points inside the object. (B, hand.pose_dim) → (B,)."""
     return erf(hand, pose, distance) * 1000.0
 
 
 def contact_count(
     hand: HandModel, pose: torch.Tensor, distance: Distance, tol: float = CONTACT_TOLERANCE
 ) -> torch.Tensor:
-    """Per grasp, the number of contact candidates within ``tol`` (5 mm) of the surface. (B, 33) → (B,)."""
+    """Per grasp, the number of contact candidates within ``tol`` (5 mm) of the surface. (B, hand.pose_dim) → (B,)."""
     return (distance(hand.contact_points(pose)).abs() < tol).sum(-1)

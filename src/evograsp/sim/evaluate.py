@@ -22,11 +22,11 @@ import torch
 from evograsp.console import progress as progress_bar
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import EvograspError, InputError
-from evograsp.hand import MJCF_JOINT_NAMES, load_hand
-from evograsp.hand.assets import canonical_hand_xml
+from evograsp.hand import load_hand
+from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
 from evograsp.objects import GraspObject, load_object
 from evograsp.physics import penetration_mm
-from evograsp.pose import JOINTS, POSE_DIM, matrix_to_quat, rot6d_to_matrix
+from evograsp.pose import matrix_to_quat, rot6d_to_matrix
 from evograsp.sim import worker
 from evograsp.sim.parallel import default_workers, run_chunks
 from evograsp.sim.pregrasp import pregrasp
@@ -58,7 +58,7 @@ class ObjectResult:
     squeeze_held: np.ndarray  # (N,) bool, the squeeze moved the object less than max_squeeze_drift
     limit_violation_rad: np.ndarray  # (N,) largest amount a joint was clamped by
     unstable: np.ndarray  # (N,) bool, the simulation blew up (fails)
-    joints: np.ndarray  # (N, 24) simulated joint angles (clamped), NaN where invalid
+    joints: np.ndarray  # (N, J) simulated joint angles (clamped), NaN where invalid (J = 24: ShadowHand)
     approach_drift_mm: np.ndarray  # (N,) object motion during the approach and close (0: placed hand)
     admissible: np.ndarray  # (N,) bool, penetration as generated within the protocol's bound
     sim_suc6: np.ndarray  # (N,) bool, what the simulation alone says (before the admissibility gate)
@@ -128,7 +128,7 @@ def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
     suc6, suc1, valid, pen = cat("suc6"), cat("suc1"), cat("valid"), cat("pen_mm")
     n = len(suc6)
     dirs = np.concatenate([r.directions for r in results]) if results else np.zeros((0, 6), bool)
-    joints = np.concatenate([r.joints for r in results]) if results else np.zeros((0, 24))
+    joints = np.concatenate([r.joints for r in results]) if results else np.zeros((0, 0))
     ok = joints[suc6]
 
     def rate(a: np.ndarray) -> float:
@@ -147,7 +147,7 @@ def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
         "directions": {name: rate(dirs[:, j]) for j, name in enumerate(DIRECTION_NAMES)},
         "pen_mm": _mean(pen),
         "pen_success_mm": _mean(pen[suc6]),
-        # std of each joint over the successful grasps, averaged over the 24 joints (rad)
+        # std of each joint over the successful grasps, averaged over the hand's joints (rad)
         "diversity": float(ok.std(0).mean()) if len(ok) >= 2 else float("nan"),
         "contacts": _mean(np.where(np.isfinite(drift_all), cat("contacts"), np.nan)),  # over simulated grasps
         "squeeze_drift_mm": float(np.median(drift)) if len(drift) else float("nan"),
@@ -230,20 +230,23 @@ def _penetration(hand, poses: torch.Tensor, sdf) -> np.ndarray:
     return torch.cat(pen).numpy() if pen else np.zeros(0)
 
 
-def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
-    if poses.ndim != 2 or poses.shape[1] != POSE_DIM:
-        raise InputError(f"grasp poses must have shape (N, {POSE_DIM}), got {tuple(poses.shape)}")
-    hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
+def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDescription) -> _Prepared:
+    if desc.name == DEFAULT_HAND:
+        hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
+    else:
+        hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=desc.name)
+    if poses.ndim != 2 or poses.shape[1] != hand.pose_dim:
+        raise InputError(f"grasp poses must have shape (N, {hand.pose_dim}), got {tuple(poses.shape)}")
     poses = poses.detach().to(torch.float64).cpu()
     n = len(poses)
     valid = _valid_poses(poses)
     good = poses[valid].clone()
-    q = good[:, JOINTS].clone()
+    q = good[:, 9:].clone()
     qc = hand.clamp_joints(q)
-    good[:, JOINTS] = qc
+    good[:, 9:] = qc
     violation = np.zeros(n)
     violation[valid.numpy()] = (q - qc).abs().amax(1).numpy() if len(q) else 0.0
-    joints = np.full((n, 24), np.nan)
+    joints = np.full((n, hand.num_joints), np.nan)
     joints[valid.numpy()] = qc.numpy()
     prep = _Prepared(_object_name(obj), n, valid.numpy(), violation, np.full(n, np.nan), joints, np.full(n, np.nan))
     try:
@@ -260,8 +263,10 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol) -> _Prepared:
         pos, q = pregrasp(hand, good, protocol.pregrasp_distance, protocol.pregrasp_open, protocol.pregrasp_open_max)
         prep.pre_pen[prep.valid] = _penetration(hand, torch.cat([pos, good[:, 3:9], q], 1), g.sdf)
         pre_pos, pre_q = pos.numpy(), q.numpy()
-    key = hashlib.sha256(f"{g.key}:{protocol!r}".encode()).hexdigest()[:24]
-    spec = worker.SceneSpec(key, canonical_hand_xml(visual_meshes=False), MJCF_JOINT_NAMES, tuple(parts), protocol)
+    # the ShadowHand's key is what it was before hands were a parameter; another hand's adds its name
+    ident = f"{g.key}:{protocol!r}" if desc.name == DEFAULT_HAND else f"{g.key}:{protocol!r}:{desc.name}"
+    key = hashlib.sha256(ident.encode()).hexdigest()[:24]
+    spec = worker.SceneSpec(key, desc.xml(), hand.mjcf_joint_names, tuple(parts), protocol, desc.name)
     try:
         scene = worker.scene_for(spec)  # compiled here once: a broken mesh fails here, not in a worker
     except Exception as e:  # MuJoCo raises ValueError with its compiler message
@@ -316,14 +321,22 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
     )
 
 
-def _run(items: list[tuple], protocol: Protocol | str, workers: int | None, progress: bool, backend: str) -> SetResult:
+def _run(
+    items: list[tuple],
+    protocol: Protocol | str,
+    workers: int | None,
+    progress: bool,
+    backend: str,
+    hand: str | HandDescription = DEFAULT_HAND,
+) -> SetResult:
     protocol = get_protocol(protocol)
+    desc = get_hand(hand)
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
     t0 = time.perf_counter()
     with _one_thread():
-        preps = [_prepare(k, obj, poses, protocol) for k, (obj, poses) in enumerate(items)]
+        preps = [_prepare(k, obj, poses, protocol, desc) for k, (obj, poses) in enumerate(items)]
     batches = [ShakeBatch.empty(p.n) for p in preps]
     seconds = [0.0] * len(preps)
     specs = [p.spec for p in preps]
@@ -355,12 +368,14 @@ def evaluate_object(
     workers: int | None = None,
     progress: bool = True,
     backend: str = "process",
+    hand: str | HandDescription = DEFAULT_HAND,
 ) -> ObjectResult:
-    """Shake-test canonical ``poses`` (N, 33) of one object. ``workers=None``: one per core.
+    """Shake-test ``poses`` (N, 9 + J) of one object for the hand named ``hand`` (default: the canonical
+    ShadowHand, 33 numbers a pose). ``workers=None``: one per core.
 
     A missing or undecomposable mesh raises :class:`~evograsp.errors.InputError` here (a set
     evaluation reports it per object instead)."""
-    res = _run([(obj, torch.as_tensor(poses))], protocol, workers, progress, backend)
+    res = _run([(obj, torch.as_tensor(poses))], protocol, workers, progress, backend, hand)
     (out,) = res.objects.values()
     if out.error:
         raise InputError(out.error)
@@ -373,10 +388,12 @@ def evaluate_set(
     workers: int | None = None,
     progress: bool = True,
     backend: str = "process",
+    hand: str | HandDescription = DEFAULT_HAND,
 ) -> SetResult:
-    """Shake-test every grasp of a :class:`GraspSet`, all objects sharing one pool of workers."""
+    """Shake-test every grasp of a :class:`GraspSet` (of the hand named ``hand``), all objects sharing
+    one pool of workers."""
     items = [(ref, grasps.poses[grasps.indices_of(k)]) for k, ref in enumerate(grasps.objects)]
     items = [it for it in items if len(it[1])]
-    res = _run(items, protocol, workers, progress, backend)
+    res = _run(items, protocol, workers, progress, backend, hand)
     res.skipped_objects = list(grasps.info.get("skipped_objects", []))
     return res

@@ -3,9 +3,10 @@
 Built once per object (and per worker process); grasps are swapped by resetting ``MjData``, never
 by recompiling. This module needs only numpy and mujoco, so worker processes stay light.
 
-* Hand: the canonical MJCF (``canonical_hand_xml(visual_meshes=False)``) with its collision geoms; the
-  root ``robot0:forearm`` is a mocap body put at the grasp pose; one position servo per joint
-  (gain ``kp``, force limit ±``force_limit``, target range = joint range).
+* Hand: a hand's simulation MJCF (the canonical ``canonical_hand_xml(visual_meshes=False)`` by default,
+  any registered hand's ``HandDescription.xml()``) with its collision geoms; its root (``robot0:forearm``
+  for the ShadowHand) is a mocap body put at the grasp pose; one position servo per joint (gain ``kp``,
+  force limit ±``force_limit``, target range = joint range; the wrist's joints take the wrist servo).
 * Object: one free body made of the convex pieces (MuJoCo collides the convex hull of each mesh geom,
   so a non-convex object must be decomposed); mass from ``density`` before compiling (or
   ``fixed_mass``); the body frame is aligned with the principal axes of inertia (``alignfree``) so that
@@ -22,10 +23,10 @@ import numpy as np
 
 from evograsp.sim.protocol import Protocol
 
-HAND_ROOT = "robot0:forearm"
+HAND_ROOT = "robot0:forearm"  # the ShadowHand's root (another hand names its own)
 OBJECT_BODY = "object"
 OBJECT_ORIGIN_SITE = "object_origin"
-#: the first joints in canonical order are the wrist's (WRJ2, WRJ1)
+#: the first joints in the ShadowHand's order are the wrist's (WRJ2, WRJ1)
 WRIST_JOINTS = 2
 
 
@@ -36,7 +37,7 @@ class Scene:
     model: mujoco.MjModel
     data: mujoco.MjData
     protocol: Protocol
-    hand_qadr: np.ndarray  # (24,) qpos addresses of the hand joints, canonical order
+    hand_qadr: np.ndarray  # (J,) qpos addresses of the hand joints, in pose order
     obj_qadr: int  # qpos address of the object's free joint (7 numbers)
     obj_dofadr: int  # its qvel address (6 numbers)
     obj_body: int
@@ -44,8 +45,8 @@ class Scene:
     hand_bodies: np.ndarray  # (nbody,) True for bodies of the hand
     mass: float
     volume: float
-    joint_lower: np.ndarray  # (24,)
-    joint_upper: np.ndarray  # (24,)
+    joint_lower: np.ndarray  # (J,)
+    joint_upper: np.ndarray  # (J,)
 
 
 def _options(spec: mujoco.MjSpec, p: Protocol) -> None:
@@ -63,10 +64,16 @@ def _options(spec: mujoco.MjSpec, p: Protocol) -> None:
 
 
 def build_scene(
-    hand_xml: str, joint_names: tuple[str, ...], parts: list[tuple[np.ndarray, np.ndarray]], protocol: Protocol
+    hand_xml: str,
+    joint_names: tuple[str, ...],
+    parts: list[tuple[np.ndarray, np.ndarray]],
+    protocol: Protocol,
+    root_body: str = HAND_ROOT,
+    wrist_joints: int = WRIST_JOINTS,
 ) -> Scene:
     """Compile the scene. ``parts``: convex pieces (V (n, 3) metres, F (m, 3)) in the object frame;
-    ``joint_names``: the MJCF joints in canonical order."""
+    ``joint_names``: the MJCF joints in pose order; ``root_body``: the hand's mocap root; the first
+    ``wrist_joints`` joints take the protocol's wrist servo."""
     p = protocol
     spec = mujoco.MjSpec.from_string(hand_xml)
     _options(spec, p)
@@ -78,7 +85,7 @@ def build_scene(
             g.friction = friction
             g.condim = p.condim
     for k, name in enumerate(joint_names):
-        wrist = k < WRIST_JOINTS
+        wrist = k < wrist_joints
         kp = p.wrist_kp if wrist and p.wrist_kp is not None else p.kp
         limit = p.wrist_force_limit if wrist and p.wrist_force_limit is not None else p.force_limit
         j = spec.joint(name)
@@ -122,7 +129,7 @@ def build_scene(
     model.dof_damping[dof + 3 : dof + 6] = p.angular_damping * model.body_inertia[obj]
     model.dof_armature[dof : dof + 6] = 0.0
 
-    hand_root = model.body(HAND_ROOT).id
+    hand_root = model.body(root_body).id
     hand_bodies = np.zeros(model.nbody, dtype=bool)
     for b in range(model.nbody):
         r = b

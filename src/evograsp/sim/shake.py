@@ -130,9 +130,9 @@ def shake(
     pre_pos: np.ndarray | None = None,
     q_pre: np.ndarray | None = None,
 ) -> ShakeBatch:
-    """Run K grasps: root_pos (K, 3), root_quat (K, 4) (w, x, y, z), q0 / q_target (K, 24) in
-    canonical joint order (within the joint limits); with ``execution="approach"`` also the
-    pre-grasp root positions ``pre_pos`` (K, 3) and joint angles ``q_pre`` (K, 24)."""
+    """Run K grasps: root_pos (K, 3), root_quat (K, 4) (w, x, y, z), q0 / q_target (K, J) in
+    the hand's pose order (within the joint limits); with ``execution="approach"`` also the
+    pre-grasp root positions ``pre_pos`` (K, 3) and joint angles ``q_pre`` (K, J)."""
     m, d, p = scene.model, scene.data, scene.protocol
     k = len(q0)
     out = ShakeBatch.empty(k)

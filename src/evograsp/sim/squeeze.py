@@ -13,9 +13,9 @@ import torch
 
 from evograsp.hand import HandModel
 from evograsp.physics.terms import Distance
-from evograsp.pose import JOINTS
 
-#: Canonical indices of the finger joints (the two wrist joints never squeeze, as in the anchor).
+#: The ShadowHand's finger joints (its two wrist joints never squeeze, as in the anchor); another hand's
+#: are all but its description's ``wrist_joints`` leading ones.
 FINGER_JOINTS = slice(2, 24)
 #: |gradient| at or below this counts as zero (no near point moves the joint).
 ZERO_GRADIENT = 1e-9
@@ -24,13 +24,13 @@ ZERO_GRADIENT = 1e-9
 def squeeze_targets(
     hand: HandModel, poses: torch.Tensor, distance: Distance, step: float, threshold: float, batch: int = 256
 ) -> torch.Tensor:
-    """Servo targets (B, 24) for poses (B, 33) within the joint limits: each finger joint moved by
+    """Servo targets (B, J) for poses (B, 9 + J) within the joint limits: each finger joint moved by
     ``step`` rad in the sign of d/dq Σ_near nᵢ·pᵢ, where near = |distance(pᵢ)| < ``threshold``, then
     clamped to the limits."""
     out = []
     for s in range(0, len(poses), batch):
         pose = poses[s : s + batch].detach().to(hand.dtype)
-        q = pose[:, JOINTS].clone().requires_grad_(True)
+        q = pose[:, 9:].clone().requires_grad_(True)
         full = torch.cat([pose[:, :9], q], 1)
         frames = hand.link_frames(full)
         pts = hand.surface_points(full, frames)
@@ -39,6 +39,6 @@ def squeeze_targets(
             near = distance(pts).abs() < threshold
         (grad,) = torch.autograd.grad((near * (pts * nrm).sum(-1)).sum(), q)
         delta = torch.where(grad.abs() > ZERO_GRADIENT, torch.sign(grad) * step, torch.zeros_like(grad))
-        delta[:, : FINGER_JOINTS.start] = 0.0
+        delta[:, : hand.description.wrist_joints] = 0.0
         out.append(hand.clamp_joints(q.detach() + delta))
-    return torch.cat(out) if out else poses.new_zeros((0, 24))
+    return torch.cat(out) if out else poses.new_zeros((0, hand.num_joints))

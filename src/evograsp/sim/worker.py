@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evograsp.hand.registry import DEFAULT_HAND, get_hand
 from evograsp.sim.protocol import Protocol
 from evograsp.sim.scene import Scene, build_scene
 from evograsp.sim.shake import ShakeBatch, shake
@@ -22,13 +23,17 @@ MAX_SCENES = 4
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """Everything needed to build an object's scene; ``key`` identifies it (object key + protocol)."""
+    """Everything needed to build an object's scene; ``key`` identifies it (object key + protocol + hand).
+
+    ``hand`` is the hand's registry name (a worker looks up its root and wrist there): what crosses to a
+    worker process is strings and arrays, never a hand model."""
 
     key: str
     hand_xml: str
     joint_names: tuple[str, ...]
     parts: tuple[tuple[np.ndarray, np.ndarray], ...]
     protocol: Protocol
+    hand: str = DEFAULT_HAND
 
 
 @dataclass(frozen=True)
@@ -39,10 +44,10 @@ class Chunk:
     index: np.ndarray  # (K,)
     root_pos: np.ndarray  # (K, 3)
     root_quat: np.ndarray  # (K, 4)
-    q0: np.ndarray  # (K, 24)
-    q_target: np.ndarray  # (K, 24)
+    q0: np.ndarray  # (K, J)
+    q_target: np.ndarray  # (K, J)
     pre_pos: np.ndarray | None = None  # (K, 3) pre-grasp root positions (execution "approach")
-    q_pre: np.ndarray | None = None  # (K, 24) pre-grasp joint angles
+    q_pre: np.ndarray | None = None  # (K, J) pre-grasp joint angles
 
 
 _scenes: OrderedDict[str, Scene] = OrderedDict()
@@ -51,7 +56,10 @@ _scenes: OrderedDict[str, Scene] = OrderedDict()
 def scene_for(spec: SceneSpec) -> Scene:
     scene = _scenes.get(spec.key)
     if scene is None:
-        scene = build_scene(spec.hand_xml, spec.joint_names, list(spec.parts), spec.protocol)
+        desc = get_hand(spec.hand)
+        scene = build_scene(
+            spec.hand_xml, spec.joint_names, list(spec.parts), spec.protocol, desc.root_body, desc.wrist_joints
+        )
         _scenes[spec.key] = scene
         while len(_scenes) > MAX_SCENES:
             _scenes.popitem(last=False)
