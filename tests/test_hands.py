@@ -237,3 +237,19 @@ def test_judge_refuses_poses_of_another_hand():
     obj = object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box_6x5x8")
     with pytest.raises(InputError, match=r"\(N, 25\)"):
         evaluate_object(obj, torch.zeros(2, 33), hand="leap", workers=1, progress=False)
+
+
+def test_a_grasp_set_carries_its_hand(tmp_path):
+    from evograsp.data.format import GraspSet, ObjectRef
+
+    hand = load_hand(hand="leap")
+    poses = random_poses(hand.to(torch.float64), 3, seed=7).float()
+    gs = GraspSet(poses, torch.zeros(3), [ObjectRef("box", "")], hand="leap")
+    back = GraspSet.load(gs.save(tmp_path / "leap.safetensors"))
+    assert back.hand == "leap" and torch.equal(back.poses, gs.poses) and back.subset([0, 2]).hand == "leap"
+    with pytest.raises(InputError, match=r"\(N, 33\)"):
+        GraspSet(poses, torch.zeros(3), [ObjectRef("box", "")])  # 25 numbers are not a ShadowHand pose
+    from evograsp.sim import evaluate_set
+
+    with pytest.raises(InputError, match="leap hand, not the shadow hand"):
+        evaluate_set(gs, hand="shadow", workers=1, progress=False)

@@ -1,13 +1,15 @@
 """The canonical grasp file (see docs/FORMAT.md): one ``.safetensors`` file.
 
 Tensors:
-    ``poses``         (N, 33) float32 — canonical poses in each grasp's object frame
+    ``poses``         (N, 33) float32 — canonical poses in each grasp's object frame (another hand's: 9 + its joints)
     ``object_index``  (N,) int64      — index into the ``objects`` list of the metadata
     ``extra.<name>``  (N, ...)        — optional per-grasp arrays (e.g. ``extra.limit_violation``)
 
 Metadata (the safetensors header's ``evograsp`` entry, JSON):
     ``format`` = "evograsp.grasps", ``version`` = 1, ``joint_names``, ``objects`` = list of
-    ``{"name", "mesh", "scale"}`` (mesh path absolute, or relative to the grasp file), ``info`` (free-form).
+    ``{"name", "mesh", "scale"}`` (mesh path absolute, or relative to the grasp file), ``info`` (free-form);
+    ``hand`` (a registry name, :mod:`evograsp.hand.registry`) only for a hand other than the ShadowHand, whose
+    files stay as they were.
 """
 
 from __future__ import annotations
@@ -23,8 +25,9 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
 from evograsp.errors import InputError
+from evograsp.hand.registry import DEFAULT_HAND, get_hand
 from evograsp.paths import atomic_write_bytes
-from evograsp.pose import JOINT_NAMES, POSE_DIM
+from evograsp.pose import JOINT_NAMES
 
 FORMAT_NAME = "evograsp.grasps"
 FORMAT_VERSION = 1
@@ -44,19 +47,21 @@ class ObjectRef:
 
 @dataclass
 class GraspSet:
-    """Grasps of one or more objects in the canonical format."""
+    """Grasps of one or more objects in the canonical format, of the hand named ``hand`` (the ShadowHand)."""
 
     poses: torch.Tensor
     object_index: torch.Tensor
     objects: list[ObjectRef]
     extras: dict[str, torch.Tensor] = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    hand: str = DEFAULT_HAND
 
     def __post_init__(self):
         self.poses = torch.as_tensor(self.poses, dtype=torch.float32)
         self.object_index = torch.as_tensor(self.object_index, dtype=torch.int64)
-        if self.poses.ndim != 2 or self.poses.shape[1] != POSE_DIM:
-            raise InputError(f"grasp poses must have shape (N, {POSE_DIM}), got {tuple(self.poses.shape)}")
+        dim = get_hand(self.hand).pose_dim
+        if self.poses.ndim != 2 or self.poses.shape[1] != dim:
+            raise InputError(f"grasp poses must have shape (N, {dim}), got {tuple(self.poses.shape)}")
         if self.object_index.shape != (self.poses.shape[0],):
             raise InputError(
                 f"object_index must have shape ({self.poses.shape[0]},), got {tuple(self.object_index.shape)}"
@@ -83,6 +88,7 @@ class GraspSet:
             list(self.objects),
             {k: v[idx] for k, v in self.extras.items()},
             dict(self.info),
+            self.hand,
         )
 
     def counts(self) -> list[int]:
@@ -96,10 +102,12 @@ class GraspSet:
         meta = {
             "format": FORMAT_NAME,
             "version": FORMAT_VERSION,
-            "joint_names": list(JOINT_NAMES),
+            "joint_names": list(JOINT_NAMES if self.hand == DEFAULT_HAND else get_hand(self.hand).joint_names),
             "objects": [o.to_json() for o in self.objects],
             "info": self.info,
         }
+        if self.hand != DEFAULT_HAND:
+            meta["hand"] = self.hand
         atomic_write_bytes(path, st_save(tensors, metadata={"evograsp": json.dumps(meta)}))
         return path
 
@@ -122,8 +130,15 @@ class GraspSet:
         meta = json.loads(meta_raw)
         if meta.get("format") != FORMAT_NAME or int(meta.get("version", 0)) > FORMAT_VERSION:
             raise InputError(f"{path}: unsupported grasp format {meta.get('format')} v{meta.get('version')}")
-        if list(meta.get("joint_names", [])) != list(JOINT_NAMES):
-            raise InputError(f"{path}: joint names/order differ from the canonical hand's")
+        hand = meta.get("hand", DEFAULT_HAND)
+        try:
+            names = JOINT_NAMES if hand == DEFAULT_HAND else get_hand(hand).joint_names
+        except InputError as e:
+            raise InputError(f"{path}: {e}") from None
+        if list(meta.get("joint_names", [])) != list(names):
+            raise InputError(
+                f"{path}: joint names/order differ from the {'canonical' if hand == DEFAULT_HAND else hand} hand's"
+            )
         for key in ("poses", "object_index"):
             if key not in tensors:
                 raise InputError(f"{path}: missing tensor '{key}'")
@@ -135,6 +150,6 @@ class GraspSet:
             objects.append(ObjectRef(o["name"], str(mesh) if o["mesh"] else "", float(o.get("scale", 1.0))))
         extras = {k[len("extra.") :]: v for k, v in tensors.items() if k.startswith("extra.")}
         try:
-            return GraspSet(tensors["poses"], tensors["object_index"], objects, extras, meta.get("info", {}))
+            return GraspSet(tensors["poses"], tensors["object_index"], objects, extras, meta.get("info", {}), hand)
         except InputError as e:
             raise InputError(f"{path}: {e}") from None

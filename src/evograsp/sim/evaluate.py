@@ -266,7 +266,9 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDes
     # the ShadowHand's key is what it was before hands were a parameter; another hand's adds its name
     ident = f"{g.key}:{protocol!r}" if desc.name == DEFAULT_HAND else f"{g.key}:{protocol!r}:{desc.name}"
     key = hashlib.sha256(ident.encode()).hexdigest()[:24]
-    spec = worker.SceneSpec(key, desc.xml(), hand.mjcf_joint_names, tuple(parts), protocol, desc.name)
+    spec = worker.SceneSpec(
+        key, desc.xml(), hand.mjcf_joint_names, tuple(parts), protocol, desc.name, desc.root_body, desc.wrist_joints
+    )
     try:
         scene = worker.scene_for(spec)  # compiled here once: a broken mesh fails here, not in a worker
     except Exception as e:  # MuJoCo raises ValueError with its compiler message
@@ -388,10 +390,16 @@ def evaluate_set(
     workers: int | None = None,
     progress: bool = True,
     backend: str = "process",
-    hand: str | HandDescription = DEFAULT_HAND,
+    hand: str | HandDescription | None = None,
 ) -> SetResult:
-    """Shake-test every grasp of a :class:`GraspSet` (of the hand named ``hand``), all objects sharing
-    one pool of workers."""
+    """Shake-test every grasp of a :class:`GraspSet`, all objects sharing one pool of workers.
+
+    ``hand``: the set's own (``grasps.hand``, the ShadowHand unless the set says otherwise) when None;
+    naming another is an error."""
+    if hand is None:
+        hand = grasps.hand
+    if get_hand(hand).name != grasps.hand:
+        raise InputError(f"these grasps are of the {grasps.hand} hand, not the {get_hand(hand).name} hand")
     items = [(ref, grasps.poses[grasps.indices_of(k)]) for k, ref in enumerate(grasps.objects)]
     items = [it for it in items if len(it[1])]
     res = _run(items, protocol, workers, progress, backend, hand)

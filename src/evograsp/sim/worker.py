@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evograsp.hand.registry import DEFAULT_HAND, get_hand
 from evograsp.sim.protocol import Protocol
-from evograsp.sim.scene import Scene, build_scene
+from evograsp.sim.scene import HAND_ROOT, WRIST_JOINTS, Scene, build_scene
 from evograsp.sim.shake import ShakeBatch, shake
 
 MAX_SCENES = 4
@@ -25,15 +24,18 @@ MAX_SCENES = 4
 class SceneSpec:
     """Everything needed to build an object's scene; ``key`` identifies it (object key + protocol + hand).
 
-    ``hand`` is the hand's registry name (a worker looks up its root and wrist there): what crosses to a
-    worker process is strings and arrays, never a hand model."""
+    The hand goes by its registry name with the little a scene needs of its description (root body,
+    wrist joints): what crosses to a worker process is strings, numbers and arrays, never a hand model, and
+    a worker imports neither torch nor the hand package."""
 
     key: str
     hand_xml: str
     joint_names: tuple[str, ...]
     parts: tuple[tuple[np.ndarray, np.ndarray], ...]
     protocol: Protocol
-    hand: str = DEFAULT_HAND
+    hand: str = "shadow"
+    root_body: str = HAND_ROOT
+    wrist_joints: int = WRIST_JOINTS
 
 
 @dataclass(frozen=True)
@@ -56,9 +58,8 @@ _scenes: OrderedDict[str, Scene] = OrderedDict()
 def scene_for(spec: SceneSpec) -> Scene:
     scene = _scenes.get(spec.key)
     if scene is None:
-        desc = get_hand(spec.hand)
         scene = build_scene(
-            spec.hand_xml, spec.joint_names, list(spec.parts), spec.protocol, desc.root_body, desc.wrist_joints
+            spec.hand_xml, spec.joint_names, list(spec.parts), spec.protocol, spec.root_body, spec.wrist_joints
         )
         _scenes[spec.key] = scene
         while len(_scenes) > MAX_SCENES:
