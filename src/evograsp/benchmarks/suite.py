@@ -11,12 +11,23 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from evograsp.benchmarks import evolution, generation
+from evograsp.benchmarks import evolution, generalization, generation
 from evograsp.benchmarks.common import machine, portable, protocol_version, test_objects
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
 
-BENCHMARKS = ("table1", "table2", "steps", "evolution", "degraded", "region", "hyper", "round_timing", "cross_dataset")
+BENCHMARKS = (
+    "table1",
+    "table2",
+    "steps",
+    "evolution",
+    "degraded",
+    "region",
+    "hyper",
+    "round_timing",
+    "cross_dataset",
+    "generalization",
+)
 #: the paper's Fig. 3 / Fig. 6 use 6 MultiDex test objects
 EVOLUTION_OBJECTS = 6
 _D = EvolveConfig()  # the evolution benchmarks' defaults are the settings' own
@@ -151,6 +162,20 @@ def run(
         elif name == "cross_dataset" and dexgraspnet_root:
             done[name] = generation.cross_dataset(
                 models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol
+            )
+        elif name == "generalization":
+            done[name] = generalization.generalization(
+                models.cm,
+                models.teacher,
+                out,
+                sz.grasps,
+                workers=workers,
+                heldout=3 if quick else generalization.HELDOUT_PROCEDURAL,
+                multidex=sz.objects,
+                root=root,
+                dexgraspnet_root=dexgraspnet_root,
+                protocol=protocol,
+                teacher_timed=1 if quick else generalization.TEACHER_TIMED,
             )
         timings[name] = time.perf_counter() - t0
     summary = {

@@ -18,8 +18,8 @@ Run folder::
 
 An object is finished when its shard exists (written atomically, after its judgement), so an
 interrupted run resumes at the first unfinished object and makes the same grasps it would have.
-Objects are judged a group at a time so the workers share one pool (``workers``, ``backend`` as
-``evograsp eval``).
+The objects are first decomposed for the simulator in parallel (cached on disk), then proposed on and
+judged a group at a time, the workers sharing one pool (``workers``, ``backend`` as ``evograsp eval``).
 """
 
 from __future__ import annotations
@@ -62,8 +62,6 @@ class SynthConfig(JsonConfig):
     protocol: str = ""
     seed: int = 0
     hand: str = "shadow"
-    #: objects judged together by one pool of workers
-    group: int = 4
 
     def __post_init__(self):
         object.__setattr__(self, "proposers", tuple(self.proposers))
@@ -74,8 +72,8 @@ class SynthConfig(JsonConfig):
             raise InputError(f"--proposer must be one of {', '.join(PROPOSERS)}, got {', '.join(bad) or 'none'}")
         if len(set(self.proposers)) != len(self.proposers):
             raise InputError("each --proposer once")
-        if self.steps < 1 or self.project_steps < 0 or self.optimizer_steps < 1 or self.group < 1:
-            raise InputError("--steps, --optimizer-steps and the group size must be positive, --project ≥ 0")
+        if self.steps < 1 or self.project_steps < 0 or self.optimizer_steps < 1:
+            raise InputError("--steps and --optimizer-steps must be positive, --project ≥ 0")
         if self.hand != "shadow" and "model" in self.proposers:
             raise InputError(
                 f"the model proposer makes ShadowHand grasps; for --hand {self.hand} use --proposer optimizer"
@@ -238,6 +236,37 @@ def _propose_object(props: _Proposers, cfg: SynthConfig, so: SynthObject):
     return poses, torch.cat(ids), merged
 
 
+def _decompose(so: SynthObject) -> str | None:
+    """Load ``so`` and decompose it for the simulator (both cached on disk); the error, if any."""
+    from evograsp.objects import load_object
+
+    try:
+        load_object(so.mesh, so.scale, name=so.name).convex_parts  # noqa: B018 - computed and cached
+    except InputError as e:
+        return str(e)
+    return None
+
+
+def prepare_objects(objects: list[SynthObject], workers: int) -> dict[str, str]:
+    """Decompose the objects in ``workers`` processes before the run (the judge's main-process step
+    that would otherwise leave the workers idle); name → error of those that cannot be used."""
+    errors = {}
+    if workers <= 1 or len(objects) <= 1:
+        results = map(_decompose, objects)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(min(workers, len(objects)), mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_decompose, objects)
+    for so, err in zip(objects, progress(results, desc="preparing objects", total=len(objects), unit="obj")):
+        if err:
+            errors[so.name] = err
+    if workers > 1 and len(objects) > 1:
+        pool.shutdown()
+    return errors
+
+
 def synthesize(
     objects: list[SynthObject],
     out: str | Path,
@@ -246,8 +275,15 @@ def synthesize(
     backend: str = "process",
     fresh: bool = False,
     show_progress: bool = True,
+    group: int = 8,
 ) -> SynthResult:
-    """Make, judge and keep grasps for ``objects`` into the run folder ``out`` (see the module doc)."""
+    """Make, judge and keep grasps for ``objects`` into the run folder ``out`` (see the module doc).
+
+    ``group`` objects are judged together by one pool of workers (it does not change any result)."""
+    from evograsp.sim.parallel import default_workers
+
+    if group < 1:
+        raise InputError(f"group must be at least 1, got {group}")
     out = Path(out)
     refused = [o.name for o in objects if evaluation_object(o.name)]
     if refused:
@@ -260,13 +296,18 @@ def synthesize(
     skipped_path = out / "skipped.json"
     skipped: dict[str, str] = read_json(skipped_path) if skipped_path.exists() else {}
     todo = [o for o in objects if not _shard_path(out, o.name).exists() and o.name not in skipped]
+    for name, err in prepare_objects(todo, default_workers() if workers is None else workers).items():
+        skipped[name] = err
+        print(f"skipped {name}: {err}", flush=True)
+    todo = [o for o in todo if o.name not in skipped]
+    write_json(skipped_path, skipped)
     props = _Proposers(cfg)
     bar = progress(total=len(objects), desc="synth", unit="obj", initial=len(objects) - len(todo))
     if not show_progress:
         bar.disable = True
-    for g in range(0, len(todo), cfg.group):
+    for g in range(0, len(todo), group):
         items = []
-        for so in todo[g : g + cfg.group]:
+        for so in todo[g : g + group]:
             c0 = time.process_time()
             try:
                 poses, ids, energies = _propose_object(props, cfg, so)

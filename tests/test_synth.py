@@ -1,0 +1,133 @@
+"""The data engine: procedural objects, ``data synth`` (propose → judge → keep), resume, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from evograsp.cli import main
+from evograsp.data import load_dataset
+from evograsp.data.format import GraspSet
+from evograsp.errors import InputError
+from evograsp.objects.procedural import FAMILIES, SIZE_RANGE, procedural_mesh, procedural_spec
+from evograsp.synth.engine import SynthConfig, synthesize
+from evograsp.synth.sources import evaluation_object, mesh_objects, procedural_objects
+
+
+def test_procedural_objects_are_seeded_closed_and_sized():
+    for i in range(len(FAMILIES)):
+        spec, mesh = procedural_mesh("train", i)
+        again = procedural_mesh("train", i)[1]
+        assert np.array_equal(mesh.vertices, again.vertices)
+        assert mesh.is_watertight, spec.name
+        assert SIZE_RANGE[0] - 1e-9 <= mesh.extents.max() <= SIZE_RANGE[1] + 1e-9
+        assert spec.family == list(FAMILIES)[i]
+    # the held-out stream is another draw of the same families
+    assert procedural_spec("heldout", 0).family == procedural_spec("train", 0).family
+    assert procedural_spec("heldout", 0).size != procedural_spec("train", 0).size
+    with pytest.raises(InputError, match="split"):
+        procedural_spec("test", 0)
+
+
+def test_evaluation_objects_are_refused(tmp_path):
+    assert evaluation_object("contactdb+apple") and evaluation_object("baseball")
+    assert evaluation_object("proc-heldout-0003-ellipsoid")
+    assert not evaluation_object("proc-train-0003-ellipsoid") and not evaluation_object("contactdb+mug")
+    (tmp_path / "m").mkdir()
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    for name in ("baseball", "mybox"):
+        box.export(tmp_path / "m" / f"{name}.stl")
+    found, excluded = mesh_objects(tmp_path / "m")
+    assert [o.name for o in found] == ["mybox"] and excluded == ["baseball"]
+    held = procedural_objects("heldout", 1, tmp_path / "meshes")
+    with pytest.raises(InputError, match="evaluation objects"):
+        synthesize(held, tmp_path / "run", SynthConfig(num=2))
+
+
+@pytest.fixture(scope="module")
+def synth_run(tmp_path_factory):
+    """Two procedural objects and a bad mesh (millimetres), 6 proposals each."""
+    root = tmp_path_factory.mktemp("synth")
+    (root / "meshes").mkdir()
+    trimesh.creation.box((60.0, 50.0, 80.0)).export(root / "meshes" / "mm_box.stl")
+    objs = mesh_objects(root / "meshes")[0] + procedural_objects("train", 2, root / "run" / "meshes")
+    cfg = SynthConfig(num=6, seed=1)
+    res = synthesize(objs, root / "run", cfg, workers=1, show_progress=False)
+    return root, objs, cfg, res
+
+
+@pytest.mark.slow
+def test_synth_keeps_the_judged_successes_with_their_provenance(synth_run):
+    root, _, cfg, res = synth_run
+    assert list(res.skipped) == ["mm_box"] and "millimetres" in res.skipped["mm_box"]
+    shards = sorted((root / "run" / "objects").glob("*.safetensors"))
+    assert len(shards) == 2
+    total = 0
+    for path in shards:
+        shard = GraspSet.load(path)
+        assert len(shard) == cfg.num
+        for key in ("proposer", "suc6", "suc1", "admissible", "pen_mm", "displacement_mm"):
+            assert key in shard.extras
+        # what is kept is exactly what the judge passed (Suc.6 implies admissible)
+        assert torch.equal(shard.extras["suc6"] & ~shard.extras["admissible"], torch.zeros(cfg.num, dtype=torch.bool))
+        total += int(shard.extras["suc6"].sum())
+    s = res.summary
+    assert s["kept"] == total == s["proposers"]["model"]["kept"]
+    assert s["proposers"]["model"]["proposed"] == 2 * cfg.num
+    if total:
+        kept = load_dataset("grasps", root / "run" / "grasps.safetensors")
+        assert len(kept) == total and bool(kept.extras["suc6"].all())
+        assert all(not o.name.startswith("proc-heldout") for o in kept.objects)
+
+
+@pytest.mark.slow
+def test_synth_resumes_and_refuses_other_settings(synth_run):
+    root, objs, cfg, res = synth_run
+    shard = next((root / "run" / "objects").glob("*.safetensors"))
+    before = shard.stat().st_mtime_ns
+    again = synthesize(objs, root / "run", cfg, workers=1, show_progress=False)
+    assert shard.stat().st_mtime_ns == before  # finished objects are not redone
+    assert again.summary["kept"] == res.summary["kept"]
+    with pytest.raises(InputError, match="other settings"):
+        synthesize(objs, root / "run", SynthConfig(num=7, seed=1), workers=1, show_progress=False)
+
+
+def test_synth_command_errors(tmp_path):
+    assert main(["data", "synth", "--out", str(tmp_path / "o")]) == 2  # nothing to synthesise on
+    assert main(["data", "synth", "--out", str(tmp_path / "o"), "--procedural", "1", "--proposer", "magic"]) == 2
+    assert main(["data", "synth", "--out", str(tmp_path / "o"), "--meshes", str(tmp_path / "none")]) == 2
+    assert not (tmp_path / "o" / "grasps.safetensors").exists()
+
+
+@pytest.mark.slow
+def test_synth_on_ray_matches_local_workers(tmp_path):
+    pytest.importorskip("ray")
+    objs = procedural_objects("train", 1, tmp_path / "meshes")
+    cfg = SynthConfig(num=3, seed=2, project_steps=5)
+    local = synthesize(objs, tmp_path / "a", cfg, workers=1, show_progress=False)
+    remote = synthesize(objs, tmp_path / "b", cfg, workers=1, backend="ray", show_progress=False)
+    a = GraspSet.load(next((tmp_path / "a" / "objects").glob("*.safetensors")))
+    b = GraspSet.load(next((tmp_path / "b" / "objects").glob("*.safetensors")))
+    assert torch.equal(a.poses, b.poses)
+    assert torch.equal(a.extras["displacement_mm"].nan_to_num(-1), b.extras["displacement_mm"].nan_to_num(-1))
+    assert local.summary["kept"] == remote.summary["kept"]
+
+
+def test_training_reads_synthesised_files_beside_the_dataset(tmp_path):
+    from evograsp.data.format import ObjectRef
+    from evograsp.data.merge import concat_sets
+
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(tmp_path / "b.stl")
+    one = GraspSet(torch.zeros(2, 33), torch.zeros(2, dtype=torch.long), [ObjectRef("b", str(tmp_path / "b.stl"))])
+    two = GraspSet(
+        torch.ones(3, 33), torch.tensor([0, 1, 1]), [ObjectRef("b", str(tmp_path / "b.stl")), ObjectRef("c", "x")]
+    )
+    both = concat_sets([one, two])
+    assert len(both) == 5 and [o.name for o in both.objects] == ["b", "b", "c"]
+    assert both.object_index.tolist() == [0, 0, 1, 2, 2]
+    one.save(tmp_path / "g.safetensors")
+    assert len(load_dataset("grasps", tmp_path / "g.safetensors", limit=1)) == 1
+    with pytest.raises(InputError, match=r"no '.*' split"):
+        load_dataset("grasps", tmp_path / "g.safetensors", split="train")
