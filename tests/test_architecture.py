@@ -17,7 +17,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand", "objects", "physics", "data"),
     ("models", "schedulers", "sampling"),
     ("training", "sim"),
-    ("hpo", "store"),
+    ("hpo", "store", "synth"),
     ("app", "view", "demo", "benchmarks"),
     ("commands", "cli"),
 )

@@ -131,3 +131,38 @@ def test_training_reads_synthesised_files_beside_the_dataset(tmp_path):
     assert len(load_dataset("grasps", tmp_path / "g.safetensors", limit=1)) == 1
     with pytest.raises(InputError, match=r"no '.*' split"):
         load_dataset("grasps", tmp_path / "g.safetensors", split="train")
+
+
+@pytest.mark.slow
+def test_self_improvement_rounds_synthesise_train_evaluate_and_resume(tmp_path):
+    from evograsp.synth.improve import ImproveConfig, self_improve
+
+    # a tiny dataset of its own (the engine's output), so the test needs nothing from ../shared
+    seed_objs = procedural_objects("train", 1, tmp_path / "seed_meshes", start=5)
+    seed = synthesize(seed_objs, tmp_path / "seed", SynthConfig(num=8, seed=3), workers=1, show_progress=False)
+    assert seed.kept is not None
+    calls = []
+
+    def evaluate(cm, teacher, folder):
+        calls.append((cm, teacher))
+        return {"cm": cm}
+
+    cfg = ImproveConfig(
+        rounds=1,
+        num=4,
+        procedural_first=1,
+        teacher_steps=2,
+        distill_steps=2,
+        data_format="grasps",
+        data_root=str(tmp_path / "seed" / "grasps.safetensors"),
+        split="all",
+    )
+    curve = self_improve(tmp_path / "run", cfg, evaluate=evaluate, workers=1)
+    assert [p["round"] for p in curve["rounds"]] == [0, 1]
+    assert len(calls) == 2 and calls[1][0].endswith("round1/cm/model") and calls[1][1].endswith("round1/teacher/model")
+    for stage in ("teacher", "cm"):
+        assert (tmp_path / "run" / "round1" / stage / "done.json").exists()
+    again = self_improve(tmp_path / "run", cfg, evaluate=evaluate, workers=1)
+    assert len(calls) == 2 and again["rounds"][1]["eval"] == {"cm": calls[1][0]}  # nothing redone
+    with pytest.raises(InputError, match="other settings"):
+        self_improve(tmp_path / "run", ImproveConfig(rounds=2, data_root=cfg.data_root), workers=1)

@@ -136,3 +136,74 @@ def synth(
     )
     print(f"kept {s['kept']} grasps, {s['kept_per_cpu_s']:.3g} per CPU-second; {len(s['skipped'])} objects skipped")
     print(f"wrote {out / 'grasps.safetensors'}")
+
+
+@data_app.command("improve")
+def improve(
+    out: Path = typer.Option(..., "--out", help="run folder (resumable: round<r>/synth, teacher, cm, eval)"),
+    rounds: int = typer.Option(3, "--rounds", min=1),
+    meshes: Path | None = typer.Option(None, "--meshes", help="a folder of meshes synthesised on in round 1"),
+    num: int = typer.Option(48, "--num", min=1, help="grasps proposed per object"),
+    procedural_first: int = typer.Option(200, "--procedural-first", min=0, help="procedural objects in round 1"),
+    procedural_per_round: int = typer.Option(100, "--procedural-per-round", min=0, help="new ones each later round"),
+    teacher_steps: int = typer.Option(1000, "--teacher-steps", min=1, help="teacher finetuning steps per round"),
+    distill_steps: int = typer.Option(1000, "--distill-steps", min=1, help="distillation steps per round"),
+    teacher: Path | None = typer.Option(None, "--teacher", help="starting teacher (default: shipped)"),
+    cm: Path | None = typer.Option(None, "--cm", help="starting consistency model (default: shipped)"),
+    root: Path | None = typer.Option(None, "--root", help="MultiDex_UR folder trained on beside the synthesised data"),
+    eval_grasps: int = typer.Option(32, "--eval-grasps", min=1, help="grasps per object of each round's benchmark"),
+    no_eval: bool = typer.Option(False, "--no-eval", help="skip the per-round generalization benchmark"),
+    seed: int = typer.Option(0, "--seed", min=0),
+    workers: int | None = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
+    backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
+) -> None:
+    """Self-improvement rounds: synthesise with the current model, finetune on it, benchmark, repeat."""
+    from evograsp.console import print_table
+    from evograsp.errors import InputError
+    from evograsp.paths import find_data
+    from evograsp.synth.improve import ImproveConfig, self_improve
+    from evograsp.synth.sources import mesh_objects
+
+    data_root = root or find_data("MultiDex_UR")
+    if data_root is None:
+        raise InputError("no --root given and no MultiDex_UR under the data roots (set EVOGRASP_DATA)")
+    cfg = ImproveConfig(
+        rounds=rounds,
+        num=num,
+        procedural_first=procedural_first,
+        procedural_per_round=procedural_per_round,
+        teacher_steps=teacher_steps,
+        distill_steps=distill_steps,
+        data_root=str(data_root),
+        seed=seed,
+    )
+    found = []
+    if meshes is not None:
+        found, excluded = mesh_objects(meshes)
+        if excluded:
+            print(f"left out {len(excluded)} evaluation objects: {', '.join(excluded)}")
+
+    def evaluate(cm_path: str, teacher_path: str, folder: Path) -> dict:
+        from evograsp.benchmarks.generalization import generalization
+
+        return generalization(cm_path, teacher_path, folder, eval_grasps, workers=workers)
+
+    curve = self_improve(
+        out,
+        cfg,
+        str(teacher) if teacher else None,
+        str(cm) if cm else None,
+        found,
+        None if no_eval else evaluate,
+        workers=workers,
+        backend=backend,
+    )
+    rows = []
+    for p in curve["rounds"]:
+        e = p.get("eval")
+        if e:
+            md = e["sets"].get("multidex-test", {}).get("v2", {})
+            rows.append([p["round"], e["unseen"]["v2"]["suc6"], e["unseen"]["v2"]["pen_mm"], md.get("suc6", "")])
+    if rows:
+        print_table(["round", "unseen Suc.6", "unseen Pen. mm", "MultiDex test Suc.6"], rows, title="self-improvement")
+    print(f"wrote {out / 'curve.json'}")
