@@ -74,7 +74,8 @@ class HandDescription:
         return 9 + self.num_joints
 
     def __reduce__(self):
-        # Pickled (to a worker process) by name: the xml builder need not be picklable.
+        # Pickled (to a worker process) by name, so the xml builder need not be picklable: only a
+        # registered hand crosses processes (unpickling looks the name up in the registry).
         return (get_hand, (self.name,))
 
 
