@@ -191,10 +191,10 @@ class HandModel:
 
 @functools.lru_cache(maxsize=16)
 def load_hand(
-    n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.float32, hand: str = DEFAULT_HAND
+    n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.float32, hand: str | HandDescription = DEFAULT_HAND
 ) -> HandModel:
-    """The hand named ``hand`` (default: the canonical ShadowHand) with ``n_surface`` surface points
-    sampled with ``seed``."""
+    """The hand named ``hand`` (default: the canonical ShadowHand; a :class:`HandDescription` is used as
+    given) with ``n_surface`` surface points sampled with ``seed``."""
     desc = get_hand(hand)
     if desc.name != "shadow":
         return _load_any(desc, n_surface, seed, dtype)

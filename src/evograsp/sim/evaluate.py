@@ -231,10 +231,10 @@ def _penetration(hand, poses: torch.Tensor, sdf) -> np.ndarray:
 
 
 def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDescription) -> _Prepared:
-    if desc.name == DEFAULT_HAND:
+    if desc.name == DEFAULT_HAND:  # the cache entry every other ShadowHand caller of load_hand shares
         hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
     else:
-        hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=desc.name)
+        hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=desc)
     if poses.ndim != 2 or poses.shape[1] != hand.pose_dim:
         raise InputError(f"grasp poses must have shape (N, {hand.pose_dim}), got {tuple(poses.shape)}")
     poses = poses.detach().to(torch.float64).cpu()
