@@ -194,3 +194,46 @@ def test_hyperparameter_rows_record_the_settings_they_share(models, objects, tmp
     assert [(r["K"], r["beta"], r["n_ft"]) for r in data["rows"]] == [(2, 0.1, 1)]
     stored = json.loads((tmp_path / "hyperparameters.json").read_text())
     assert stored["config"]["pull"] == 0.0 and stored["config"]["kl"] == 0.5  # what a row does not say
+
+
+@pytest.mark.slow
+def test_generalization_judges_each_set_with_both_judges_and_times_the_teacher(models, objects, tmp_path, monkeypatch):
+    import torch
+
+    from evograsp.benchmarks import generalization
+    from evograsp.data.format import GraspSet, ObjectRef
+
+    ref = ObjectRef(objects[0].name, objects[0].source, 1.0)
+    gt = GraspSet(
+        generation.GraspSampler(generation.GraspModel.from_pretrained(str(models / "cm")))
+        .sample(objects[0], 2, steps=1, guided=False)
+        .poses,
+        torch.zeros(2, dtype=torch.long),
+        [ref],
+    )
+    real = generalization.object_sets
+    monkeypatch.setattr(
+        generalization,
+        "object_sets",
+        lambda root, dgn, heldout, multidex: {
+            "procedural-heldout": real(None, None, heldout, 0)["procedural-heldout"],
+            "multidex-test": ([ref], gt),
+        },
+    )
+    data = generalization.generalization(
+        str(models / "cm"), str(models / "teacher"), tmp_path, num=2, workers=1, heldout=1, project=2, teacher_steps=3
+    )
+    assert list(data["sets"]) == ["procedural-heldout", "multidex-test"]
+    assert data["sets"]["procedural-heldout"]["objects"] == ["proc-heldout-0000-box"]
+    for row in data["sets"].values():
+        for judge in ("v2", "v1"):
+            assert 0.0 <= row[judge]["suc6"] <= row[judge]["suc1"] <= 1.0 and row[judge]["time_per_object_s"] > 0
+    assert "ground_truth" in data["sets"]["multidex-test"] and "ground_truth" not in data["sets"]["procedural-heldout"]
+    # the unseen mean is over the sets outside training only
+    assert data["unseen"]["sets"] == ["procedural-heldout"]
+    assert data["unseen"]["v2"]["suc6"] == data["sets"]["procedural-heldout"]["v2"]["suc6"]
+    t = data["timing"]
+    assert t["teacher_steps"] == 3
+    assert t["speedup"] == pytest.approx(t["teacher_time_per_object_s"] / t["cm_time_per_object_s"])
+    md = (tmp_path / "generalization.md").read_text()
+    assert "unseen (mean of sets)" in md and "speed-up" in md
