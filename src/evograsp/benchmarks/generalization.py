@@ -70,6 +70,8 @@ def _set_row(summary: dict, times: list[float] | None) -> dict:
         "suc6": summary["suc6"],
         "suc1": summary["suc1"],
         "pen_mm": summary["pen_mm"],
+        "max_penetration_mm": summary["max_penetration_mm"],
+        "admissible": summary["admissible"],
         "diversity": summary["diversity"],
         "objects_suc6": {k: v["suc6"] for k, v in per_obj.items()},
         "time_per_object_s": float(np.mean(times)) if times else float("nan"),
@@ -164,13 +166,28 @@ def tables(data: dict) -> list[Table]:
     for name, r in data["sets"].items():
         for label in ("v2", "v1"):
             x = r[label]
-            rows.append([name, label, x["suc6"], x["suc1"], x["pen_mm"], x["diversity"], x["time_per_object_s"]])
+            rows.append(
+                [
+                    name,
+                    label,
+                    x["suc6"],
+                    x["suc1"],
+                    x["pen_mm"],
+                    x["admissible"],
+                    x["diversity"],
+                    x["time_per_object_s"],
+                ]
+            )
         if "ground_truth" in r:
             x = r["ground_truth"]
-            rows.append([name, "dataset grasps (v2)", x["suc6"], x["suc1"], x["pen_mm"], x["diversity"], "—"])
+            rows.append(
+                [name, "dataset grasps (v2)", x["suc6"], x["suc1"], x["pen_mm"], x["admissible"], x["diversity"], "—"]
+            )
     u = data["unseen"]
     for label in ("v2", "v1"):
-        rows.append(["unseen (mean of sets)", label, u[label]["suc6"], u[label]["suc1"], u[label]["pen_mm"], "", ""])
+        rows.append(
+            ["unseen (mean of sets)", label, u[label]["suc6"], u[label]["suc1"], u[label]["pen_mm"], "", "", ""]
+        )
     cfg, t = data["config"], data["timing"]
     title = (
         f"Generalization: CM-{cfg['steps']} guided + project {cfg['project']}, {cfg['num']} grasps per object, "
@@ -184,5 +201,5 @@ def tables(data: dict) -> list[Table]:
             [f"CM-{cfg['steps']} guided + project {cfg['project']}", t["cm_time_per_object_s"], f"{t['speedup']:.1f}×"],
         ],
     )
-    cols = ["set", "judge", "Suc.6", "Suc.1", "Pen. (mm)", "diversity", "time / object (s)"]
+    cols = ["set", "judge", "Suc.6", "Suc.1", "Pen. (mm)", "admissible", "diversity", "time / object (s)"]
     return [Table(title, cols, rows), speed]
