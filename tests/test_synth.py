@@ -166,3 +166,8 @@ def test_self_improvement_rounds_synthesise_train_evaluate_and_resume(tmp_path):
     assert len(calls) == 2 and again["rounds"][1]["eval"] == {"cm": calls[1][0]}  # nothing redone
     with pytest.raises(InputError, match="other settings"):
         self_improve(tmp_path / "run", ImproveConfig(rounds=2, data_root=cfg.data_root), workers=1)
+    # the model card of an exported round names the synthesised data and the model it started from
+    from evograsp.training.export import export_model
+
+    card = (export_model(tmp_path / "run" / "round1" / "cm", tmp_path / "shipped", "cmd") / "MODEL_CARD.md").read_text()
+    assert "round1/synth/grasps.safetensors" in card and "Started from" in card and "checkpoints/consistency" in card

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import torch
 
+from evograsp.data.format import GraspSet
 from evograsp.jsonio import read_json, read_jsonl
 from evograsp.models import GraspModel
 from evograsp.paths import atomic_write_text
@@ -42,16 +43,22 @@ def export_model(run: str | Path, out: str | Path, command: str, notes: str = ""
         else f"; distilled from `{Path(cfg['teacher']).parent.name}` "
         f"(EMA {cfg['ema_decay']}, teacher solver t → t−{cfg['skip']})"
     )
+    extra = ""
+    for f in cfg.get("extra_data", []):
+        g = GraspSet.load(f) if Path(f).is_file() else None
+        what = f" ({len(g)} grasps, {len(g.objects)} objects)" if g is not None else ""
+        extra += f"\n  + `{'/'.join(Path(f).parts[-3:])}`{what}"
+    init = f"\n- **Started from**: `{'/'.join(Path(cfg['init']).parts[-3:])}`" if cfg.get("init") else ""
     card = f"""# evograsp {model.config.kind} model
 
 - **Kind**: {model.config.kind} ({params:.2f} M parameters, {storage} storage, {size:.1f} MB)
 - **Data**: {cfg["data_format"]} `{cfg["split"]}` split ({Path(cfg["data_root"]).name}); \
 SO(3) augmentation: {cfg["augment"]};
-  pose noise σ = {cfg["pose_noise"]}
+  pose noise σ = {cfg["pose_noise"]}{extra}{init}
 - **Training**: {s["steps"]} steps of {batch}, lr {cfg["lr"]}
   (cosine), physics weights SPF {phys["spf"]:g} / ERF {phys["erf"]:g} / SRF {phys["srf"]:g}
   {distilled}
-- **Wall time**: {s["train_seconds"] / 3600:.2f} h on 2 CPU cores (one thread; another training job ran beside it)
+- **Wall time**: {s["train_seconds"] / 3600:.2f} h on 2 CPU cores
 - **Final losses**: {", ".join(f"{k} {v:.4g}" for k, v in s["final"].items())}
 - **Command**: `{command}`
 
