@@ -121,12 +121,12 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
 def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, objects, tmp_path, monkeypatch):
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), cm_degraded=str(models / "plain"))
-    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_seed=3)
+    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_seed=3, evolution_objects="multidex")
     evo = json.loads((tmp_path / "evolution.json").read_text())
     assert evo["config"]["seed"] == 3 and len(evo["suc6"]) == 3  # round 0 + 2 quick rounds
     log = tmp_path / "evolution" / objects[0].name / "evolve.jsonl"
     stamp = log.stat().st_mtime_ns
-    suite.run(m, tmp_path, quick=True, only=("degraded",), workers=1, evolution_seed=3)
+    suite.run(m, tmp_path, quick=True, only=("degraded",), workers=1, evolution_seed=3, evolution_objects="multidex")
     assert log.stat().st_mtime_ns == stamp  # the original's curve was read back, not run again
     deg = json.loads((tmp_path / "degraded.json").read_text())
     assert deg["original_suc6"] == evo["suc6"] and "ends_above_original_start" in deg
@@ -145,6 +145,7 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
         only=("evolution",),
         workers=1,
         evolution_mode="dataset",
+        evolution_objects="multidex",
         evolution_target="endpoint",
         evolution_reference="previous",
         evolution_kl=1.0,
@@ -174,7 +175,16 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:1]]
     monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
-    suite.run(m, tmp_path, quick=True, only=("region",), workers=1, evolution_reference="previous", evolution_kl=1.0)
+    suite.run(
+        m,
+        tmp_path,
+        quick=True,
+        only=("region",),
+        workers=1,
+        evolution_reference="previous",
+        evolution_kl=1.0,
+        evolution_objects="multidex",
+    )
     reg = json.loads((tmp_path / "region.json").read_text())
     assert reg["config"]["reference"] == "previous" and reg["config"]["kl"] == 1.0
     assert len(reg["touching"]) == len(reg["suc6"]) == 3  # round 0 + 2 quick rounds

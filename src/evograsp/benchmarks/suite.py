@@ -79,13 +79,28 @@ def run(
     evolution_pull: float = _D.pull,
     protocol: str | None = None,
     evolution_eval_every: int = _D.eval_every,
+    evolution_seeds: tuple[int, ...] | None = None,
+    evolution_objects: str = "evaluation",
+    evolution_labels: str = _D.labels,
+    evolution_top_k: int = _D.top_k,
+    evolution_project: int = _D.project,
 ) -> dict:
+    """``evolution_seeds``: the seeds of the evolution, degraded and region benchmarks (None: the one
+    ``evolution_seed``); ``evolution_objects``: their object set
+    (:data:`~evograsp.benchmarks.evolution.OBJECT_SETS`; ``evaluation`` by default, ``tuning`` for
+    choosing settings, ``multidex`` the six MultiDex test objects of the benchmarks before 2026-12-16)."""
     out = Path(out)
     sz = Sizes.of(quick)
     if rounds is not None:
         sz = replace(sz, rounds=rounds)
     objs = test_objects(root, sz.objects)
-    evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
+    if evolution_objects == "multidex":  # the benchmarks' set before 2026-12-16: the first MultiDex test objects
+        evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
+    else:
+        evo_objs = evolution.evolution_objects(
+            evolution_objects, root, dexgraspnet_root, limit=min(EVOLUTION_OBJECTS, sz.objects or EVOLUTION_OBJECTS)
+        )
+    seeds = list(evolution_seeds) if evolution_seeds else None
     evo_cfg = EvolveConfig(
         rounds=sz.rounds,
         num=sz.grasps,
@@ -97,7 +112,11 @@ def run(
         kl=evolution_kl,
         pull=evolution_pull,
         eval_every=evolution_eval_every,
+        labels=evolution_labels,
+        top_k=evolution_top_k,
+        project=evolution_project,
     )
+    evo_kw = {"seeds": seeds, "object_set": evolution_objects}
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()
@@ -120,7 +139,7 @@ def run(
             done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
         elif name == "evolution":
             done[name] = evolution.evolution_curve(
-                models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode, protocol=protocol
+                models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode, protocol=protocol, **evo_kw
             )
         elif name == "degraded" and models.cm_degraded:
             done[name] = evolution.evolution_curve(
@@ -132,19 +151,33 @@ def run(
                 workers=workers,
                 mode=evolution_mode,
                 protocol=protocol,
+                **evo_kw,
             )
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
             base = (
                 done.get("evolution")
-                or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode, protocol)
+                or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode, protocol, seeds)
                 or evolution.evolution_curve(
-                    models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode, protocol=protocol
+                    models.cm,
+                    evo_objs,
+                    out,
+                    evo_cfg,
+                    workers=workers,
+                    mode=evolution_mode,
+                    protocol=protocol,
+                    **evo_kw,
                 )
             )
             done[name] = evolution.compare_degraded(done[name], base, out)
         elif name == "region":
             done[name] = evolution.region_benchmark(
-                models.cm, evo_objs[:2] if not quick else evo_objs[:1], out, evo_cfg, workers=workers, protocol=protocol
+                models.cm,
+                evo_objs[:2] if not quick else evo_objs[:1],
+                out,
+                evo_cfg,
+                workers=workers,
+                protocol=protocol,
+                seeds=seeds,
             )
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)

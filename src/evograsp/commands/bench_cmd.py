@@ -67,10 +67,38 @@ def bench(
     evolution_steps: int = typer.Option(
         _D.steps, "--evolution-steps", help="K sampling steps of the evolution benchmarks (≥ 2)"
     ),
-    evolution_seed: int = typer.Option(
-        _D.seed,
+    evolution_seed: int | None = typer.Option(
+        None,
         "--evolution-seed",
-        help="seed of the evolution runs' training samples and adapters (the held-out seeds stay the same)",
+        help="one seed of the evolution runs' training samples and adapters (the held-out seeds stay the "
+        "same); default: --evolution-seeds",
+        show_default=False,
+    ),
+    evolution_seeds: str | None = typer.Option(
+        None,
+        "--evolution-seeds",
+        help="comma-separated seeds of the evolution, degraded and region benchmarks, run in turn and "
+        "reported as mean ± standard error with each seed's gain (default: 0,1,2; --quick: 0)",
+        show_default=False,
+    ),
+    evolution_objects: str = typer.Option(
+        "evaluation",
+        "--evolution-objects",
+        help="object set of the evolution, degraded and region benchmarks: evaluation (MultiDex test, "
+        "DexGraspNet sample, held-out procedural; the default), tuning (training objects only: for choosing "
+        "settings) or multidex (the six MultiDex test objects of the benchmarks before 2026-12-16)",
+    ),
+    evolution_labels: str = typer.Option(
+        _D.labels, "--evolution-labels", help="how shake-test outcomes become labels: top-k (the anchor) or graded"
+    ),
+    evolution_top_k: int = typer.Option(
+        _D.top_k, "--evolution-top-k", min=1, help="most grasps preferred per object and batch"
+    ),
+    evolution_project: int = typer.Option(
+        _D.project,
+        "--evolution-project",
+        min=0,
+        help="projection steps out of the object applied to the labelled and held-out grasps (0: raw samples)",
     ),
     evolution_mode: str = typer.Option(
         _D.mode,
@@ -111,10 +139,19 @@ def bench(
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {', '.join(suite.BENCHMARKS)}")
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
+    from evograsp.benchmarks.evolution import OBJECT_SETS
+
+    seeds = _seeds(evolution_seeds, evolution_seed, quick)
+    if evolution_objects not in OBJECT_SETS:
+        raise InputError(f"--evolution-objects must be one of {', '.join(OBJECT_SETS)}, got {evolution_objects!r}")
     # the evolution settings are checked where they live, before any benchmark starts
+    for s in seeds:
+        EvolveConfig(seed=s)
     EvolveConfig(
         steps=evolution_steps,
-        seed=evolution_seed,
+        labels=evolution_labels,
+        top_k=evolution_top_k,
+        project=evolution_project,
         mode=evolution_mode,
         target=evolution_target,
         reference=evolution_reference,
@@ -151,7 +188,12 @@ def bench(
         workers=workers,
         rounds=rounds,
         evolution_steps=evolution_steps,
-        evolution_seed=evolution_seed,
+        evolution_seed=seeds[0],
+        evolution_seeds=tuple(seeds),
+        evolution_objects=evolution_objects,
+        evolution_labels=evolution_labels,
+        evolution_top_k=evolution_top_k,
+        evolution_project=evolution_project,
         evolution_mode=evolution_mode,
         evolution_target=evolution_target,
         evolution_reference=evolution_reference,
@@ -165,6 +207,30 @@ def bench(
     if skipped:
         print(f"skipped (model or data missing): {', '.join(skipped)}")
     print(f"results in {out}")
+
+
+#: the evolution benchmarks' seeds unless told (three: the gain is reported with its standard error)
+DEFAULT_EVOLUTION_SEEDS = (0, 1, 2)
+
+
+def _seeds(seeds: str | None, seed: int | None, quick: bool) -> list[int]:
+    """The evolution benchmarks' seeds: ``--evolution-seeds``, else the one ``--evolution-seed``, else
+    :data:`DEFAULT_EVOLUTION_SEEDS` (``--quick``: seed 0 only)."""
+    from evograsp.errors import InputError
+
+    if seeds is not None:
+        try:
+            out = [int(x) for x in seeds.split(",") if x.strip()]
+        except ValueError:
+            raise InputError(f"--evolution-seeds: comma-separated integers expected, got {seeds!r}") from None
+        if not out or len(set(out)) != len(out):
+            raise InputError(f"--evolution-seeds: distinct seeds expected, got {seeds!r}")
+        if seed is not None and seed not in out:
+            raise InputError("--evolution-seed and --evolution-seeds disagree: give one of them")
+        return out
+    if seed is not None:
+        return [seed]
+    return [DEFAULT_EVOLUTION_SEEDS[0]] if quick else list(DEFAULT_EVOLUTION_SEEDS)
 
 
 def _must_exist(option: str, given: Path | None) -> None:

@@ -63,7 +63,26 @@ def evolve(
         help="weight of the pull of each step's consistency estimate towards a preferred grasp "
         "(its own, or the nearest one for a non-preferred trajectory; 0: off, the paper's loss alone)",
     ),
-    top_k: int = typer.Option(5, "--top-k", help="sim rule: at most this many preferred per batch"),
+    top_k: int = typer.Option(_D.top_k, "--top-k", help="sim rule: at most this many preferred per batch"),
+    labels: str = typer.Option(
+        _D.labels,
+        "--labels",
+        help="sim rule: top-k (the anchor: least depth among the successes) or graded "
+        "(successes ranked by v2's displacement, rotation and drift; depth never rewarded)",
+    ),
+    project: int = typer.Option(
+        _D.project,
+        "--project",
+        min=0,
+        help="projection steps out of the object of the labelled and held-out grasps (what `grasp` outputs; "
+        "the scored transitions stay the raw samples; 0: judge the raw samples)",
+    ),
+    collapse_band: float = typer.Option(
+        _D.collapse_band,
+        "--collapse-band",
+        help="roll the adapter back and lower the lr when a training batch's success falls this many "
+        "standard errors below the first round's (0: never)",
+    ),
     replay: int = typer.Option(
         _D.replay,
         "--replay",
@@ -116,8 +135,12 @@ def evolve(
         reference=reference,
         seed=seed,
         mode=mode,
+        top_k=top_k,
+        labels=labels,
+        project=project,
+        collapse_band=collapse_band,
     )
-    source = parse_preference(preference, store, top_k)
+    source = parse_preference(preference, store, top_k, labels)
     evaluator = None if no_eval else sim_evaluator()
     plans = plan_runs(_objects(mesh, scale, dataset, root, split, objects), cfg.mode, out)
     results = evolve_runs(model or shipped_model_path(), plans, cfg, lambda plan: source, lambda plan: evaluator)

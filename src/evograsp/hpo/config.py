@@ -24,6 +24,9 @@ class LoraSettings:
     dropout: float = 0.01
 
 
+#: how the shake test's outcomes become labels (``EvolveConfig.labels``; kept in step with
+#: :data:`evograsp.hpo.preferences.LABEL_RULES`, which this module cannot import without torch)
+LABEL_RULES = ("top-k", "graded")
 #: one adapter per object, or one adapter on all the objects together
 MODES = ("per-object", "dataset")
 #: the largest seed any command takes (seeds are 0 … MAX_SEED: torch generators take 64-bit seeds)
@@ -89,6 +92,23 @@ class EvolveConfig:
     #: held-out evaluation at round 0, every ``eval_every`` rounds and the last round (1: every round)
     eval_every: int = 1
     lora: LoraSettings = field(default_factory=LoraSettings)
+    #: how the shake test's outcomes become labels (:class:`~evograsp.hpo.preferences.SimPreference`):
+    #: "top-k" (the anchor: the ≤ top_k successful grasps of least depth preferred, all others not) or
+    #: "graded" (successful grasps ranked by the graded score of v2's measurements, the ≤ top_k best
+    #: preferred, failures and the batch's lower half not, the rest left out)
+    labels: str = "top-k"
+    #: the most grasps preferred per object and batch
+    top_k: int = 5
+    #: projection steps out of the object (``GraspSampler(project_steps=…)``) applied to the poses that
+    #: are labelled and judged held-out — what the ``grasp`` command outputs; the scored transitions are
+    #: the raw sampled ones either way (0: judge the raw samples)
+    project: int = 0
+    #: collapse of the training batches: a round whose batch's goal rate falls more than this many
+    #: standard errors of the difference below the first round's (the starting model's sample) rolls the
+    #: adapter back to the one before the last update, resets Adam and multiplies the lr by
+    #: ``collapse_lr`` (0: never)
+    collapse_band: float = 2.0
+    collapse_lr: float = 0.5
     #: how a set of objects is evolved: one adapter per object ("per-object") or one adapter on all of them
     #: ("dataset"); see :func:`evograsp.hpo.runs.plan_runs`. One object: the same either way.
     mode: str = MODES[0]
@@ -134,6 +154,14 @@ class EvolveConfig:
             raise InputError(f"eval_every must be at least 1, got {self.eval_every}")
         if min(self.num, self.eval_num, self.n_ft) < 1:
             raise InputError("num, eval_num and n_ft must be at least 1")
+        if self.labels not in LABEL_RULES:
+            raise InputError(f"labels must be one of {', '.join(LABEL_RULES)}, got {self.labels!r}")
+        if self.top_k < 1:
+            raise InputError(f"top_k (the most grasps preferred per batch) must be at least 1, got {self.top_k}")
+        if self.project < 0:
+            raise InputError(f"project (projection steps) must be 0 or more, got {self.project}")
+        if not (self.collapse_band >= 0 and 0 < self.collapse_lr <= 1):
+            raise InputError("collapse_band must be 0 or more and collapse_lr within (0, 1]")
         if self.explore is not None and not 0.0 <= self.explore <= 1.0:
             raise InputError("explore (the training rounds' guidance strength) must be within [0, 1]")
 

@@ -11,6 +11,7 @@ so a killed run resumes at the next round). The pieces it strings together live 
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -34,6 +35,12 @@ from evograsp.sampling import GraspSampler, SampleResult
 
 # the names this module has always offered, now defined beside it
 __all__ = ["HELD_OUT_SEED", "Batch", "Evolver", "adapt_lr", "plot_run_log", "read_log", "sim_evaluator"]
+
+
+def _adapter_state(model: AdaptedModel) -> dict:
+    from peft import get_peft_model_state_dict
+
+    return get_peft_model_state_dict(model.peft)
 
 
 class Evolver:
@@ -78,14 +85,19 @@ class Evolver:
         self.opt = torch.optim.Adam(self.model.trainable_parameters(), lr=self.state["lr"])
         if last is not None and (last / "optimizer.pt").is_file():
             self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
-        self.sampler = GraspSampler(self.model.model)
-        self.explorer = (
-            self.sampler
-            if cfg.explore is None
-            else GraspSampler(self.model.model, self.sampler.hand, strength=cfg.explore)
-        )
+        self._make_samplers()
         # every way of running rounds (run, learn from the label store) records what the run is
         self.folder.write_settings(self._settings())
+
+    def _make_samplers(self) -> None:
+        self.sampler = GraspSampler(self.model.model, project_steps=self.cfg.project)
+        self.explorer = (
+            self.sampler
+            if self.cfg.explore is None
+            else GraspSampler(
+                self.model.model, self.sampler.hand, strength=self.cfg.explore, project_steps=self.cfg.project
+            )
+        )
 
     def _settings(self) -> dict:
         return {
@@ -115,9 +127,52 @@ class Evolver:
         """Labels of a batch from the preference source, object by object."""
         return label_sample(self.source, self.objects, res)
 
+    # ---- collapse of the training batches -----------------------------------------------------
+    def collapsed(self, r: int, goal: float | None, n: int) -> bool:
+        """Whether round r's batch (sampled by the adapter of round r − 1) shows a collapse: its goal
+        rate more than ``collapse_band`` standard errors of the difference below the first round's
+        batch (the starting model's own sample). Round 1 has nothing to compare with."""
+        first = self.state.get("first_goal")
+        if not self.cfg.collapse_band or goal is None or first is None or r < 2 or not n:
+            return False
+        p = (goal + first) / 2
+        se = math.sqrt(max(2 * p * (1 - p), 1.0 / n) / n)  # never zero: one grasp's worth at least
+        return first - goal > self.cfg.collapse_band * se
+
+    def roll_back(self, r: int) -> int:
+        """Put back the adapter that sampled round r − 1 (the one before the last update; round 0:
+        the starting adapter), with a fresh optimiser; returns the round it came from."""
+        from peft import set_peft_model_state_dict
+        from peft.utils import load_peft_weights
+
+        back = max(r - 2, 0)
+        if back == 0:
+            fresh = AdaptedModel(
+                GraspModel.from_pretrained(self.base_path),
+                self.base_path,
+                self.cfg.lora,
+                seed=seed_for(self.cfg.seed, Draw.ADAPTER),
+            )
+            weights = {k: v.detach().clone() for k, v in _adapter_state(fresh).items()}
+        else:
+            weights = load_peft_weights(str(self.folder.round_dir(back) / "adapter"))
+        set_peft_model_state_dict(self.model.peft, weights)
+        self.opt = torch.optim.Adam(self.model.trainable_parameters(), lr=self.state["lr"])
+        return back
+
     def learn(self, r: int, res: SampleResult, labels: Labels, timing: dict | None = None) -> dict:
-        """Finetune on a labelled batch, evaluate on held-out seeds, save round r; returns its record."""
+        """Finetune on a labelled batch, evaluate on held-out seeds, save round r; returns its record.
+
+        A collapsed batch (:meth:`collapsed`) first rolls the adapter back (:meth:`roll_back`) and lowers
+        the learning rate; the record says so (``collapse``, ``rolled_back_to``). Its labels are still
+        learnt from: they are valid against the fixed reference whatever policy drew them."""
         t0 = time.perf_counter()
+        collapse = {}
+        if self.collapsed(r, labels.goal_rate, len(labels.labels)):
+            back = self.roll_back(r)
+            lr = max(self.state["lr"] * self.cfg.collapse_lr, self.cfg.lr_min)
+            self.state = {**self.state, "lr": lr}
+            collapse = {"collapse": True, "rolled_back_to": back, "first_goal": self.state["first_goal"]}
         gen = torch.Generator().manual_seed(seed_for(self.cfg.seed, Draw.PAIRING, r))
         batch = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps))
         batches = [*self.folder.replayed(r, self.cfg.replay, self.cfg.steps), batch]
@@ -137,6 +192,9 @@ class Evolver:
             **({"goal_rate": goal} if labels.goal is not None else {}),
             "replayed": len(batches) - 1,
             "lr": self.state["lr"],
+            "collapse": bool(collapse),
+            **{k: v for k, v in collapse.items() if k != "collapse"},
+            **({"score": float(labels.info["score"].mean())} if "score" in labels.info else {}),
             **fit,
             **(timing or {}),
             "time_finetuning_s": t1 - t0,
@@ -145,10 +203,13 @@ class Evolver:
         record.update(self._held_out(r))
         record["time_eval_s"] = time.perf_counter() - t2
         # the adaptive learning rate follows the source's goal (its success rate unless it sets one)
+        # after a collapse the lowered lr stands and the collapsed rate is not the next round's yardstick
+        prev, first, lr = self.state["prev_success"], self.state.get("first_goal"), self.state["lr"]
         self.state = {
             "round": r,
-            "lr": adapt_lr(self.state["lr"], goal, self.state["prev_success"], self.cfg, len(labels.labels)),
-            "prev_success": goal if goal is not None else self.state["prev_success"],
+            "lr": lr if collapse else adapt_lr(lr, goal, prev, self.cfg, len(labels.labels)),
+            "prev_success": prev if collapse or goal is None else goal,
+            "first_goal": goal if first is None else first,
         }
         self.folder.save_round(r, self.model, self.opt, record, self.state, batch)
         return record

@@ -16,10 +16,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from evograsp.errors import InputError
 from evograsp.hand import load_hand
+from evograsp.hpo.config import LABEL_RULES
 from evograsp.objects import GraspObject
 from evograsp.physics.terms import CONTACT_TOLERANCE
 
@@ -62,20 +64,99 @@ def top_k_preferred(
     return labels
 
 
+#: the score of a grasp the judge refuses (inadmissible, invalid, unstable): below every other score
+WORST_SCORE = -1.0
+#: weights of the graded score's penalties (each term within [0, 1] before its weight)
+DRIFT_WEIGHT = 0.25
+DEPTH_WEIGHT = 0.1
+
+
+def graded_scores(res, protocol=None) -> np.ndarray:
+    """(N,) a graded score of each judged grasp (an :class:`~evograsp.sim.evaluate.ObjectResult`) within
+    [−1, 1], from what protocol v2 measures, not only pass/fail.
+
+    Per push direction: 0 if it failed, else 1 − displacement / the limit, times 1 − rotation / the limit
+    (when the protocol tests rotation) — a grasp that holds the object still scores higher than one that
+    barely holds. Their mean over the six directions, minus ``DRIFT_WEIGHT`` × each of the squeeze's and the
+    approach's drift (as a share of the squeeze-drift limit, at most 1) and ``DEPTH_WEIGHT`` × the depth
+    as a share of the admissible bound. Depth only ever lowers the score: a grasp pressed deeper is never
+    ranked above the same grasp less deep. Inadmissible, invalid or unstable grasps score
+    :data:`WORST_SCORE`, below any grasp the judge accepts.
+    """
+    from evograsp.sim import get_protocol
+
+    p = get_protocol(protocol if protocol is not None else res.protocol)
+    held = np.asarray(res.directions, dtype=bool)
+    disp = np.nan_to_num(np.asarray(res.displacement_mm, dtype=np.float64), nan=np.inf)
+    q = np.clip(1.0 - disp / (p.max_displacement * 1000.0), 0.0, 1.0)
+    if p.max_rotation:
+        rot = np.nan_to_num(np.asarray(res.rotation_deg, dtype=np.float64), nan=np.inf)
+        q = q * np.clip(1.0 - rot / np.degrees(p.max_rotation), 0.0, 1.0)
+    hold = (q * held).mean(1)
+    drift_lim = (p.max_squeeze_drift or p.max_displacement) * 1000.0
+
+    def share(x) -> np.ndarray:
+        x = np.nan_to_num(np.asarray(x, dtype=np.float64), nan=drift_lim)
+        return np.clip(np.abs(x) / drift_lim, 0.0, 1.0)
+
+    pen = np.asarray(res.pen_mm, dtype=np.float64)
+    pen_lim = (p.max_penetration or 0.005) * 1000.0
+    depth = np.clip(np.nan_to_num(pen, nan=pen_lim) / pen_lim, 0.0, 1.0)
+    score = hold - DRIFT_WEIGHT * (share(res.squeeze_drift_mm) + share(res.approach_drift_mm)) - DEPTH_WEIGHT * depth
+    refused = ~np.asarray(res.admissible, dtype=bool) | ~np.asarray(res.valid, dtype=bool)
+    refused |= np.asarray(res.unstable, dtype=bool) | np.isnan(pen)
+    return np.where(refused, WORST_SCORE, np.maximum(score, WORST_SCORE + 1e-3))
+
+
+def graded_preferred(
+    success: torch.Tensor, score: torch.Tensor, k: int, bottom: float = 0.5, rest: int = UNLABELLED
+) -> torch.Tensor:
+    """Labels from graded scores: +1 for the (at most) k successful grasps with the highest score; −1
+    for every grasp that failed and for the successful ones in the batch's lowest ``bottom`` share of
+    scores; ``rest`` (default: left out) for the successful grasps between. Ties keep sample order."""
+    labels = torch.full(success.shape, NOT_PREFERRED, dtype=torch.long)
+    idx = torch.nonzero(success).flatten()
+    if len(idx):
+        labels[idx] = rest
+        cut = torch.quantile(score.double(), bottom) if 0 < bottom < 1 else None
+        if cut is not None:
+            labels[idx[score[idx].double() <= cut]] = NOT_PREFERRED
+        best = idx[torch.argsort(-score[idx], stable=True)[:k]]
+        labels[best] = PREFERRED
+    return labels
+
+
 class SimPreference:
-    """Labels from the MuJoCo shake test (the default protocol unless given)."""
+    """Labels from the MuJoCo shake test (the default protocol unless given).
+
+    ``rule="top-k"`` (the anchor): the ≤ k successful grasps with the lowest penetration are preferred,
+    the rest not (``rest``). ``rule="graded"``: the successful grasps are ranked by
+    :func:`graded_scores` (how still they hold the object, the drifts, then depth — never rewarded),
+    the ≤ k best are preferred, failures and the batch's lower half of scores are not, the others are
+    left out (:func:`graded_preferred`). Either way ``info["score"]`` carries the graded score.
+    """
 
     name = "sim"
 
-    def __init__(self, top_k: int = 5, protocol=None, workers: int | None = None, rest: int = NOT_PREFERRED):
+    def __init__(
+        self,
+        top_k: int = 5,
+        protocol=None,
+        workers: int | None = None,
+        rest: int = NOT_PREFERRED,
+        rule: str = "top-k",
+    ):
         from evograsp.sim import get_protocol
 
         if rest not in (NOT_PREFERRED, UNLABELLED):
             raise InputError("the successful grasps outside the top k are either not preferred (-1) or left out (0)")
         if top_k < 1:
             raise InputError(f"top_k (the most grasps preferred per batch) must be at least 1, got {top_k}")
+        if rule not in LABEL_RULES:
+            raise InputError(f"label rule must be one of {', '.join(LABEL_RULES)}, got {rule!r}")
         self.top_k = top_k
         self.rest = rest
+        self.rule = rule
         self.protocol = get_protocol(protocol)
         self.workers = workers
 
@@ -83,12 +164,19 @@ class SimPreference:
         from evograsp.sim import evaluate_object
 
         res = evaluate_object(obj, poses, protocol=self.protocol, workers=self.workers, progress=False)
+        return self.labels_of(res)
+
+    def labels_of(self, res) -> Labels:
+        """The labels of a judged batch (an :class:`~evograsp.sim.evaluate.ObjectResult`)."""
         success = torch.as_tensor(res.suc6, dtype=torch.bool)
         pen = torch.as_tensor(res.pen_mm, dtype=torch.float32)
+        score = torch.as_tensor(graded_scores(res, self.protocol), dtype=torch.float32)
+        if self.rule == "graded":
+            labels = graded_preferred(success, score, self.top_k)
+        else:
+            labels = top_k_preferred(success, pen, self.top_k, self.rest)
         return Labels(
-            top_k_preferred(success, pen, self.top_k, self.rest),
-            success,
-            {"pen_mm": pen, "suc1": torch.as_tensor(res.suc1, dtype=torch.bool)},
+            labels, success, {"pen_mm": pen, "suc1": torch.as_tensor(res.suc1, dtype=torch.bool), "score": score}
         )
 
 
@@ -158,8 +246,11 @@ class RegionPreference:
         base = self.base(obj, poses)
         ok = ~touching if base.success is None else base.success & ~touching
         if isinstance(self.base, SimPreference) and base.success is not None:
-            # touching grasps are outside ``ok``, so top_k_preferred already marks them not preferred
-            labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.rest)
+            # touching grasps are outside ``ok``, so either rule already marks them not preferred
+            if self.base.rule == "graded":
+                labels = graded_preferred(ok, base.info["score"], self.base.top_k, bottom=0.0, rest=self.rest)
+            else:
+                labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.rest)
         else:
             labels = torch.where(touching, torch.full_like(base.labels, NOT_PREFERRED), base.labels)
         # the goal is holding without touching: Suc.6 alone falls as grasps leave the (often easiest)
@@ -186,15 +277,15 @@ class CallablePreference:
 PREFERENCE_SPECS = "sim, human or region:sphere:x,y,z,r / region:box:x0,y0,z0,x1,y1,z1"
 
 
-def parse_preference(spec: str, store: str | Path | None = None, top_k: int = 5):
+def parse_preference(spec: str, store: str | Path | None = None, top_k: int = 5, rule: str = "top-k"):
     """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
     within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``)."""
     if store is not None and spec != "human":
         raise InputError(f"--store (a labelling store) is read with --preference human only, not with '{spec}'")
     if spec == "sim":
-        return SimPreference(top_k=top_k)
+        return SimPreference(top_k=top_k, rule=rule)
     if spec.startswith("region:"):
-        return RegionPreference(Region.parse(spec[len("region:") :]), SimPreference(top_k=top_k))
+        return RegionPreference(Region.parse(spec[len("region:") :]), SimPreference(top_k=top_k, rule=rule))
     if spec == "human":
         if store is None:
             raise InputError("--preference human reads labels from a labelling store: pass --store DB")

@@ -42,7 +42,7 @@ class BatchSource(Protocol):
 def label_sample(source: PreferenceSource, objects: Sequence[GraspObject], res: SampleResult) -> Labels:
     """Labels of a sample of several objects from ``source``, object by object, joined in sample order;
     ``success`` and ``goal`` only where the source gives them for every object."""
-    labels, success, pens, goals = [], [], [], []
+    labels, success, pens, goals, scores = [], [], [], [], []
     for k, obj in enumerate(objects):
         lab = source(obj, res.poses[res.obj_index == k])
         labels.append(lab.labels)
@@ -52,7 +52,11 @@ def label_sample(source: PreferenceSource, objects: Sequence[GraspObject], res: 
             pens.append(lab.info["pen_mm"])
         if lab.goal is not None:
             goals.append(lab.goal)
+        if "score" in lab.info:
+            scores.append(lab.info["score"])
     info = {"pen_mm": torch.cat(pens)} if pens else {}
+    if len(scores) == len(objects):
+        info["score"] = torch.cat(scores)
 
     def every(parts: list[torch.Tensor]) -> torch.Tensor | None:
         return torch.cat(parts) if len(parts) == len(objects) else None

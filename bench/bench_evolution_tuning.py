@@ -1,0 +1,96 @@
+"""Choosing the evolution defaults on tuning objects only (``evograsp.benchmarks.evolution.TUNING_SET``:
+MultiDex training objects and procedural training objects, never an evaluation object).
+
+    python bench/bench_evolution_tuning.py --out /tmp/tuning --objects 4 --rounds 6 --seeds 0,1 \\
+        --config base= --config graded=labels=graded,top_k=8 --config project=project=30
+
+Each ``--config NAME=key=value,...`` overrides :class:`~evograsp.hpo.config.EvolveConfig` fields (the
+rest are the defaults); every configuration runs the evolution curve on the same tuning objects and
+seeds and one line per configuration is printed and written to ``<out>/tuning.jsonl``: held-out Suc.6
+gain (mean ± SE over seeds, each seed's), Pen. change, the training batches' success, collapses.
+Sized for a shared 2-core machine: one torch thread, one simulation worker.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+
+def parse_config(text: str) -> tuple[str, dict]:
+    from evograsp.hpo.config import EvolveConfig
+
+    name, _, body = text.partition("=")
+    fields = {f.name: f for f in dataclasses.fields(EvolveConfig)}
+    over = {}
+    for item in filter(None, body.split(",")):
+        key, _, val = item.partition("=")
+        default = getattr(EvolveConfig(), key) if key in fields else None
+        if key not in fields:
+            raise SystemExit(f"unknown EvolveConfig field {key!r}")
+        if isinstance(default, bool):
+            over[key] = val.lower() in ("1", "true", "yes")
+        elif isinstance(default, int):
+            over[key] = int(val)
+        elif isinstance(default, float) or default is None:
+            over[key] = None if val == "none" else float(val)
+        else:
+            over[key] = val
+    return name, over
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--objects", type=int, default=4)
+    ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--num", type=int, default=32)
+    ap.add_argument("--eval-num", type=int, default=32)
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--config", action="append", default=[], help="NAME=key=value,... (repeatable)")
+    ap.add_argument("--model", default=None, help="consistency model (default: shipped)")
+    args = ap.parse_args()
+
+    import torch
+
+    torch.set_num_threads(1)
+    from evograsp.benchmarks.evolution import evolution_curve, evolution_objects
+    from evograsp.hpo.config import EvolveConfig
+    from evograsp.models.shipped import shipped_model_path
+
+    cm = args.model or str(shipped_model_path("consistency"))
+    objs = evolution_objects("tuning", limit=args.objects)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    args.out.mkdir(parents=True, exist_ok=True)
+    for text in args.config or ["base="]:
+        name, over = parse_config(text)
+        cfg = EvolveConfig(rounds=args.rounds, num=args.num, eval_num=args.eval_num, **over)
+        t0 = time.perf_counter()
+        data = evolution_curve(cm, objs, args.out / name, cfg, workers=1, seeds=seeds, object_set="tuning")
+        row = {
+            "config": name,
+            "overrides": over,
+            "objects": data["objects"],
+            "rounds": args.rounds,
+            "seeds": seeds,
+            "suc6_start": data["suc6"][0],
+            "suc6_end": data["suc6"][-1],
+            "suc6_gain": data["suc6_gain"],
+            "suc6_gain_se": data["suc6_gain_se"],
+            "suc6_gain_per_seed": data["suc6_gain_per_seed"],
+            "pen_start": data["pen_mm"][0],
+            "pen_change_mm": data["pen_change_mm"],
+            "train_suc6": data["train_suc6"],
+            "collapses": data["collapses"],
+            "seconds": time.perf_counter() - t0,
+        }
+        with (args.out / "tuning.jsonl").open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
