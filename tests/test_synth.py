@@ -171,3 +171,20 @@ def test_self_improvement_rounds_synthesise_train_evaluate_and_resume(tmp_path):
 
     card = (export_model(tmp_path / "run" / "round1" / "cm", tmp_path / "shipped", "cmd") / "MODEL_CARD.md").read_text()
     assert "round1/synth/grasps.safetensors" in card and "Started from" in card and "checkpoints/consistency" in card
+
+
+@pytest.mark.slow
+def test_synth_makes_and_verifies_leap_grasps_with_the_optimizer(tmp_path):
+    objs = procedural_objects("train", 1, tmp_path / "meshes")  # a box
+    cfg = SynthConfig(num=8, proposers=("optimizer",), hand="leap", optimizer_steps=150, seed=0)
+    res = synthesize(objs, tmp_path / "run", cfg, workers=1, show_progress=False)
+    shard = GraspSet.load(next((tmp_path / "run" / "objects").glob("*.safetensors")))
+    assert shard.hand == "leap" and shard.poses.shape == (8, 25)
+    assert {"energy.total", "energy.force_closure", "energy.penetration"} <= set(shard.extras)
+    assert res.summary["proposers"]["optimizer"]["proposed"] == 8
+    kept = load_dataset("grasps", tmp_path / "run" / "grasps.safetensors")
+    assert kept.hand == "leap" and len(kept) == res.summary["kept"] >= 1
+    with pytest.raises(InputError, match="model proposer"):
+        SynthConfig(hand="leap")
+    with pytest.raises(InputError):
+        SynthConfig(hand="robotiq", proposers=("optimizer",))

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import torch
 
 from evograsp.hand import HandModel
-from evograsp.pose import JOINTS, TRANS
+from evograsp.pose import TRANS
 
 #: defaults chosen on MultiDex *training* objects (bench/bench_guidance.py, docs/GENERATION.md)
 PROJECT_STEPS = 30
@@ -41,13 +41,13 @@ def project_out(
     near: float = NEAR,
     contact_weight: float = CONTACT_WEIGHT,
 ) -> torch.Tensor:
-    """Poses (B, 33) moved out of the object by ``steps`` Adam steps (see the module docstring)."""
+    """Poses (B, 9 + the hand's joints) moved out of the object by ``steps`` Adam steps (module docstring)."""
     if steps <= 0 or len(poses) == 0:
         return poses
     dtype = hand.dtype
     base = poses.detach().to(dtype)
     t = base[:, TRANS].clone().requires_grad_(True)
-    q = base[:, JOINTS].clone().requires_grad_(True)
+    q = base[:, 9:].clone().requires_grad_(True)  # any hand's joints (JOINTS is the ShadowHand's)
     rot = base[:, 3:9]
     opt = torch.optim.Adam([{"params": [t], "lr": LR_TRANSLATION}, {"params": [q], "lr": LR_JOINTS}])
     best = base.clone()

@@ -74,6 +74,9 @@ class SynthConfig(JsonConfig):
             raise InputError("each --proposer once")
         if self.steps < 1 or self.project_steps < 0 or self.optimizer_steps < 1:
             raise InputError("--steps and --optimizer-steps must be positive, --project ≥ 0")
+        from evograsp.hand.registry import get_hand
+
+        get_hand(self.hand)  # an unknown hand is one line here, before anything is written
         if self.hand != "shadow" and "model" in self.proposers:
             raise InputError(
                 f"the model proposer makes ShadowHand grasps; for --hand {self.hand} use --proposer optimizer"
@@ -127,7 +130,7 @@ class _Proposers:
         if self._hand is None:
             from evograsp.hand import load_hand
 
-            self._hand = load_hand() if self.cfg.hand == "shadow" else load_hand(hand=self.cfg.hand)
+            self._hand = load_hand(hand=self.cfg.hand)
         return self._hand
 
     def propose(self, proposer: str, obj, name: str) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -180,9 +183,8 @@ def _judge(cfg: SynthConfig, items: list[tuple], workers, backend) -> dict:
         refs.append(ObjectRef(so.name, so.mesh, so.scale))
         poses.append(p)
         index.append(torch.full((len(p),), k, dtype=torch.long))
-    grasps = GraspSet(torch.cat(poses), torch.cat(index), refs)
-    kw = {} if cfg.hand == "shadow" else {"hand": cfg.hand}
-    res = evaluate_set(grasps, protocol=cfg.protocol or None, workers=workers, progress=False, backend=backend, **kw)
+    grasps = GraspSet(torch.cat(poses), torch.cat(index), refs, hand=cfg.hand)
+    res = evaluate_set(grasps, protocol=cfg.protocol or None, workers=workers, progress=False, backend=backend)
     return res.objects
 
 
@@ -209,6 +211,7 @@ def _write_shard(out: Path, cfg: SynthConfig, so: SynthObject, poses, proposer_i
             "propose_cpu_s": float(cpu),
             "error": result.error,
         },
+        hand=cfg.hand,
     )
     return shard.save(_shard_path(out, so.name))
 
@@ -371,6 +374,7 @@ def collect(out: Path, objects: list[SynthObject], cfg: SynthConfig, skipped: di
             refs,
             common,
             info={"synth": cfg.to_dict(), "proposers": list(cfg.proposers), "kind": "evograsp.synth"},
+            hand=cfg.hand,
         )
         kept.save(out / GRASPS_FILE)
     n_kept = sum(p["kept"] for p in per.values())
