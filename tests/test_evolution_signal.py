@@ -90,7 +90,9 @@ def test_graded_labels_prefer_the_best_scores_and_reject_failures_and_the_lower_
     got = pref.labels_of(judged(3, pen_mm=[2.0, 1.0, 3.0], suc6=[True, True, False]))
     assert got.labels.tolist() == [-1, 1, -1] and "score" in got.info
     # the anchor rule is still there, ranking by depth; an unknown rule is refused
-    assert SimPreference(top_k=1).labels_of(judged(2, pen_mm=[2.0, 1.0])).labels.tolist() == [-1, 1]
+    anchor = SimPreference(top_k=1, rule="top-k")
+    assert anchor.labels_of(judged(2, pen_mm=[2.0, 1.0])).labels.tolist() == [-1, 1]
+    assert (SimPreference().rule, SimPreference().top_k) == (EvolveConfig().labels, EvolveConfig().top_k)
     with pytest.raises(InputError, match="label rule"):
         SimPreference(rule="depth")
 
@@ -225,3 +227,4 @@ def test_bench_runs_several_seeds_in_one_invocation_and_reports_each(tmp_path, m
         )
         assert cfg["seed"] == s
     assert "per seed" in (tmp_path / "out" / "evolution.md").read_text()
+    assert (tmp_path / "out" / "evolution_seeds.png").is_file()

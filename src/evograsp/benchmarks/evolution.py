@@ -270,7 +270,24 @@ def evolution_curve(
         ],
     )
     plot_evolution(data, Path(out) / f"{name}.png")
+    plot_seed_curve(data, Path(out) / f"{name}_seeds.png")
     return data
+
+
+def plot_seed_curve(data: dict, path: Path) -> Path:
+    """Held-out Suc.6 per round: the mean over seeds with its standard error as error bars, each seed thin."""
+    fig, ax = pyplot().subplots(figsize=(5.5, 3.6))
+    for v in data.get("per_seed", {}).values():
+        ax.plot(range(len(v["suc6"])), v["suc6"], color="0.75", lw=0.8)
+    suc = data["suc6"]
+    ax.errorbar(range(len(suc)), suc, yerr=data.get("suc6_se"), fmt="o-", capsize=3, lw=2, label="mean ± SE")
+    ax.set_xlabel("round")
+    ax.set_ylabel("held-out Suc.6")
+    gains = ", ".join(f"{g:+.3f}" for g in data.get("suc6_gain_per_seed", []))
+    ax.set_title(f"{data['benchmark']}: {len(data.get('seeds', [0]))} seed(s), gains {gains}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
 
 
 def compare_degraded(degraded: dict, original: dict, out: Path) -> dict:

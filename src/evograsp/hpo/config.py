@@ -95,14 +95,15 @@ class EvolveConfig:
     #: how the shake test's outcomes become labels (:class:`~evograsp.hpo.preferences.SimPreference`):
     #: "top-k" (the anchor: the ≤ top_k successful grasps of least depth preferred, all others not) or
     #: "graded" (successful grasps ranked by the graded score of v2's measurements, the ≤ top_k best
-    #: preferred, failures and the batch's lower half not, the rest left out)
-    labels: str = "top-k"
-    #: the most grasps preferred per object and batch
-    top_k: int = 5
+    #: preferred, failures and the batch's lower half not, the rest left out). Graded with top_k 8 since
+    #: 2026-12-15, chosen on tuning objects only (docs/EVOLUTION.md "Honest selection")
+    labels: str = "graded"
+    #: the most grasps preferred per object and batch (the anchor's: 5)
+    top_k: int = 8
     #: projection steps out of the object (``GraspSampler(project_steps=…)``) applied to the poses that
     #: are labelled and judged held-out — what the ``grasp`` command outputs; the scored transitions are
-    #: the raw sampled ones either way (0: judge the raw samples)
-    project: int = 0
+    #: the raw sampled ones either way (0: judge the raw samples, the behaviour before 2026-12-15)
+    project: int = 30
     #: collapse of the training batches: a round whose batch's goal rate falls more than this many
     #: standard errors of the difference below the first round's (the starting model's sample) rolls the
     #: adapter back to the one before the last update, resets Adam and multiplies the lr by

@@ -1,7 +1,8 @@
 """Preference sources behind one interface: ``source(obj, poses) -> Labels``.
 
-* :class:`SimPreference` — the anchor rule: up to ``top_k`` (5) grasps that pass all six shake
-  directions, those with the lowest penetration, are preferred; all others are not.
+* :class:`SimPreference` — the shake test: the ``graded`` rule (the default: the grasps that pass all six
+  directions ranked by a graded score of v2's measurements) or the anchor's ``top-k`` rule (up to
+  ``top_k`` passing grasps of lowest penetration preferred, all others not).
 * :class:`RegionPreference` — a geometric wish (no hand contact within a region of the object, the
   paper's camera-lens example) on top of a base source: grasps touching the region are never preferred.
 * :class:`CallablePreference` — any user function ``(obj, poses) -> labels``.
@@ -129,6 +130,7 @@ def graded_preferred(
 class SimPreference:
     """Labels from the MuJoCo shake test (the default protocol unless given).
 
+    ``top_k`` and ``rule`` default to :class:`~evograsp.hpo.config.EvolveConfig`'s (graded, 8).
     ``rule="top-k"`` (the anchor): the ≤ k successful grasps with the lowest penetration are preferred,
     the rest not (``rest``). ``rule="graded"``: the successful grasps are ranked by
     :func:`graded_scores` (how still they hold the object, the drifts, then depth — never rewarded),
@@ -140,13 +142,18 @@ class SimPreference:
 
     def __init__(
         self,
-        top_k: int = 5,
+        top_k: int | None = None,
         protocol=None,
         workers: int | None = None,
         rest: int = NOT_PREFERRED,
-        rule: str = "top-k",
+        rule: str | None = None,
     ):
+        from evograsp.hpo.config import EvolveConfig
         from evograsp.sim import get_protocol
+
+        # the rule and k default to the evolution's settings, so every caller labels the same way
+        top_k = EvolveConfig.top_k if top_k is None else top_k
+        rule = EvolveConfig.labels if rule is None else rule
 
         if rest not in (NOT_PREFERRED, UNLABELLED):
             raise InputError("the successful grasps outside the top k are either not preferred (-1) or left out (0)")
@@ -247,7 +254,7 @@ class RegionPreference:
         ok = ~touching if base.success is None else base.success & ~touching
         if isinstance(self.base, SimPreference) and base.success is not None:
             # touching grasps are outside ``ok``, so either rule already marks them not preferred
-            if self.base.rule == "graded":
+            if self.base.rule == "graded" and "score" in base.info:
                 labels = graded_preferred(ok, base.info["score"], self.base.top_k, bottom=0.0, rest=self.rest)
             else:
                 labels = top_k_preferred(ok, base.info["pen_mm"], self.base.top_k, self.rest)
@@ -277,7 +284,7 @@ class CallablePreference:
 PREFERENCE_SPECS = "sim, human or region:sphere:x,y,z,r / region:box:x0,y0,z0,x1,y1,z1"
 
 
-def parse_preference(spec: str, store: str | Path | None = None, top_k: int = 5, rule: str = "top-k"):
+def parse_preference(spec: str, store: str | Path | None = None, top_k: int | None = None, rule: str | None = None):
     """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
     within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``)."""
     if store is not None and spec != "human":
