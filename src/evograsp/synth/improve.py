@@ -122,7 +122,8 @@ def self_improve(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "improve_config.json"
-    if path.exists() and ImproveConfig.from_dict(read_json(path)) != cfg:
+    # more (or fewer) rounds continue the same run; any other setting would mix two runs
+    if path.exists() and dataclasses.replace(ImproveConfig.from_dict(read_json(path)), rounds=cfg.rounds) != cfg:
         raise InputError(f"{out} holds self-improvement rounds with other settings: use another --out")
     cfg.save(path)
     curve = [_evaluated(evaluate, cm, teacher, out / "round0" / "eval", 0)]
