@@ -96,6 +96,8 @@ def run(
     objs = test_objects(root, sz.objects)
     if evolution_objects == "multidex":  # the benchmarks' set before 2026-12-16: the first MultiDex test objects
         evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
+    elif not set(only) & {"evolution", "degraded", "region"}:
+        evo_objs = []  # loaded only for the benchmarks that evolve on them
     else:
         evo_objs = evolution.evolution_objects(
             evolution_objects, root, dexgraspnet_root, limit=min(EVOLUTION_OBJECTS, sz.objects or EVOLUTION_OBJECTS)
