@@ -184,6 +184,9 @@ def test_synth_makes_and_verifies_leap_grasps_with_the_optimizer(tmp_path):
     assert res.summary["proposers"]["optimizer"]["proposed"] == 8
     kept = load_dataset("grasps", tmp_path / "run" / "grasps.safetensors")
     assert kept.hand == "leap" and len(kept) == res.summary["kept"] >= 1
+    from evograsp.data.check import check_grasps
+
+    assert check_grasps(kept)["num_grasps"] == len(kept)  # data check reads another hand's file
     with pytest.raises(InputError, match="model proposer"):
         SynthConfig(hand="leap")
     with pytest.raises(InputError):

@@ -27,7 +27,7 @@ def _stats(pen: torch.Tensor, contacts: torch.Tensor, viol: torch.Tensor) -> dic
 def check_grasps(grasps: GraspSet, batch: int = 512) -> dict:
     """Per object and overall: grasp count, median / 95th-percentile max penetration (mm), share of
     grasps with ≥ 3 contact candidates within 5 mm, joint-limit violations (before clamping)."""
-    hand = load_hand()
+    hand = load_hand(hand=grasps.hand)  # the set's own hand (a LEAP file has 25-number poses)
     viol_all = grasps.extras.get("limit_violation", torch.zeros(len(grasps)))
     objects, pens, cons, viols = {}, [], [], []
     for k in progress(range(len(grasps.objects)), desc="checking objects", unit="obj"):
