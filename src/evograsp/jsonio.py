@@ -65,3 +65,12 @@ class JsonConfig:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Self:
         return cls.from_dict(read_json(path))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Self:
+        """A flat config from its dict: an unknown key is an :class:`InputError` (a nested config
+        overrides this to rebuild its parts)."""
+        unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise InputError(f"{cls.__name__}: unknown settings {', '.join(unknown)}")
+        return cls(**d)

@@ -208,19 +208,26 @@ def load_hand(
     sb, sp, sn = geometry.sample_surface(geoms, n_surface, seed, n_forearm=min(128, n_surface // 8))
     cb, cp = geometry.contact_candidates(geoms, tree.body_names)
     kb, kp, mask = geometry.keypoints(geoms, tree.body_names)
-    rng = model.jnt_range[jids]
-    kpts = HandPoints.build(kb, kp, None, dtype)
     # MuJoCo stores geoms grouped by body, so the keypoints are already sorted and the pair mask holds.
+    return _assemble(tree, model.jnt_range[jids], (sb, sp, sn), (cb, cp), (kb, kp, mask), geoms, dtype)
+
+
+def _assemble(tree, ranges, surface, contacts, keypoints, geoms, dtype, **names) -> HandModel:
+    """The :class:`HandModel` of a loaded tree, joint ranges (J, 2) and point sets (body, local[, normal]);
+    the keypoints must come sorted by body (their pair mask indexes them as given)."""
+    kb, kp, mask = keypoints
+    kpts = HandPoints.build(kb, kp, None, dtype)
     assert torch.equal(kpts.body, torch.as_tensor(kb))
     return HandModel(
         tree=tree.to(dtype),
-        joint_lower=torch.tensor(rng[:, 0], dtype=dtype),
-        joint_upper=torch.tensor(rng[:, 1], dtype=dtype),
-        surface=HandPoints.build(sb, sp, sn, dtype),
-        contacts=HandPoints.build(cb, cp, None, dtype),
+        joint_lower=torch.tensor(ranges[:, 0], dtype=dtype),
+        joint_upper=torch.tensor(ranges[:, 1], dtype=dtype),
+        surface=HandPoints.build(*surface, dtype),
+        contacts=HandPoints.build(*contacts, None, dtype),
         keypoints=kpts,
         keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
         geoms=tuple(geoms),
+        **names,
     )
 
 
@@ -268,19 +275,15 @@ def _load_any(desc: HandDescription, n_surface: int, seed: int, dtype: torch.dty
     finger = []  # a finger is a subtree hanging from the root
     for i, p in enumerate(tree.parent):
         finger.append(-1 if p < 0 else (i if p == 0 else finger[p]))
-    kb, kp, mask = geometry.keypoints_any(db, dp, tuple(finger))
-    kpts = HandPoints.build(kb, kp, None, dtype)
-    assert torch.equal(kpts.body, torch.as_tensor(kb))  # keypoints_any emits them by body already
-    rng = model.jnt_range[jids]
-    return HandModel(
-        tree=tree.to(dtype),
-        joint_lower=torch.tensor(rng[:, 0], dtype=dtype),
-        joint_upper=torch.tensor(rng[:, 1], dtype=dtype),
-        surface=HandPoints.build(sb, sp, sn, dtype),
-        contacts=HandPoints.build(cb, cp, None, dtype),
-        keypoints=kpts,
-        keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
-        geoms=tuple(geoms),
+    kb, kp, mask = geometry.keypoints_any(db, dp, tuple(finger))  # emitted by body already
+    return _assemble(
+        tree,
+        model.jnt_range[jids],
+        (sb, sp, sn),
+        (cb, cp),
+        (kb, kp, mask),
+        geoms,
+        dtype,
         joint_names=desc.joint_names,
         mjcf_joint_names=desc.mjcf_joint_names,
         description=desc,

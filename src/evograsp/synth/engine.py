@@ -82,14 +82,6 @@ class SynthConfig(JsonConfig):
                 f"the model proposer makes ShadowHand grasps; for --hand {self.hand} use --proposer optimizer"
             )
 
-    @staticmethod
-    def from_dict(d: dict) -> SynthConfig:
-        names = {f.name for f in dataclasses.fields(SynthConfig)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise InputError(f"synth config: unknown settings {', '.join(unknown)}")
-        return SynthConfig(**d)
-
 
 @dataclass
 class SynthResult:

@@ -55,13 +55,6 @@ class ImproveConfig(JsonConfig):
         if self.procedural_first < 0 or self.procedural_per_round < 0:
             raise InputError("procedural object counts must be non-negative")
 
-    @staticmethod
-    def from_dict(d: dict) -> ImproveConfig:
-        names = {f.name for f in dataclasses.fields(ImproveConfig)}
-        if set(d) - names:
-            raise InputError(f"improve config: unknown settings {', '.join(sorted(set(d) - names))}")
-        return ImproveConfig(**d)
-
 
 def round_objects(cfg: ImproveConfig, r: int, meshes: list[SynthObject], mesh_dir: Path) -> list[SynthObject]:
     """The objects of round ``r``: the meshes and the first procedural ones in round 1, new ones after."""
