@@ -59,11 +59,6 @@ def object_sets(root=None, dexgraspnet_root=None, heldout: int = HELDOUT_PROCEDU
     return sets
 
 
-def _gt_subset(gt: GraspSet, num: int) -> GraspSet:
-    keep = torch.cat([gt.indices_of(k)[:num] for k in range(len(gt.objects))])
-    return gt.subset(keep.sort().values)
-
-
 def _set_row(summary: dict, times: list[float] | None) -> dict:
     per_obj = summary["objects"]
     return {
@@ -119,7 +114,7 @@ def generalization(
             s = evaluate_set(grasps, protocol=proto, workers=workers, progress=False).summary()
             row[label] = _set_row(s, times)
         if gt is not None:
-            s = evaluate_set(_gt_subset(gt, num), protocol=protocol, workers=workers, progress=False).summary()
+            s = evaluate_set(gt.first_per_object(num), protocol=protocol, workers=workers, progress=False).summary()
             row["ground_truth"] = _set_row(s, None)
         results[set_name] = row
     timing = _teacher_timing(teacher, all_objects[:teacher_timed], num, teacher_steps, seed)

@@ -25,12 +25,7 @@ def load_dataset(fmt: str, root: str | Path, split: str = "all", limit: int | No
         if split != "all":
             raise InputError(f"a canonical grasp file has no '{split}' split (use --split all)")
         grasps = GraspSet.load(root)
-        if limit:
-            import torch
-
-            keep = torch.cat([grasps.indices_of(k)[:limit] for k in range(len(grasps.objects))])
-            grasps = grasps.subset(keep.sort().values)
-        return grasps
+        return grasps.first_per_object(limit) if limit else grasps
     if not root.is_dir():
         raise InputError(f"data root not found: {root}")
     loaders = {"multidex": load_multidex, "dexgraspnet": load_dexgraspnet, "dga": load_dga}

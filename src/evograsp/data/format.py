@@ -91,6 +91,11 @@ class GraspSet:
             self.hand,
         )
 
+    def first_per_object(self, n: int) -> GraspSet:
+        """The first ``n`` grasps of each object, in file order."""
+        keep = torch.cat([self.indices_of(k)[:n] for k in range(len(self.objects))])
+        return self.subset(keep.sort().values)
+
     def counts(self) -> list[int]:
         return torch.bincount(self.object_index, minlength=len(self.objects)).tolist()
 

@@ -245,20 +245,21 @@ def _decompose(so: SynthObject) -> str | None:
 def prepare_objects(objects: list[SynthObject], workers: int) -> dict[str, str]:
     """Decompose the objects in ``workers`` processes before the run (the judge's main-process step
     that would otherwise leave the workers idle); name → error of those that cannot be used."""
-    errors = {}
-    if workers <= 1 or len(objects) <= 1:
-        results = map(_decompose, objects)
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+    import contextlib
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(min(workers, len(objects)), mp_context=multiprocessing.get_context("spawn"))
-        results = pool.map(_decompose, objects)
-    for so, err in zip(objects, progress(results, desc="preparing objects", total=len(objects), unit="obj")):
-        if err:
-            errors[so.name] = err
-    if workers > 1 and len(objects) > 1:
-        pool.shutdown()
+    errors = {}
+    with contextlib.ExitStack() as stack:
+        if workers <= 1 or len(objects) <= 1:
+            results = map(_decompose, objects)
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            pool = stack.enter_context(ProcessPoolExecutor(min(workers, len(objects)), mp_context=ctx))
+            results = pool.map(_decompose, objects)
+        for so, err in zip(objects, progress(results, desc="preparing objects", total=len(objects), unit="obj")):
+            if err:
+                errors[so.name] = err
     return errors
 
 
