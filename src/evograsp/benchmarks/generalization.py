@@ -21,7 +21,7 @@ from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.models import GraspModel
 from evograsp.objects import load_object
 from evograsp.paths import cache_dir, find_data
-from evograsp.sampling import DEFAULT_PROJECT_STEPS, GraspSampler
+from evograsp.sampling import DEFAULT_OVERSAMPLE, DEFAULT_PROJECT_STEPS, GraspSampler
 
 HELDOUT_PROCEDURAL = 20
 #: objects the teacher is timed on (timing only: 100 guided steps cost about a minute an object)
@@ -82,6 +82,7 @@ def generalization(
     workers: int | None = None,
     steps: int = 4,
     project: int = DEFAULT_PROJECT_STEPS,
+    oversample: int = DEFAULT_OVERSAMPLE,
     heldout: int = HELDOUT_PROCEDURAL,
     multidex: int | None = None,
     root=None,
@@ -94,7 +95,7 @@ def generalization(
 
     version = protocol_version(protocol)
     sets = object_sets(root, dexgraspnet_root, heldout, multidex)
-    sampler = GraspSampler(GraspModel.from_pretrained(cm), project_steps=project)
+    sampler = GraspSampler(GraspModel.from_pretrained(cm), project_steps=project, oversample=oversample)
     results, all_objects = {}, []
     for set_name, (refs, gt) in sets.items():
         objs = [load_object(r.mesh, r.scale, name=r.name) for r in refs]
@@ -124,7 +125,14 @@ def generalization(
         "benchmark": "generalization",
         "protocol": version,
         "model": cm,
-        "config": {"num": num, "steps": steps, "project": project, "seed": seed, "heldout": heldout},
+        "config": {
+            "num": num,
+            "steps": steps,
+            "project": project,
+            "oversample": oversample,
+            "seed": seed,
+            "heldout": heldout,
+        },
         "sets": results,
         "unseen": _unseen(results),
         "timing": timing,
@@ -184,8 +192,10 @@ def tables(data: dict) -> list[Table]:
             ["unseen (mean of sets)", label, u[label]["suc6"], u[label]["suc1"], u[label]["pen_mm"], "", "", ""]
         )
     cfg, t = data["config"], data["timing"]
+    k = cfg.get("oversample", 1)  # results written before the option had none
+    generator = f"CM-{cfg['steps']} guided + project {cfg['project']}" + (f", best of {k}×" if k > 1 else "")
     title = (
-        f"Generalization: CM-{cfg['steps']} guided + project {cfg['project']}, {cfg['num']} grasps per object, "
+        f"Generalization: {generator}, {cfg['num']} grasps per object, "
         f"protocol {data['protocol']} (v1 on the same grasps)"
     )
     speed = Table(
@@ -193,7 +203,7 @@ def tables(data: dict) -> list[Table]:
         ["generator", "time / object (s)", "speed-up"],
         [
             [f"teacher DDPM-{t['teacher_steps']} guided", t["teacher_time_per_object_s"], "1×"],
-            [f"CM-{cfg['steps']} guided + project {cfg['project']}", t["cm_time_per_object_s"], f"{t['speedup']:.1f}×"],
+            [generator, t["cm_time_per_object_s"], f"{t['speedup']:.1f}×"],
         ],
     )
     cols = ["set", "judge", "Suc.6", "Suc.1", "Pen. (mm)", "admissible", "diversity", "time / object (s)"]

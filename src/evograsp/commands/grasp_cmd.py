@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from evograsp.hpo.config import MAX_SEED
-from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
+from evograsp.sampling.defaults import DEFAULT_OVERSAMPLE, DEFAULT_PROJECT_STEPS
 
 
 def register(app: typer.Typer) -> None:
@@ -38,6 +38,13 @@ def grasp(
         min=0,
         help="steps of the projection out of the object that ends sampling (0: the model's output as is)",
     ),
+    oversample: int = typer.Option(
+        DEFAULT_OVERSAMPLE,
+        "--oversample",
+        min=1,
+        help="draw this many grasps per grasp written and keep those whose fingers touch the object best "
+        "(1: every grasp drawn)",
+    ),
 ) -> None:
     from evograsp.data import GraspSet, ObjectRef
     from evograsp.models.shipped import load_model
@@ -48,7 +55,7 @@ def grasp(
     net = load_model(model)
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
-    res = GraspSampler(net, refine_steps=refine_steps, project_steps=project).sample(
+    res = GraspSampler(net, refine_steps=refine_steps, project_steps=project, oversample=oversample).sample(
         obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver
     )
     gs = GraspSet(
@@ -63,6 +70,7 @@ def grasp(
             "guided": not no_guidance,
             "refine_steps": refine_steps,
             "project_steps": project,
+            "oversample": oversample,
             "seed": seed,
             "timesteps": res.timesteps,
             "seconds": res.seconds,

@@ -13,7 +13,7 @@ from evograsp.demo.objects import demo_objects
 from evograsp.demo.report import write_report
 from evograsp.models import GraspModel
 from evograsp.models.shipped import shipped_model_path
-from evograsp.sampling import DEFAULT_PROJECT_STEPS, GraspSampler
+from evograsp.sampling import DEFAULT_OVERSAMPLE, DEFAULT_PROJECT_STEPS, GraspSampler
 from evograsp.sim import get_protocol
 
 
@@ -26,6 +26,7 @@ class DemoConfig:
     evolve_object: str = "bottle"
     teacher_steps: int = 100
     project_steps: int = DEFAULT_PROJECT_STEPS
+    oversample: int = DEFAULT_OVERSAMPLE
     seed: int = 0
     workers: int | None = None
 
@@ -49,7 +50,9 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
     cm = GraspModel.from_pretrained(cm_path)
-    sampler = GraspSampler(cm, project_steps=cfg.project_steps)  # the grasp command's output, as a user gets it
+    sampler = GraspSampler(
+        cm, project_steps=cfg.project_steps, oversample=cfg.oversample
+    )  # the grasp command's output, as a user gets it
     rows, views = [], []
     t_start = time.perf_counter()
     sampler.sample(objs[0], 2, steps=2, guided=True, seed=cfg.seed)  # warm-up: the timed calls below are steady-state

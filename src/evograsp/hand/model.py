@@ -91,6 +91,14 @@ class HandPoints:
             out.append(x if poss is None else x + poss[b][:, None])
         return torch.cat(out, 1)
 
+    def apply_at(self, rot: torch.Tensor, pos: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
+        """Object-frame positions (M, 3) of the points ``cols`` (M,) of the grasps ``rows`` (M,) under body
+        frames rot (B, nb, 3, 3), pos (B, nb, 3): :meth:`apply` for a sparse set of (grasp, point) pairs,
+        so that work and gradients scale with the pairs asked for, not with B × N."""
+        body = self.body[cols]
+        local = self.local[cols].unsqueeze(-1)
+        return (rot[rows, body] @ local).squeeze(-1) + pos[rows, body]
+
 
 @dataclass(frozen=True)
 class HandModel:
@@ -187,6 +195,21 @@ class HandModel:
         _, pos = self.link_frames(pose) if frames is None else frames
         idx = [self.body_names.index(b) for b in self.description.fingertip_bodies]
         return pos[:, idx]
+
+
+def finger_groups(hand: HandModel) -> list[torch.Tensor]:
+    """Indices of the contact candidates on each finger (the palm's excluded). The ShadowHand's fingers
+    go by body name (ff, mf, rf, lf, th); any other hand's are the subtrees hanging from its root."""
+    names, parent = hand.body_names, hand.tree.parent
+    finger: list[object] = []
+    for i, p in enumerate(parent):
+        if hand.name == "shadow":
+            finger.append(geometry.finger_of(names[i]))
+        else:
+            finger.append(None if p < 0 else (i if p == 0 else finger[p]))
+    of = [finger[b] for b in hand.contacts.body.tolist()]
+    keys = sorted({f for f in of if f is not None}, key=str)
+    return [torch.tensor([k for k, f in enumerate(of) if f == key]) for key in keys]
 
 
 @functools.lru_cache(maxsize=16)

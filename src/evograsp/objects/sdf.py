@@ -121,6 +121,10 @@ class SDFGrid:
             vals = vals + torch.linalg.vector_norm(p - torch.clamp(p, lo, hi), dim=-1).reshape(-1)
         return vals.reshape(shape)
 
+    def select_rows(self, rows: torch.Tensor) -> SDFGrid:
+        """The distance for some rows of a batch of grasps (:meth:`BoundSDF.select_rows`): one object, the same grid."""
+        return self
+
     @staticmethod
     def _leaves_grid(p: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> bool:
         # per-axis extremes in one pass (a (N, 3) comparison mask reduced over its last axis is slower);
@@ -128,15 +132,37 @@ class SDFGrid:
         low, high = torch.aminmax(p, dim=0)
         return bool((low < lo).any() | (high > hi).any())
 
-    @functools.cached_property
-    def _negative_box(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+    def _box_at_most(self, level: float) -> tuple[torch.Tensor, torch.Tensor] | None:
         # Trilinear interpolation is a convex combination of a cell's 8 nodes, so the distance can be
-        # ≤ 0 only within one cell of a node whose value is ≤ 0.
-        neg = torch.nonzero(self.values <= 0)
-        if len(neg) == 0:
+        # ≤ level only within one cell of a node whose value is ≤ level (None: no such node). Cached per level.
+        boxes = self.__dict__.setdefault("_boxes", {})
+        if level not in boxes:
+            near = torch.nonzero(self.values <= level)
+            cell = self.voxel
+            boxes[level] = (
+                None if len(near) == 0 else (self.lo + (near.amin(0) - 1) * cell, self.lo + (near.amax(0) + 1) * cell)
+            )
+        return boxes[level]
+
+    def _in_box(self, points: torch.Tensor, level: float) -> torch.Tensor | None:
+        """Indices into ``points.reshape(-1, 3)`` of the points that may be ≤ ``level`` (None: none can)."""
+        box = self._box_at_most(level)
+        if box is None:
             return None
-        cell = self.voxel
-        return self.lo + (neg.amin(0) - 1) * cell, self.lo + (neg.amax(0) + 1) * cell
+        lo, hi = (b.to(points.dtype) for b in box)
+        x, y, z = points.unbind(-1)  # per coordinate: reducing a last axis of 3 is slow
+        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+        return torch.nonzero(inside.reshape(-1)).squeeze(1)
+
+    def below(self, points: torch.Tensor, level: float) -> torch.Tensor:
+        """Mask (...) of the points (..., 3) whose distance is below ``level``, looking up only the points
+        that can be (exact, no gradient): most of a hand's points are far from the object."""
+        with torch.no_grad():
+            out = torch.zeros(points.shape[:-1].numel(), dtype=torch.bool, device=points.device)
+            idx = self._in_box(points, level)
+            if idx is not None and len(idx):
+                out[idx] = self(points.reshape(-1, 3).index_select(0, idx)) < level
+            return out.reshape(points.shape[:-1])
 
     def deepest(self, points: torch.Tensor) -> torch.Tensor:
         """Index (B,) of the point of least distance in each row of ``points`` (B, N, 3): exact wherever
@@ -144,16 +170,12 @@ class SDFGrid:
         be inside the object are not looked up, which makes this several times faster than
         ``self(points).argmin(-1)`` on a hand, most of whose points are away from the object."""
         with torch.no_grad():
-            box = self._negative_box
-            if box is None:
+            idx = self._in_box(points, 0.0)
+            if idx is None:
                 return torch.zeros(points.shape[0], dtype=torch.long, device=points.device)
-            lo, hi = (b.to(points.dtype) for b in box)
-            x, y, z = points.unbind(-1)  # per coordinate: reducing a last axis of 3 is slow
-            inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
-            idx = torch.nonzero(inside.reshape(-1)).squeeze(1)
-            d = torch.full((inside.numel(),), float("inf"), dtype=points.dtype, device=points.device)
+            d = torch.full((points.shape[:-1].numel(),), float("inf"), dtype=points.dtype, device=points.device)
             d[idx] = self(points.reshape(-1, 3).index_select(0, idx))
-            return d.reshape(inside.shape).argmin(-1)
+            return d.reshape(points.shape[:-1]).argmin(-1)
 
 
 def _by_object(index: torch.Tensor, points: torch.Tensor, query) -> torch.Tensor:
@@ -198,6 +220,13 @@ class BoundSDF:
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         return self.bank(points, self.index)
+
+    def below(self, points: torch.Tensor, level: float) -> torch.Tensor:
+        return _by_object(self.index, points, lambda k, p: self.bank.grids[k].below(p, level))
+
+    def select_rows(self, rows: torch.Tensor) -> BoundSDF:
+        """The distance for the grasps ``rows`` (M,) of this batch, in that order (rows may repeat)."""
+        return BoundSDF(self.bank, self.index[rows])
 
     def deepest(self, points: torch.Tensor) -> torch.Tensor:
         return _by_object(self.index, points, lambda k, p: self.bank.grids[k].deepest(p))

@@ -2,6 +2,7 @@
 
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.sampler import (
+    DEFAULT_OVERSAMPLE,
     DEFAULT_PROJECT_STEPS,
     DEFAULT_REFINE_STEPS,
     SOLVERS,
@@ -12,6 +13,7 @@ from evograsp.sampling.sampler import (
 )
 
 __all__ = [
+    "DEFAULT_OVERSAMPLE",
     "DEFAULT_PROJECT_STEPS",
     "DEFAULT_REFINE_STEPS",
     "SOLVERS",

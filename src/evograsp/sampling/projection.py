@@ -1,17 +1,31 @@
 """Projection of sampled grasps out of the object: the output's last step, so a hand can take it.
 
 A generated hand that sinks into the object is not a grasp a robot can execute (protocol v2 fails it
-as generated). The projection moves each grasp's root translation and joint angles, a few Adam steps
-from where the sampler left them, to minimise
+as generated), and one whose fingers hover off the object holds nothing. The projection moves each
+grasp's root translation and joint angles, a few Adam steps from where the sampler left them, to minimise
 
     Σ_points max(0, margin − d(p))²  +  w_contact · Σ_near-contacts max(0, d(c) − margin)²
+                                     +  w_reach · Σ_fingers-within-reach max(0, min_{c ∈ finger} |d(c)| − margin)²
 
-over the hand's surface points p and its palmar contact candidates c that lie within ``near`` of the
-surface (d: the object's signed distance, negative inside). The first term pushes every point that is
-inside, or closer than ``margin``, out along the SDF gradient; the second keeps the pads that were
-touching from drifting further than ``margin`` off the surface, so the hand backs out of the object
-without letting go of it (the two meet at ``margin``, so they never pull against each other). The rotation is
-kept. Joints stay within their limits. Stateless and batched; differentiable terms only, no simulator.
+over the hand's surface points p and its palmar contact candidates c (d: the object's signed distance,
+negative inside). The first term pushes every point that is inside, or closer than ``margin``, out
+along the SDF gradient; the second keeps the pads within ``near`` of the surface from drifting further
+than ``margin`` off it, so the hand backs out of the object without letting go of it; the third brings
+each finger whose nearest pad is within ``reach`` onto the surface (DexGraspNet's contact energy, one
+pad a finger), so a grasp that was a few millimetres short of touching ends touching. The pulls and the
+push meet at ``margin``, so they never pull against each other. The rotation is kept. Joints stay within
+their limits. Stateless and batched; differentiable terms only, no simulator.
+
+:func:`contact_gap` — each finger's nearest pad's distance to the surface, summed over fingers — is
+what ranks the projected grasps when the sampler over-samples (``GraspSampler(oversample=…)``): on
+MultiDex and procedural *training* objects it separates the grasps protocol v2 passes from those it
+fails better than any other cheap feature tried (docs/GENERATION.md).
+
+Only the surface points closer than ``margin`` contribute to the first term, and on a grasp most of a
+hand's points are centimetres away from the object: each step finds them with a gradient-free distance
+query and differentiates through those alone — the same energy and gradient as the dense sum
+(tests/test_projection.py) at a fraction of the cost (the dense backward through 2048 points a grasp
+was most of the projection's time).
 """
 
 from __future__ import annotations
@@ -21,15 +35,74 @@ from collections.abc import Callable
 import torch
 
 from evograsp.hand import HandModel
+from evograsp.hand.model import finger_groups
 from evograsp.pose import TRANS
 
-#: defaults chosen on MultiDex *training* objects (bench/bench_guidance.py, docs/GENERATION.md)
+#: defaults chosen on MultiDex *training* objects (bench/bench_guidance.py, docs/GENERATION.md); the reach
+#: term on procedural and MultiDex training objects (bench/bench_projection.py)
 PROJECT_STEPS = 30
 MARGIN = 0.001  # m: aim a millimetre outside, so the hand ends at the surface, not in it
 NEAR = 0.01  # m: contact candidates this close to the surface are held on it
 CONTACT_WEIGHT = 0.1
+REACH = 0.03  # m: a finger whose nearest pad is this close is brought onto the surface
+REACH_WEIGHT = 1.0
 LR_TRANSLATION = 5e-4  # m per Adam step (Adam's steps are about lr long)
 LR_JOINTS = 5e-3  # rad per Adam step
+
+
+def _finger_gaps(contact_distance: torch.Tensor, groups: list[torch.Tensor]) -> torch.Tensor:
+    """(B, F) each finger's nearest pad's unsigned distance to the surface, from (B, C) signed distances."""
+    d = contact_distance.abs()
+    return torch.stack([d[:, g].amin(-1) for g in groups], -1)
+
+
+def contact_gap(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+    """(B,) Σ over fingers of the nearest pad's distance to the object's surface (m): 0 when every finger
+    touches. No gradient."""
+    with torch.no_grad():
+        return _finger_gaps(distance(hand.contact_points(poses)), finger_groups(hand)).sum(-1)
+
+
+def projection_energy(
+    hand: HandModel,
+    pose: torch.Tensor,
+    distance: Callable[[torch.Tensor], torch.Tensor],
+    margin: float = MARGIN,
+    near: float = NEAR,
+    contact_weight: float = CONTACT_WEIGHT,
+    reach: float = REACH,
+    reach_weight: float = REACH_WEIGHT,
+    groups: list[torch.Tensor] | None = None,
+    sparse: bool = True,
+) -> torch.Tensor:
+    """The projection's energy (B,) at poses (B, 9 + joints) (module docstring). ``sparse``: the surface
+    term over the points closer than ``margin`` only, found without gradient (needs a distance with
+    ``select_rows`` and ``below``, as :class:`~evograsp.objects.sdf.SDFGrid` and :class:`~evograsp.objects.sdf.BoundSDF`
+    have); the dense sum otherwise. Both give the same value and gradient. ``groups``: the hand's
+    :func:`~evograsp.hand.model.finger_groups` (computed when not given)."""
+    frames = hand.link_frames(pose)
+    contacts = hand.contact_points(pose, frames)
+    dc = distance(contacts)
+    off = (dc.abs() < near).detach() * torch.relu(dc - margin)
+    energy = contact_weight * off.pow(2).sum(-1)
+    if reach_weight:
+        # the fingers close onto the object; the root does not follow them in (the translation enters
+        # every point additively, so this takes the reach term's gradient off the translation only)
+        t = pose[:, None, TRANS]
+        fingers = distance(contacts - t + t.detach())
+        gaps = _finger_gaps(fingers, finger_groups(hand) if groups is None else groups)
+        energy = energy + reach_weight * ((gaps < reach).detach() * torch.relu(gaps - margin)).pow(2).sum(-1)
+    select, below = (getattr(distance, a, None) for a in ("select_rows", "below")) if sparse else (None, None)
+    if select is None or below is None:
+        return energy + torch.relu(margin - distance(hand.surface_points(pose, frames))).pow(2).sum(-1)
+    with torch.no_grad():
+        close = below(hand.surface_points(pose, frames), margin)
+    rows, cols = torch.nonzero(close, as_tuple=True)
+    if len(rows) == 0:
+        return energy
+    points = hand.surface.apply_at(*frames, rows, cols)
+    d = select(rows)(points[:, None])[:, 0]
+    return energy.index_add(0, rows, torch.relu(margin - d).pow(2))
 
 
 def project_out(
@@ -40,6 +113,8 @@ def project_out(
     margin: float = MARGIN,
     near: float = NEAR,
     contact_weight: float = CONTACT_WEIGHT,
+    reach: float = REACH,
+    reach_weight: float = REACH_WEIGHT,
 ) -> torch.Tensor:
     """Poses (B, 9 + the hand's joints) moved out of the object by ``steps`` Adam steps (module docstring)."""
     if steps <= 0 or len(poses) == 0:
@@ -52,14 +127,11 @@ def project_out(
     opt = torch.optim.Adam([{"params": [t], "lr": LR_TRANSLATION}, {"params": [q], "lr": LR_JOINTS}])
     best = base.clone()
     best_e = torch.full((len(base),), float("inf"), dtype=dtype)
+    groups = finger_groups(hand)
     with torch.enable_grad():
         for k in range(steps + 1):
             pose = torch.cat([t, rot, q], 1)
-            frames = hand.link_frames(pose)
-            d = distance(hand.surface_points(pose, frames))
-            dc = distance(hand.contact_points(pose, frames))
-            off = (dc.abs() < near).detach() * torch.relu(dc - margin)
-            energy = torch.relu(margin - d).pow(2).sum(-1) + contact_weight * off.pow(2).sum(-1)
+            energy = projection_energy(hand, pose, distance, margin, near, contact_weight, reach, reach_weight, groups)
             with torch.no_grad():  # each grasp keeps its best iterate: Adam's momentum can overshoot
                 better = energy < best_e
                 best[better] = pose[better].detach()

@@ -13,9 +13,13 @@ from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.pose import JOINTS
-from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS, DEFAULT_REFINE_STEPS  # noqa: F401 (re-exported)
+from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
+    DEFAULT_OVERSAMPLE,
+    DEFAULT_PROJECT_STEPS,
+    DEFAULT_REFINE_STEPS,
+)
 from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.projection import project_out
+from evograsp.sampling.projection import contact_gap, project_out
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
 
@@ -81,6 +85,7 @@ class GraspSampler:
         refine_steps: int = 0,
         refine_size: float = 0.05,
         project_steps: int = 0,
+        oversample: int = 1,
     ):
         self.model = model.eval()
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)
@@ -88,6 +93,10 @@ class GraspSampler:
         self.guidance = PhysicsGuidance(self.hand, erf_weight, strength, erf_reduce)
         self.refine_steps, self.refine_size = refine_steps, refine_size
         self.project_steps = project_steps
+        if oversample < 1:
+            raise InputError(f"oversample must be at least 1, got {oversample}")
+        # draw oversample × num grasps an object and keep the num whose fingers touch best (contact_gap)
+        self.oversample = oversample
         self._cache: dict = {}
 
     def objects(self, objs: list[GraspObject]) -> ObjectBatch:
@@ -103,13 +112,16 @@ class GraspSampler:
         seed: int = 0,
         solver: str = "auto",
     ) -> SampleResult:
-        """``num`` grasps for each object; the same seed gives the same grasps."""
+        """``num`` grasps for each object; the same seed gives the same grasps. With ``oversample`` k > 1,
+        k × ``num`` are drawn and the ``num`` of least :func:`~evograsp.sampling.projection.contact_gap`
+        kept, best first (trajectories and noises are those of the kept grasps)."""
         objs = [objs] if isinstance(objs, GraspObject) else list(objs)
         start = time.perf_counter()
         gen = torch.Generator().manual_seed(seed)
         batch = self.objects(objs)
         tokens = self.model.encode(batch)
-        obj_index = torch.arange(len(objs)).repeat_interleave(num)
+        drawn = num * self.oversample
+        obj_index = torch.arange(len(objs)).repeat_interleave(drawn)
         centroids = batch.centroids[obj_index]
         bank = SDFBank([o.sdf for o in objs])
         distance = bank.bind(obj_index)
@@ -139,6 +151,16 @@ class GraspSampler:
         if self.project_steps:
             # on the metric's 2048 points (the guidance's 512 miss the points Pen. finds inside)
             poses = project_out(load_hand(), poses, distance, self.project_steps)
-        return SampleResult(
-            poses, obj_index, torch.stack(traj), torch.stack(noises), ts, time.perf_counter() - start, guided
-        )
+        traj, noises = torch.stack(traj), torch.stack(noises)
+        if self.oversample > 1:
+            keep = _best_per_object(contact_gap(self.hand, poses, distance), len(objs), num)
+            poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
+        return SampleResult(poses, obj_index, traj, noises, ts, time.perf_counter() - start, guided)
+
+
+def _best_per_object(score: torch.Tensor, num_objects: int, num: int) -> torch.Tensor:
+    """Indices of the ``num`` least scores in each object's block of ``score`` (objects in order, each
+    its grasps contiguous and equally many), best first within an object."""
+    blocks = score.reshape(num_objects, -1)
+    order = torch.argsort(blocks, dim=1, stable=True)[:, :num]
+    return (order + torch.arange(num_objects)[:, None] * blocks.shape[1]).reshape(-1)

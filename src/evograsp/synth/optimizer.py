@@ -33,8 +33,8 @@ import numpy as np
 import torch
 
 from evograsp.errors import InputError
-from evograsp.hand.geometry import CAPSULE, MESH, finger_of
-from evograsp.hand.model import HandModel
+from evograsp.hand.geometry import CAPSULE, MESH
+from evograsp.hand.model import HandModel, finger_groups
 from evograsp.objects import GraspObject
 from evograsp.physics.terms import srf
 from evograsp.pose import make_pose, rot6d_to_matrix
@@ -174,21 +174,6 @@ def _depth_in_object(sdf, bounds: torch.Tensor, points: torch.Tensor) -> torch.T
 
 
 # --- fingers and starts -----------------------------------------------------------------------------------
-
-
-def finger_groups(hand: HandModel) -> list[torch.Tensor]:
-    """Indices of the contact candidates on each finger (the palm's excluded). The ShadowHand's fingers
-    go by body name (ff, mf, rf, lf, th); any other hand's are the subtrees hanging from its root."""
-    names, parent = hand.body_names, hand.tree.parent
-    finger: list[object] = []
-    for i, p in enumerate(parent):
-        if hand.name == "shadow":
-            finger.append(finger_of(names[i]))
-        else:
-            finger.append(None if p < 0 else (i if p == 0 else finger[p]))
-    of = [finger[b] for b in hand.contacts.body.tolist()]
-    keys = sorted({f for f in of if f is not None}, key=str)
-    return [torch.tensor([k for k, f in enumerate(of) if f == key]) for key in keys]
 
 
 def _rotation_towards(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
