@@ -54,6 +54,10 @@ def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
     meta = ga.info
     assert meta["guided"] and meta["refine_steps"] == 0 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
     assert meta["project_steps"] == 30  # the output ends with the projection out of the object
+    assert meta["oversample"] == 2  # the best-touching half of twice as many drawn
+    d = tmp_path / "d.safetensors"
+    assert main(["grasp", "--mesh", str(mug), "--num", "6", "--seed", "1", "--oversample", "1", "--out", str(d)]) == 0
+    assert GraspSet.load(d).info["oversample"] == 1 and not torch.equal(GraspSet.load(d).poses, ga.poses)
     meta_c = gc.info
     assert not meta_c["guided"] and meta_c["refine_steps"] == 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 import trimesh
 
@@ -78,3 +79,25 @@ def test_refinement_lowers_the_energy_and_applies_to_guided_sampling_only():
     u_a = plain.sample(obj, 8, steps=4, guided=False, seed=2)
     u_b = polished.sample(obj, 8, steps=4, guided=False, seed=2)
     assert torch.equal(u_a.poses, u_b.poses)
+
+
+def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
+    from evograsp.errors import InputError
+    from evograsp.objects.sdf import SDFBank
+    from evograsp.sampling.projection import contact_gap
+
+    objs = [_obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]
+    model = tiny_model("consistency")
+    every = GraspSampler(model, project_steps=3).sample(objs, 6, steps=2, seed=5)  # 6 drawn an object
+    best = GraspSampler(model, project_steps=3, oversample=2).sample(objs, 3, steps=2, seed=5)  # the same draws
+    assert best.obj_index.tolist() == [0] * 3 + [1] * 3
+    assert best.poses.shape == (6, 33) and best.trajectory.shape == (3, 6, 33) and best.noises.shape == (2, 6, 33)
+    hand = load_hand(n_surface=512)
+    gap = contact_gap(hand, every.poses, SDFBank([o.sdf for o in objs]).bind(every.obj_index))
+    for k in range(2):
+        rows = torch.arange(6 * k, 6 * k + 6)
+        keep = rows[torch.argsort(gap[rows], stable=True)[:3]]  # least gap first
+        assert torch.equal(best.poses[3 * k : 3 * k + 3], every.poses[keep])
+        assert torch.equal(best.trajectory[:, 3 * k : 3 * k + 3], every.trajectory[:, keep])
+    with pytest.raises(InputError, match="oversample"):
+        GraspSampler(model, oversample=0)
