@@ -8,7 +8,8 @@ never an evaluation object), the shipped consistency model, 4 guided steps, unde
 
 For each projection setting (no reach term, the finger reach at 3 and 5 cm) it draws 3 × 32 grasps an
 object, projects and judges all of them, and reports, for over-sampling k = 1, 2, 3, the 32 kept: the
-first 32 (k = 1) or the 32 of least ``contact_gap`` among the first 32 k. The time column is the
+first 32 (k = 1) or the first 32 by ``rank_key`` (what ``GraspSampler(oversample=k)`` keeps) among the
+first 32 k. The time column is the
 sampler's work for that setting (draw 32 k, project, rank), timed apart from the judging. Prints a table and writes
 ``bench/results/projection.json``. Seeds are fixed: the same command gives the same verdicts.
 """
@@ -69,10 +70,10 @@ def main() -> None:
         for i, obj in enumerate(objs):
             raw = drawn.sample(obj, NUM * max(OVERSAMPLE), steps=4, seed=i).poses
             poses = P.project_out(hand, raw, obj.sdf, P.PROJECT_STEPS, reach=reach or P.REACH, reach_weight=weight)
-            gap = P.contact_gap(hand, poses, obj.sdf)
+            key = P.rank_key(hand, poses, obj.sdf)
             ev = evaluate_object(obj, poses, protocol=protocol, workers=args.workers, progress=False)
             for k in OVERSAMPLE:
-                idx = torch.argsort(gap[: NUM * k], stable=True)[:NUM].numpy() if k > 1 else np.arange(NUM)
+                idx = torch.argsort(key[: NUM * k], stable=True)[:NUM].numpy() if k > 1 else np.arange(NUM)
                 ok = ev.suc6[idx]
                 kept[k]["suc6"].append(ok.mean())
                 kept[k]["pen"].append(np.nanmean(ev.pen_mm[idx]))
@@ -82,7 +83,7 @@ def main() -> None:
                 t0 = time.perf_counter()  # what GraspSampler(oversample=k) does, with this row's reach
                 many = drawn.sample(obj, NUM * k, steps=4, seed=i).poses
                 many = P.project_out(hand, many, obj.sdf, P.PROJECT_STEPS, reach=reach or P.REACH, reach_weight=weight)
-                torch.argsort(P.contact_gap(hand, many, obj.sdf), stable=True)[:NUM]
+                torch.argsort(P.rank_key(hand, many, obj.sdf), stable=True)[:NUM]
                 kept[k]["time"].append(time.perf_counter() - t0)
         for k in OVERSAMPLE:
             r = kept[k]

@@ -11,7 +11,7 @@ from evograsp.objects import object_from_mesh
 from evograsp.objects.sdf import SDFBank
 from evograsp.physics import penetration_mm
 from evograsp.pose import make_pose
-from evograsp.sampling.projection import _finger_gaps, contact_gap, project_out, projection_energy
+from evograsp.sampling.projection import _finger_gaps, contact_gap, project_out, projection_energy, rank_key
 
 
 def _palm_into_box(depth: float, n: int = 4) -> torch.Tensor:
@@ -82,3 +82,14 @@ def test_reach_closes_the_fingers_onto_a_face_they_hover_over():
     assert (gaps(out) < 0.003).all(), gaps(out)  # every finger on the face
     assert (penetration_mm(hand, out, face.sdf) < 1.5).all()
     torch.testing.assert_close(contact_gap(hand, out, face.sdf), gaps(out).sum(-1))
+
+
+def test_rank_key_puts_grasps_too_deep_after_every_other():
+    box = object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.04)), "box")
+    hand = load_hand()
+    deep, above = _palm_into_box(0.008, n=1), _palm_into_box(-0.02, n=1)  # 9.7 mm and 0 mm inside
+    poses = torch.cat([deep, above])
+    gap, key = contact_gap(hand, poses, box.sdf), rank_key(hand, poses, box.sdf)
+    assert gap[0] < gap[1]  # the sunk hand's pads are nearer the surface ...
+    assert key[0] > key[1]  # ... but 8 mm inside it ranks last
+    torch.testing.assert_close(key[1], gap[1])

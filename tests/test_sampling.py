@@ -84,7 +84,7 @@ def test_refinement_lowers_the_energy_and_applies_to_guided_sampling_only():
 def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
     from evograsp.errors import InputError
     from evograsp.objects.sdf import SDFBank
-    from evograsp.sampling.projection import contact_gap
+    from evograsp.sampling.projection import rank_key
 
     objs = [_obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]
     model = tiny_model("consistency")
@@ -92,8 +92,7 @@ def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
     best = GraspSampler(model, project_steps=3, oversample=2).sample(objs, 3, steps=2, seed=5)  # the same draws
     assert best.obj_index.tolist() == [0] * 3 + [1] * 3
     assert best.poses.shape == (6, 33) and best.trajectory.shape == (3, 6, 33) and best.noises.shape == (2, 6, 33)
-    hand = load_hand(n_surface=512)
-    gap = contact_gap(hand, every.poses, SDFBank([o.sdf for o in objs]).bind(every.obj_index))
+    gap = rank_key(load_hand(), every.poses, SDFBank([o.sdf for o in objs]).bind(every.obj_index))
     for k in range(2):
         rows = torch.arange(6 * k, 6 * k + 6)
         keep = rows[torch.argsort(gap[rows], stable=True)[:3]]  # least gap first

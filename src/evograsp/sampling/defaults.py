@@ -8,6 +8,6 @@ DEFAULT_REFINE_STEPS = 10
 #: stays 0 so that evolution scores exactly the transitions it sampled
 DEFAULT_PROJECT_STEPS = 30
 #: grasps drawn per grasp kept (``evograsp grasp --oversample``): the kept ones are those whose fingers
-#: touch best after the projection (sampling.projection.contact_gap); chosen under protocol v2 on
+#: touch best after the projection (sampling.projection.rank_key); chosen under protocol v2 on
 #: procedural and MultiDex *training* objects (bench/bench_projection.py); the library default stays 1
 DEFAULT_OVERSAMPLE = 2

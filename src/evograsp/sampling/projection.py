@@ -16,10 +16,11 @@ pad a finger), so a grasp that was a few millimetres short of touching ends touc
 push meet at ``margin``, so they never pull against each other. The rotation is kept. Joints stay within
 their limits. Stateless and batched; differentiable terms only, no simulator.
 
-:func:`contact_gap` — each finger's nearest pad's distance to the surface, summed over fingers — is
-what ranks the projected grasps when the sampler over-samples (``GraspSampler(oversample=…)``): on
-MultiDex and procedural *training* objects it separates the grasps protocol v2 passes from those it
-fails better than any other cheap feature tried (docs/GENERATION.md).
+:func:`rank_key` ranks the projected grasps when the sampler over-samples (``GraspSampler(oversample=…)``):
+:func:`contact_gap` — each finger's nearest pad's distance to the surface, summed over fingers — with
+the grasps still deeper than :data:`RANK_DEPTH` last. On MultiDex and procedural *training* objects the
+gap separates the grasps protocol v2 passes from those it fails better than any other cheap feature
+tried (docs/GENERATION.md).
 
 Only the surface points closer than ``margin`` contribute to the first term, and on a grasp most of a
 hand's points are centimetres away from the object: each step finds them with a gradient-free distance
@@ -36,6 +37,7 @@ import torch
 
 from evograsp.hand import HandModel
 from evograsp.hand.model import finger_groups
+from evograsp.physics import penetration_mm
 from evograsp.pose import TRANS
 
 #: defaults chosen on MultiDex *training* objects (bench/bench_guidance.py, docs/GENERATION.md); the reach
@@ -46,6 +48,10 @@ NEAR = 0.01  # m: contact candidates this close to the surface are held on it
 CONTACT_WEIGHT = 0.1
 REACH = 0.03  # m: a finger whose nearest pad is this close is brought onto the surface
 REACH_WEIGHT = 1.0
+#: m: a grasp still deeper than this after the projection ranks after every grasp that is not (protocol
+#: v2 fails a hand more than 5 mm inside as generated; the output is meant to be one a hand can take)
+RANK_DEPTH = 0.004
+DEEP_RANK = 100.0  # added to such a grasp's key: more than any contact gap (metres summed over fingers)
 LR_TRANSLATION = 5e-4  # m per Adam step (Adam's steps are about lr long)
 LR_JOINTS = 5e-3  # rad per Adam step
 
@@ -61,6 +67,14 @@ def contact_gap(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.
     touches. No gradient."""
     with torch.no_grad():
         return _finger_gaps(distance(hand.contact_points(poses)), finger_groups(hand)).sum(-1)
+
+
+def rank_key(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+    """(B,) the over-sampling's ranking, least first: :func:`contact_gap`, after every grasp whose deepest
+    surface point is within :data:`RANK_DEPTH` for those that are not. No gradient."""
+    with torch.no_grad():
+        deep = penetration_mm(hand, poses, distance) > RANK_DEPTH * 1e3
+        return contact_gap(hand, poses, distance) + deep * DEEP_RANK
 
 
 def projection_energy(

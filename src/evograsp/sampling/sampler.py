@@ -19,7 +19,7 @@ from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     DEFAULT_REFINE_STEPS,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.projection import contact_gap, project_out
+from evograsp.sampling.projection import project_out, rank_key
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
 
@@ -95,7 +95,7 @@ class GraspSampler:
         self.project_steps = project_steps
         if oversample < 1:
             raise InputError(f"oversample must be at least 1, got {oversample}")
-        # draw oversample × num grasps an object and keep the num whose fingers touch best (contact_gap)
+        # draw oversample × num grasps an object and keep the num whose fingers touch best (rank_key)
         self.oversample = oversample
         self._cache: dict = {}
 
@@ -113,8 +113,9 @@ class GraspSampler:
         solver: str = "auto",
     ) -> SampleResult:
         """``num`` grasps for each object; the same seed gives the same grasps. With ``oversample`` k > 1,
-        k × ``num`` are drawn and the ``num`` of least :func:`~evograsp.sampling.projection.contact_gap`
-        kept, best first (trajectories and noises are those of the kept grasps)."""
+        k × ``num`` are drawn and the ``num`` first by :func:`~evograsp.sampling.projection.rank_key`
+        (fingers on the surface, none too deep) kept, best first (trajectories and noises are those of
+        the kept grasps)."""
         objs = [objs] if isinstance(objs, GraspObject) else list(objs)
         start = time.perf_counter()
         gen = torch.Generator().manual_seed(seed)
@@ -153,7 +154,7 @@ class GraspSampler:
             poses = project_out(load_hand(), poses, distance, self.project_steps)
         traj, noises = torch.stack(traj), torch.stack(noises)
         if self.oversample > 1:
-            keep = _best_per_object(contact_gap(self.hand, poses, distance), len(objs), num)
+            keep = _best_per_object(rank_key(load_hand(), poses, distance), len(objs), num)
             poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
         return SampleResult(poses, obj_index, traj, noises, ts, time.perf_counter() - start, guided)
 
