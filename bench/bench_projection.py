@@ -54,6 +54,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--protocol", default=None, help="shake-test protocol (default: the current one)")
     ap.add_argument("--meshes", type=Path, default=Path.home() / ".cache" / "evograsp" / "procedural-train")
+    ap.add_argument("--project-steps", type=int, default=None, help="projection steps (default: the library's)")
+    ap.add_argument("--reaches", default=None, help="comma-separated row labels to run (default: all)")
     ap.add_argument("--out", type=Path, default=RESULTS / "projection.json")
     args = ap.parse_args()
     protocol = get_protocol(args.protocol)
@@ -61,15 +63,19 @@ def main() -> None:
     objs = training_objects(args.data_root, args.meshes)
     model = GraspModel.from_pretrained(shipped_model_path("consistency"))
     hand = load_hand()
+    steps = P.PROJECT_STEPS if args.project_steps is None else args.project_steps
+    wanted = None if args.reaches is None else set(args.reaches.split(","))
     rows = []
     for label, reach in REACHES:
+        if wanted is not None and label not in wanted:
+            continue
         # the same draws for every k: judge 3 × 32 once, keep per k what the sampler would keep
         drawn = GraspSampler(model, project_steps=0)
         weight = P.REACH_WEIGHT if reach else 0.0
         kept = {k: {"suc6": [], "pen": [], "div": [], "time": []} for k in OVERSAMPLE}
         for i, obj in enumerate(objs):
             raw = drawn.sample(obj, NUM * max(OVERSAMPLE), steps=4, seed=i).poses
-            poses = P.project_out(hand, raw, obj.sdf, P.PROJECT_STEPS, reach=reach or P.REACH, reach_weight=weight)
+            poses = P.project_out(hand, raw, obj.sdf, steps, reach=reach or P.REACH, reach_weight=weight)
             key = P.rank_key(hand, poses, obj.sdf)
             ev = evaluate_object(obj, poses, protocol=protocol, workers=args.workers, progress=False)
             for k in OVERSAMPLE:
@@ -82,7 +88,7 @@ def main() -> None:
                     kept[k]["div"].append(joints.std(0).mean())
                 t0 = time.perf_counter()  # what GraspSampler(oversample=k) does, with this row's reach
                 many = drawn.sample(obj, NUM * k, steps=4, seed=i).poses
-                many = P.project_out(hand, many, obj.sdf, P.PROJECT_STEPS, reach=reach or P.REACH, reach_weight=weight)
+                many = P.project_out(hand, many, obj.sdf, steps, reach=reach or P.REACH, reach_weight=weight)
                 torch.argsort(P.rank_key(hand, many, obj.sdf), stable=True)[:NUM]
                 kept[k]["time"].append(time.perf_counter() - t0)
         for k in OVERSAMPLE:
@@ -96,7 +102,7 @@ def main() -> None:
     keys = ["projection", "oversample", "suc6", "pen_mm", "diversity", "time_per_object_s"]
     print_table(cols, [[r[c] for c in keys] for r in rows], title=title)
     write_json(args.out, {"protocol": protocol.version, "objects": [o.name for o in objs], "grasps_per_object": NUM,
-                          "steps": 4, "project_steps": P.PROJECT_STEPS, "rows": rows, "threads": 1})  # fmt: skip
+                          "steps": 4, "project_steps": steps, "rows": rows, "threads": 1})  # fmt: skip
 
 
 if __name__ == "__main__":

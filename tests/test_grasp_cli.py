@@ -53,8 +53,8 @@ def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
     assert (q >= hand.joint_lower - 1e-6).all() and (q <= hand.joint_upper + 1e-6).all()
     meta = ga.info
     assert meta["guided"] and meta["refine_steps"] == 0 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
-    assert meta["project_steps"] == 30  # the output ends with the projection out of the object
-    assert meta["oversample"] == 2  # the best-touching half of twice as many drawn
+    assert meta["project_steps"] == 20  # the output ends with the projection out of the object
+    assert meta["oversample"] == 3  # the best-touching third of three times as many drawn
     d = tmp_path / "d.safetensors"
     assert main(["grasp", "--mesh", str(mug), "--num", "6", "--seed", "1", "--oversample", "1", "--out", str(d)]) == 0
     assert GraspSet.load(d).info["oversample"] == 1 and not torch.equal(GraspSet.load(d).poses, ga.poses)
