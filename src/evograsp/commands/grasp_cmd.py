@@ -79,5 +79,6 @@ def grasp(
     gs.save(out)
     print(
         f"wrote {num} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
-        f"({net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'})"
+        f"({net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'}, project {project}"
+        + (f", best {num} of {num * oversample})" if oversample > 1 else ")")
     )
