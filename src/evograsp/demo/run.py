@@ -50,9 +50,8 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
     cm = GraspModel.from_pretrained(cm_path)
-    sampler = GraspSampler(
-        cm, project_steps=cfg.project_steps, oversample=cfg.oversample
-    )  # the grasp command's output, as a user gets it
+    # the grasp command's output, as a user gets it
+    sampler = GraspSampler(cm, project_steps=cfg.project_steps, oversample=cfg.oversample)
     rows, views = [], []
     t_start = time.perf_counter()
     sampler.sample(objs[0], 2, steps=2, guided=True, seed=cfg.seed)  # warm-up: the timed calls below are steady-state
