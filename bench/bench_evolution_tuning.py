@@ -8,6 +8,11 @@ Each ``--config NAME=key=value,...`` overrides :class:`~evograsp.hpo.config.Evol
 rest are the defaults); every configuration runs the evolution curve on the same tuning objects and
 seeds and one line per configuration is printed and written to ``<out>/tuning.jsonl``: held-out Suc.6
 gain (mean ± SE over seeds, each seed's), Pen. change, the training batches' success, collapses.
+``--benchmark region`` runs the region preference instead (a forbidden sphere where the starting
+model touches the object most, :func:`~evograsp.benchmarks.evolution.region_benchmark`) and reports the
+touching share's relative drop and the Suc.6 change; ``--model bench/checkpoints/cm_degraded`` evolves
+the degraded model (room to improve where the shipped model already holds most grasps);
+``--eval-every 10`` judges the held-out sample at rounds 0 and 10 only.
 Sized for a shared 2-core machine: one torch thread, one simulation worker.
 """
 
@@ -52,12 +57,19 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--config", action="append", default=[], help="NAME=key=value,... (repeatable)")
     ap.add_argument("--model", default=None, help="consistency model (default: shipped)")
+    ap.add_argument("--eval-every", type=int, default=1, help="held-out evaluation every N rounds (and the last)")
+    ap.add_argument(
+        "--benchmark",
+        choices=("evolution", "region"),
+        default="evolution",
+        help="the evolution curve, or the region preference (forbidden region where round 0 touches most)",
+    )
     args = ap.parse_args()
 
     import torch
 
     torch.set_num_threads(1)
-    from evograsp.benchmarks.evolution import evolution_curve, evolution_objects
+    from evograsp.benchmarks.evolution import evolution_curve, evolution_objects, region_benchmark
     from evograsp.hpo.config import EvolveConfig
     from evograsp.models.shipped import shipped_model_path
 
@@ -67,10 +79,34 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     for text in args.config or ["base="]:
         name, over = parse_config(text)
-        cfg = EvolveConfig(rounds=args.rounds, num=args.num, eval_num=args.eval_num, **over)
+        cfg = EvolveConfig(rounds=args.rounds, num=args.num, eval_num=args.eval_num, eval_every=args.eval_every, **over)
         t0 = time.perf_counter()
+        if args.benchmark == "region":
+            data = region_benchmark(cm, objs, args.out / name, cfg, workers=1, seeds=seeds)
+            row = {
+                "benchmark": "region",
+                "config": name,
+                "overrides": over,
+                "objects": data["objects"],
+                "rounds": args.rounds,
+                "seeds": seeds,
+                "touching_start": data["touching"][0],
+                "touching_end": data["touching"][-1],
+                "touching_drop_relative": data["touching_drop_relative"],
+                "touching_drop_relative_per_seed": data["touching_drop_relative_per_seed"],
+                "suc6_start": data["suc6"][0],
+                "suc6_change": data["suc6_change"],
+                "suc6_change_per_seed": data["suc6_change_per_seed"],
+                "pen_change_mm": data["pen_change_mm"],
+                "seconds": time.perf_counter() - t0,
+            }
+            with (args.out / "tuning.jsonl").open("a") as f:
+                f.write(json.dumps(row) + "\n")
+            print(json.dumps(row), flush=True)
+            continue
         data = evolution_curve(cm, objs, args.out / name, cfg, workers=1, seeds=seeds, object_set="tuning")
         row = {
+            "benchmark": "evolution",
             "config": name,
             "overrides": over,
             "objects": data["objects"],

@@ -80,6 +80,24 @@ def test_graded_score_orders_by_how_still_it_holds_and_never_rewards_depth():
     assert graded_scores(judged(1, unstable=[True]))[0] == WORST_SCORE
 
 
+def test_depth_weight_sets_how_much_depth_lowers_a_score_and_never_rewards_it():
+    # 0: shallow, moves more; 1: deeper, holds stiller — which ranks first is the depth weight's call
+    disp = np.full((2, 6), 1.0)
+    disp[0] = 4.0
+    res = judged(2, displacement_mm=disp, pen_mm=[0.5, 4.5])
+    light, heavy = graded_scores(res, depth_weight=0.0), graded_scores(res, depth_weight=1.0)
+    assert light[1] > light[0] and heavy[0] > heavy[1]
+    assert np.allclose(graded_scores(res), graded_scores(res, depth_weight=EvolveConfig().depth_weight))
+    for w in (0.0, 0.1, 0.5, 1.0):  # deeper is never better, whatever the weight
+        s = graded_scores(judged(2, pen_mm=[1.0, 3.0]), depth_weight=w)
+        assert s[0] >= s[1]
+    pref = SimPreference(top_k=1, rule="graded", depth_weight=1.0)
+    assert pref.labels_of(judged(2, displacement_mm=disp, pen_mm=[0.5, 4.5])).labels.tolist() == [1, -1]
+    for bad in (lambda: EvolveConfig(depth_weight=-0.1), lambda: SimPreference(depth_weight=-1.0)):
+        with pytest.raises(InputError, match="depth_weight"):
+            bad()
+
+
 def test_graded_labels_prefer_the_best_scores_and_reject_failures_and_the_lower_half():
     success = torch.tensor([True, True, True, True, False, True, True, False])
     score = torch.tensor([0.9, 0.2, 0.8, 0.5, 0.95, 0.1, 0.7, -1.0])

@@ -535,3 +535,40 @@ def test_pull_moves_the_consistency_estimates_towards_the_preferred_grasps(base,
     assert rec["pull"] == pytest.approx(float(after), rel=0.5)
     with pytest.raises(InputError):
         EvolveConfig(pull=-1.0)
+
+
+def test_pull_to_judged_aims_at_the_projected_poses_and_the_batch_keeps_them(base, obj, tmp_path):
+    from evograsp.hpo.batch import Batch
+
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > p[:, 0].median(), 1, -1))
+    cfg = EvolveConfig(
+        rounds=1, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, kl=0.0, beta=0.0, pull=1.0, pull_to="judged"
+    )
+    ev = Evolver(base, [obj], pref, cfg, tmp_path / "judged")
+    res = ev.propose(1)
+    labels = ev.label(res)
+    judged = ev._judged(res)
+    # model space of the judged poses: they map back to the poses the labels were given to
+    centroids = ev.sampler.objects([obj]).centroids[res.obj_index]
+    back = ev.model.model.normalizer.denormalize(judged, centroids)
+    assert torch.allclose(back[:, :3], res.poses[:, :3], atol=1e-5)
+    assert torch.allclose(back[:, 9:], res.poses[:, 9:], atol=1e-5)
+    tokens = ev.model.model.encode(ev.sampler.objects([obj]))
+    to = pull_targets(judged, res.obj_index, labels.labels)
+
+    def distance():
+        with torch.no_grad():
+            est = transition_terms(ev.model, tokens, res.obj_index, res.trajectory, res.timesteps, 0).estimate
+            return float(pull_distance(est, to))
+
+    before = distance()
+    ev.learn(1, res, labels)
+    assert distance() < before
+    saved = Batch.load(ev.folder.round_dir(1) / "batch.safetensors")
+    assert torch.equal(saved.judged, judged) and torch.equal(saved.final(judged=True), judged)
+    assert torch.equal(saved.final(judged=False), res.trajectory[-1])
+    old = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps))  # a batch saved before
+    old.save(tmp_path / "old.safetensors")
+    assert torch.equal(Batch.load(tmp_path / "old.safetensors").final(judged=True), res.trajectory[-1])
+    with pytest.raises(InputError, match="pull_to"):
+        EvolveConfig(pull_to="elsewhere")

@@ -164,7 +164,9 @@ def _mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
 
 def sim_source(cfg: EvolveConfig, protocol=None, workers: int | None = None) -> SimPreference:
     """The shake-test preference of a configuration (its label rule and top k)."""
-    return SimPreference(top_k=cfg.top_k, protocol=protocol, workers=workers, rule=cfg.labels)
+    return SimPreference(
+        top_k=cfg.top_k, protocol=protocol, workers=workers, rule=cfg.labels, depth_weight=cfg.depth_weight
+    )
 
 
 def _seed_runs(seeds, cfg: EvolveConfig, run_dir: Path, one) -> list[tuple[int, dict[str, list[dict]]]]:

@@ -127,6 +127,11 @@ def bench(
         help="weight of the pull towards preferred grasps in "
         "the evolution benchmarks (EvolveConfig.pull; 0: off, the paper's loss alone)",
     ),
+    evolution_pull_to: str = typer.Option(
+        _D.pull_to,
+        "--evolution-pull-to",
+        help="what the pull aims at in the evolution benchmarks: sample or judged (EvolveConfig.pull_to)",
+    ),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -157,6 +162,7 @@ def bench(
         reference=evolution_reference,
         kl=evolution_kl,
         pull=evolution_pull,
+        pull_to=evolution_pull_to,
     )
     for option, given in (
         ("--teacher", teacher),
@@ -199,6 +205,7 @@ def bench(
         evolution_reference=evolution_reference,
         evolution_kl=evolution_kl,
         evolution_pull=evolution_pull,
+        evolution_pull_to=evolution_pull_to,
         protocol=protocol,
         evolution_eval_every=evolution_eval_every,
     )

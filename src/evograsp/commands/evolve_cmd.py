@@ -63,12 +63,23 @@ def evolve(
         help="weight of the pull of each step's consistency estimate towards a preferred grasp "
         "(its own, or the nearest one for a non-preferred trajectory; 0: off, the paper's loss alone)",
     ),
+    pull_to: str = typer.Option(
+        _D.pull_to,
+        "--pull-to",
+        help="what the pull aims at: sample (the preferred trajectories' final samples) or judged "
+        "(the poses the judge saw, after the projection)",
+    ),
     top_k: int = typer.Option(_D.top_k, "--top-k", help="sim rule: at most this many preferred per batch"),
     labels: str = typer.Option(
         _D.labels,
         "--labels",
         help="sim rule: top-k (the anchor: least depth among the successes) or graded "
         "(successes ranked by v2's displacement, rotation and drift; depth never rewarded)",
+    ),
+    depth_weight: float = typer.Option(
+        _D.depth_weight,
+        "--depth-weight",
+        help="graded rule: how much a grasp's depth (as a share of the judge's bound) lowers its score",
     ),
     project: int = typer.Option(
         _D.project,
@@ -127,6 +138,7 @@ def evolve(
         loss=loss,
         kl=kl,
         pull=pull,
+        pull_to=pull_to,
         replay=replay,
         eval_num=eval_num,
         guided=not no_guidance,
@@ -137,10 +149,11 @@ def evolve(
         mode=mode,
         top_k=top_k,
         labels=labels,
+        depth_weight=depth_weight,
         project=project,
         collapse_band=collapse_band,
     )
-    source = parse_preference(preference, store, top_k, labels)
+    source = parse_preference(preference, store, top_k, labels, depth_weight)
     evaluator = None if no_eval else sim_evaluator()
     plans = plan_runs(_objects(mesh, scale, dataset, root, split, objects), cfg.mode, out)
     results = evolve_runs(model or shipped_model_path(), plans, cfg, lambda plan: source, lambda plan: evaluator)

@@ -13,6 +13,9 @@ TARGETS = ("next", "endpoint")
 #: which policy the log-ratios are taken against: the base network (adapter disabled, the paper's), or
 #: the policy as it was at the start of the round ("previous": the trust region moves with the policy)
 REFERENCES = ("base", "previous")
+#: what the pull pulls towards: the trajectories' final samples ("sample") or the poses that were judged
+#: — the samples after the projection out of the object ("judged"; the same without a projection)
+PULL_TARGETS = ("sample", "judged")
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,9 @@ class EvolveConfig:
     #: 0.2: the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds with it, +3.0
     #: with the paper's loss alone (docs/RESULTS.md).
     pull: float = 0.2
+    #: the pull's targets (:data:`PULL_TARGETS`): the preferred trajectories' final samples, or the poses
+    #: the judge saw (after the projection: what a user gets from ``evograsp grasp``)
+    pull_to: str = "sample"
     #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
     #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
     #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
@@ -100,6 +106,9 @@ class EvolveConfig:
     labels: str = "graded"
     #: the most grasps preferred per object and batch (the anchor's: 5)
     top_k: int = 8
+    #: the graded score's penalty for depth: this × the depth as a share of the judge's admissible bound
+    #: (:func:`~evograsp.hpo.preferences.graded_scores`); depth only ever lowers a score
+    depth_weight: float = 0.1
     #: projection steps out of the object (``GraspSampler(project_steps=…)``) applied to the poses that
     #: are labelled and judged held-out — what the ``grasp`` command outputs; the scored transitions are
     #: the raw sampled ones either way (0: judge the raw samples, the behaviour before 2026-12-15)
@@ -145,6 +154,8 @@ class EvolveConfig:
             raise InputError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
         if self.reference not in REFERENCES:
             raise InputError(f"reference must be one of {', '.join(REFERENCES)}, got {self.reference!r}")
+        if self.pull_to not in PULL_TARGETS:
+            raise InputError(f"pull_to must be one of {', '.join(PULL_TARGETS)}, got {self.pull_to!r}")
         if not self.pull >= 0:
             raise InputError("pull (the weight of the pull towards preferred grasps) must be 0 or more")
         if not self.kl >= 0:
@@ -157,6 +168,8 @@ class EvolveConfig:
             raise InputError("num, eval_num and n_ft must be at least 1")
         if self.labels not in LABEL_RULES:
             raise InputError(f"labels must be one of {', '.join(LABEL_RULES)}, got {self.labels!r}")
+        if not self.depth_weight >= 0:
+            raise InputError(f"depth_weight must be 0 or more (depth is never rewarded), got {self.depth_weight}")
         if self.top_k < 1:
             raise InputError(f"top_k (the most grasps preferred per batch) must be at least 1, got {self.top_k}")
         if self.project < 0:

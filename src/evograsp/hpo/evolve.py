@@ -174,7 +174,7 @@ class Evolver:
             self.state = {**self.state, "lr": lr}
             collapse = {"collapse": True, "rolled_back_to": back, "first_goal": self.state["first_goal"]}
         gen = torch.Generator().manual_seed(seed_for(self.cfg.seed, Draw.PAIRING, r))
-        batch = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps))
+        batch = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps), self._judged(res))
         batches = [*self.folder.replayed(r, self.cfg.replay, self.cfg.steps), batch]
         # LoRA dropout draws from torch's global generator: seed it per round (and restore it after), so a
         # round learns the same whether the run was resumed or not and whatever ran before in the process
@@ -213,6 +213,11 @@ class Evolver:
         }
         self.folder.save_round(r, self.model, self.opt, record, self.state, batch)
         return record
+
+    def _judged(self, res: SampleResult) -> torch.Tensor:
+        """The judged poses of a batch in model space (what the pull can aim at: ``cfg.pull_to``)."""
+        centroids = self.sampler.objects(self.objects).centroids[res.obj_index]
+        return self.model.model.normalizer.normalize(res.poses, centroids).detach()
 
     def _finetune(self, batches: list[Batch], gen: torch.Generator) -> dict:
         self.model.eval()

@@ -58,7 +58,8 @@ def finetune(
             ]
             for b in batches
         ]
-    pulls_to = [pull_targets(b.trajectory[-1], b.obj_index, b.labels) if cfg.pull else None for b in batches]
+    judged = cfg.pull_to == "judged"
+    pulls_to = [pull_targets(b.final(judged), b.obj_index, b.labels) if cfg.pull else None for b in batches]
     model.train()
     for g in optimizer.param_groups:
         g["lr"] = lr

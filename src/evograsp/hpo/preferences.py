@@ -67,25 +67,29 @@ def top_k_preferred(
 
 #: the score of a grasp the judge refuses (inadmissible, invalid, unstable): below every other score
 WORST_SCORE = -1.0
-#: weights of the graded score's penalties (each term within [0, 1] before its weight)
+#: weight of the graded score's drift penalties (each term within [0, 1] before its weight); the depth
+#: penalty's is a setting, ``EvolveConfig.depth_weight``
 DRIFT_WEIGHT = 0.25
-DEPTH_WEIGHT = 0.1
 
 
-def graded_scores(res, protocol=None) -> np.ndarray:
+def graded_scores(res, protocol=None, depth_weight: float | None = None) -> np.ndarray:
     """(N,) a graded score of each judged grasp (an :class:`~evograsp.sim.evaluate.ObjectResult`) within
     [−1, 1], from what protocol v2 measures, not only pass/fail.
 
     Per push direction: 0 if it failed, else 1 − displacement / the limit, times 1 − rotation / the limit
     (when the protocol tests rotation) — a grasp that holds the object still scores higher than one that
     barely holds. Their mean over the six directions, minus ``DRIFT_WEIGHT`` × each of the squeeze's and the
-    approach's drift (as a share of the squeeze-drift limit, at most 1) and ``DEPTH_WEIGHT`` × the depth
-    as a share of the admissible bound. Depth only ever lowers the score: a grasp pressed deeper is never
-    ranked above the same grasp less deep. Inadmissible, invalid or unstable grasps score
-    :data:`WORST_SCORE`, below any grasp the judge accepts.
+    approach's drift (as a share of the squeeze-drift limit, at most 1) and ``depth_weight`` (default:
+    ``EvolveConfig.depth_weight``) × the depth as a share of the admissible bound. Depth only ever lowers
+    the score: a grasp pressed deeper is never ranked above the same grasp less deep. Inadmissible,
+    invalid or unstable grasps score :data:`WORST_SCORE`, below any grasp the judge accepts.
     """
+    from evograsp.hpo.config import EvolveConfig
     from evograsp.sim import get_protocol
 
+    depth_weight = EvolveConfig.depth_weight if depth_weight is None else depth_weight
+    if not depth_weight >= 0:
+        raise InputError(f"depth_weight must be 0 or more (depth is never rewarded), got {depth_weight}")
     p = get_protocol(protocol if protocol is not None else res.protocol)
     held = np.asarray(res.directions, dtype=bool)
     disp = np.nan_to_num(np.asarray(res.displacement_mm, dtype=np.float64), nan=np.inf)
@@ -103,7 +107,7 @@ def graded_scores(res, protocol=None) -> np.ndarray:
     pen = np.asarray(res.pen_mm, dtype=np.float64)
     pen_lim = (p.max_penetration or 0.005) * 1000.0
     depth = np.clip(np.nan_to_num(pen, nan=pen_lim) / pen_lim, 0.0, 1.0)
-    score = hold - DRIFT_WEIGHT * (share(res.squeeze_drift_mm) + share(res.approach_drift_mm)) - DEPTH_WEIGHT * depth
+    score = hold - DRIFT_WEIGHT * (share(res.squeeze_drift_mm) + share(res.approach_drift_mm)) - depth_weight * depth
     refused = ~np.asarray(res.admissible, dtype=bool) | ~np.asarray(res.valid, dtype=bool)
     refused |= np.asarray(res.unstable, dtype=bool) | np.isnan(pen)
     return np.where(refused, WORST_SCORE, np.maximum(score, WORST_SCORE + 1e-3))
@@ -147,6 +151,7 @@ class SimPreference:
         workers: int | None = None,
         rest: int = NOT_PREFERRED,
         rule: str | None = None,
+        depth_weight: float | None = None,
     ):
         from evograsp.hpo.config import EvolveConfig
         from evograsp.sim import get_protocol
@@ -164,6 +169,9 @@ class SimPreference:
         self.top_k = top_k
         self.rest = rest
         self.rule = rule
+        self.depth_weight = EvolveConfig.depth_weight if depth_weight is None else depth_weight
+        if not self.depth_weight >= 0:
+            raise InputError(f"depth_weight must be 0 or more (depth is never rewarded), got {self.depth_weight}")
         self.protocol = get_protocol(protocol)
         self.workers = workers
 
@@ -177,7 +185,7 @@ class SimPreference:
         """The labels of a judged batch (an :class:`~evograsp.sim.evaluate.ObjectResult`)."""
         success = torch.as_tensor(res.suc6, dtype=torch.bool)
         pen = torch.as_tensor(res.pen_mm, dtype=torch.float32)
-        score = torch.as_tensor(graded_scores(res, self.protocol), dtype=torch.float32)
+        score = torch.as_tensor(graded_scores(res, self.protocol, self.depth_weight), dtype=torch.float32)
         if self.rule == "graded":
             labels = graded_preferred(success, score, self.top_k)
         else:
@@ -284,15 +292,22 @@ class CallablePreference:
 PREFERENCE_SPECS = "sim, human or region:sphere:x,y,z,r / region:box:x0,y0,z0,x1,y1,z1"
 
 
-def parse_preference(spec: str, store: str | Path | None = None, top_k: int | None = None, rule: str | None = None):
+def parse_preference(
+    spec: str,
+    store: str | Path | None = None,
+    top_k: int | None = None,
+    rule: str | None = None,
+    depth_weight: float | None = None,
+):
     """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
     within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``)."""
     if store is not None and spec != "human":
         raise InputError(f"--store (a labelling store) is read with --preference human only, not with '{spec}'")
     if spec == "sim":
-        return SimPreference(top_k=top_k, rule=rule)
+        return SimPreference(top_k=top_k, rule=rule, depth_weight=depth_weight)
     if spec.startswith("region:"):
-        return RegionPreference(Region.parse(spec[len("region:") :]), SimPreference(top_k=top_k, rule=rule))
+        sim = SimPreference(top_k=top_k, rule=rule, depth_weight=depth_weight)
+        return RegionPreference(Region.parse(spec[len("region:") :]), sim)
     if spec == "human":
         if store is None:
             raise InputError("--preference human reads labels from a labelling store: pass --store DB")
