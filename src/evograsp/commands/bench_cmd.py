@@ -127,6 +127,11 @@ def bench(
         help="weight of the pull towards preferred grasps in "
         "the evolution benchmarks (EvolveConfig.pull; 0: off, the paper's loss alone)",
     ),
+    evolution_depth_weight: float = typer.Option(
+        _D.depth_weight,
+        "--evolution-depth-weight",
+        help="the graded labels' depth penalty in the evolution benchmarks (EvolveConfig.depth_weight)",
+    ),
     evolution_pull_to: str = typer.Option(
         _D.pull_to,
         "--evolution-pull-to",
@@ -163,6 +168,7 @@ def bench(
         kl=evolution_kl,
         pull=evolution_pull,
         pull_to=evolution_pull_to,
+        depth_weight=evolution_depth_weight,
     )
     for option, given in (
         ("--teacher", teacher),
@@ -206,6 +212,7 @@ def bench(
         evolution_kl=evolution_kl,
         evolution_pull=evolution_pull,
         evolution_pull_to=evolution_pull_to,
+        evolution_depth_weight=evolution_depth_weight,
         protocol=protocol,
         evolution_eval_every=evolution_eval_every,
     )
