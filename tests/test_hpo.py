@@ -192,10 +192,10 @@ def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, ob
     res = GraspSampler(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
     tokens = adapted.model.encode(GraspSampler(adapted.model).objects([obj]))
     args = (adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
-    base_r, base_kl, _ = transition_terms(*args)
+    base_r, base_kl = transition_terms(*args)[:2]
     assert base_kl.min() > 0 and not torch.allclose(base_r, torch.zeros_like(base_r))
     prev = reference_means(*args, adapted=True)
-    r, kl, _ = transition_terms(*args, "next", prev)
+    r, kl = transition_terms(*args, "next", prev)[:2]
     assert torch.allclose(r, torch.zeros_like(r), atol=1e-6) and torch.allclose(kl, torch.zeros_like(kl), atol=1e-9)
     assert torch.allclose(transition_terms(*args, "next", reference_means(*args)).log_ratio, base_r)
     # in the loop: each round starts at zero KL from its reference, so the logged KL is that round's step
@@ -572,3 +572,40 @@ def test_pull_to_judged_aims_at_the_projected_poses_and_the_batch_keeps_them(bas
     assert torch.equal(Batch.load(tmp_path / "old.safetensors").final(judged=True), res.trajectory[-1])
     with pytest.raises(InputError, match="pull_to"):
         EvolveConfig(pull_to="elsewhere")
+
+
+def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_path):
+    from evograsp.hpo.batch import Batch
+    from evograsp.hpo.finetune import finetune
+    from evograsp.models import GraspModel
+
+    def drifted() -> AdaptedModel:
+        m = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(dropout=0.0))
+        with torch.no_grad():
+            for i, p in enumerate(m.trainable_parameters()):
+                p.copy_(torch.randn(p.shape, generator=torch.Generator().manual_seed(i)) * 0.05)
+        return m
+
+    res = GraspSampler(drifted().model).sample(obj, 8, steps=3, guided=False, seed=0)
+    batch = Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
+
+    def kl_to_base_after(anchor: float) -> tuple[float, float]:
+        m = drifted()
+        tokens = m.model.encode(GraspSampler(m.model).objects([obj]))
+        args = (m, tokens, res.obj_index, res.trajectory, res.timesteps, 0)
+
+        def kl() -> float:
+            with torch.no_grad():
+                return float(transition_terms(*args).kl.mean())  # against the base network
+
+        before = kl()
+        cfg = EvolveConfig(reference="previous", kl=0.0, pull=0.0, beta=0.0, anchor=anchor, n_ft=5)
+        opt = torch.optim.Adam(m.trainable_parameters(), lr=1e-2)
+        finetune(m, tokens, opt, [batch], cfg, 1e-2, torch.Generator().manual_seed(0))
+        return before, kl()
+
+    before, after = kl_to_base_after(1.0)
+    assert after < 0.5 * before  # the tether pulls the drifted policy back towards the base
+    assert kl_to_base_after(0.0)[1] == pytest.approx(before, rel=1e-4)  # nothing acts without it
+    with pytest.raises(InputError, match="anchor"):
+        EvolveConfig(anchor=-1.0)

@@ -127,6 +127,11 @@ def bench(
         help="weight of the pull towards preferred grasps in "
         "the evolution benchmarks (EvolveConfig.pull; 0: off, the paper's loss alone)",
     ),
+    evolution_anchor: float = typer.Option(
+        _D.anchor,
+        "--evolution-anchor",
+        help="weight of the KL penalty to the base network in the evolution benchmarks (EvolveConfig.anchor)",
+    ),
     evolution_depth_weight: float = typer.Option(
         _D.depth_weight,
         "--evolution-depth-weight",
@@ -169,6 +174,7 @@ def bench(
         pull=evolution_pull,
         pull_to=evolution_pull_to,
         depth_weight=evolution_depth_weight,
+        anchor=evolution_anchor,
     )
     for option, given in (
         ("--teacher", teacher),
@@ -213,6 +219,7 @@ def bench(
         evolution_pull=evolution_pull,
         evolution_pull_to=evolution_pull_to,
         evolution_depth_weight=evolution_depth_weight,
+        evolution_anchor=evolution_anchor,
         protocol=protocol,
         evolution_eval_every=evolution_eval_every,
     )

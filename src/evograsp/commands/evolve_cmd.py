@@ -57,6 +57,12 @@ def evolve(
     kl: float = typer.Option(
         _D.kl, "--kl", help="weight of the KL penalty that keeps the policy near the reference (0: off)"
     ),
+    anchor: float = typer.Option(
+        _D.anchor,
+        "--anchor",
+        help="weight of a KL penalty to the base network besides the one to the reference "
+        "(with --reference previous: the tether that keeps the moving policy near the base; 0: off)",
+    ),
     pull: float = typer.Option(
         _D.pull,
         "--pull",
@@ -137,6 +143,7 @@ def evolve(
         lr=lr,
         loss=loss,
         kl=kl,
+        anchor=anchor,
         pull=pull,
         pull_to=pull_to,
         replay=replay,

@@ -71,6 +71,12 @@ class EvolveConfig:
     #: from the base). Either way no second copy of the network: the reference's means are computed
     #: once per round, before the first update.
     reference: str = "base"
+    #: weight of a KL(πθ ‖ π_base) penalty to the base network (adapter disabled) besides the KL to the
+    #: reference: with the moving reference ("previous") each round is one trust-region step from the
+    #: last and nothing holds the policy near the base, so it can wander (measured on tuning objects:
+    #: the training batches' depth rose round after round); the anchor is that tether (0: none; with
+    #: the base reference it adds to ``kl``)
+    anchor: float = 0.0
     #: weight of the pull (0: off, the paper's HPO): each scored step's consistency estimate f_θ(x_n) of a
     #: labelled trajectory is pulled (squared distance, model space) towards a final grasp — its own if
     #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
@@ -158,6 +164,8 @@ class EvolveConfig:
             raise InputError(f"pull_to must be one of {', '.join(PULL_TARGETS)}, got {self.pull_to!r}")
         if not self.pull >= 0:
             raise InputError("pull (the weight of the pull towards preferred grasps) must be 0 or more")
+        if not self.anchor >= 0:
+            raise InputError("anchor (the weight of the KL penalty to the base network) must be 0 or more")
         if not self.kl >= 0:
             raise InputError("kl (the weight of the KL penalty) must be 0 or more")
         if self.replay < 0:

@@ -49,15 +49,18 @@ def finetune(
     squared distance."""
     n_steps = len(batches[-1].timesteps) - 1
     model.eval()
-    with torch.no_grad():
-        # the reference is fixed during the round: its means once, before the first update
-        refs = [
-            [
-                reference_means(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.reference == "previous")
-                for n in range(n_steps)
-            ]
+
+    def means(adapted: bool) -> list[list[torch.Tensor]]:
+        return [
+            [reference_means(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, adapted) for n in range(n_steps)]
             for b in batches
         ]
+
+    with torch.no_grad():
+        # the reference is fixed during the round: its means once, before the first update
+        refs = means(cfg.reference == "previous")
+        # the anchor's KL is to the base network whatever the reference
+        anchors = (refs if cfg.reference == "base" else means(False)) if cfg.anchor else [None] * len(batches)
     judged = cfg.pull_to == "judged"
     pulls_to = [pull_targets(b.final(judged), b.obj_index, b.labels) if cfg.pull else None for b in batches]
     model.train()
@@ -67,10 +70,11 @@ def finetune(
     for _ in range(cfg.n_ft):
         for n in range(n_steps):
             loss = 0.0
-            for b, ref, to in zip(batches, refs, pulls_to):
-                r, kl, estimate = transition_terms(
-                    model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n]
-                )
+            for b, ref, to, anchor in zip(batches, refs, pulls_to, anchors):
+                terms = transition_terms(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
+                r, kl, estimate = terms.log_ratio, terms.kl, terms.estimate
+                if anchor is not None:
+                    loss = loss + cfg.anchor * terms.kl_to(anchor[n]).mean()
                 if cfg.loss == "hpo":
                     loss = loss + hpo_loss(r, b.labels, cfg.beta, cfg.clip, cfg.balance)
                 else:

@@ -14,12 +14,19 @@ from evograsp.schedulers import ConsistencyScheduler
 
 
 class StepTerms(NamedTuple):
-    """One scored transition's terms: log-ratio (N,), KL to the reference (N,), and the consistency
-    estimate f_θ(x_n, τ_n) (N, D) its mean is made of."""
+    """One scored transition's terms: log-ratio (N,), KL to the reference (N,), the consistency
+    estimate f_θ(x_n, τ_n) (N, D) its mean is made of, and the policy's mean and standard deviation
+    (N, D) — what a KL to another reference needs (:meth:`kl_to`)."""
 
     log_ratio: torch.Tensor
     kl: torch.Tensor
     estimate: torch.Tensor
+    mean: torch.Tensor
+    std: torch.Tensor
+
+    def kl_to(self, mean_ref: torch.Tensor) -> torch.Tensor:
+        """KL(πθ ‖ N(mean_ref, σ²)) per row (N,): the same step against another reference's means."""
+        return gaussian_kl(self.mean, mean_ref, self.std)
 
 
 def transition_log_ratios(
@@ -105,7 +112,7 @@ def transition_terms(
         mean_ref = reference_means(model, tokens, obj_index, trajectory, timesteps, step)
     x_s = a_s.sqrt() * trajectory[-1] if target == "endpoint" else trajectory[step + 1]
     std = (1 - a_s).sqrt().expand_as(mean)
-    return StepTerms(gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std), f)
+    return StepTerms(gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std), f, mean, std)
 
 
 def pull_targets(final: torch.Tensor, obj_index: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
