@@ -86,6 +86,7 @@ def main() -> None:
             row = {
                 "benchmark": "region",
                 "config": name,
+                "model": args.model or "shipped",
                 "overrides": over,
                 "objects": data["objects"],
                 "rounds": args.rounds,
@@ -108,6 +109,7 @@ def main() -> None:
         row = {
             "benchmark": "evolution",
             "config": name,
+            "model": args.model or "shipped",
             "overrides": over,
             "objects": data["objects"],
             "rounds": args.rounds,

@@ -69,14 +69,17 @@ class EvolveConfig:
     #: round, as it was before that round's finetuning: each round is one trust-region step from the
     #: last, so the policy can keep moving round after round instead of settling at a fixed distance
     #: from the base). Either way no second copy of the network: the reference's means are computed
-    #: once per round, before the first update.
-    reference: str = "base"
+    #: once per round, before the first update. "previous" with the anchor below since 2026-12-17,
+    #: chosen on tuning objects only (docs/EVOLUTION.md "Tuning, 2026-12-17")
+    reference: str = "previous"
     #: weight of a KL(πθ ‖ π_base) penalty to the base network (adapter disabled) besides the KL to the
     #: reference: with the moving reference ("previous") each round is one trust-region step from the
     #: last and nothing holds the policy near the base, so it can wander (measured on tuning objects:
     #: the training batches' depth rose round after round); the anchor is that tether (0: none; with
-    #: the base reference it adds to ``kl``)
-    anchor: float = 0.0
+    #: the base reference it adds to ``kl``). 0.25 since 2026-12-17 (tuning objects: the degraded model
+    #: gained +28 points with Pen. +0.07 mm, against +24 with Pen. +1.85 mm unanchored and +17 with the
+    #: base reference)
+    anchor: float = 0.25
     #: weight of the pull (0: off, the paper's HPO): each scored step's consistency estimate f_θ(x_n) of a
     #: labelled trajectory is pulled (squared distance, model space) towards a final grasp — its own if
     #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
