@@ -83,31 +83,14 @@ def main() -> None:
         t0 = time.perf_counter()
         if args.benchmark == "region":
             data = region_benchmark(cm, objs, args.out / name, cfg, workers=1, seeds=seeds)
-            row = {
-                "benchmark": "region",
-                "config": name,
-                "model": args.model or "shipped",
-                "overrides": over,
-                "objects": data["objects"],
-                "rounds": args.rounds,
-                "seeds": seeds,
-                "touching_start": data["touching"][0],
-                "touching_end": data["touching"][-1],
-                "touching_drop_relative": data["touching_drop_relative"],
-                "touching_drop_relative_per_seed": data["touching_drop_relative_per_seed"],
-                "suc6_start": data["suc6"][0],
-                "suc6_change": data["suc6_change"],
-                "suc6_change_per_seed": data["suc6_change_per_seed"],
-                "pen_change_mm": data["pen_change_mm"],
-                "seconds": time.perf_counter() - t0,
-            }
-            with (args.out / "tuning.jsonl").open("a") as f:
-                f.write(json.dumps(row) + "\n")
-            print(json.dumps(row), flush=True)
-            continue
-        data = evolution_curve(cm, objs, args.out / name, cfg, workers=1, seeds=seeds, object_set="tuning")
+            keys = ("touching_drop_relative", "touching_drop_relative_per_seed", "suc6_change", "suc6_change_per_seed")
+            measured = {"touching_start": data["touching"][0], "touching_end": data["touching"][-1]}
+        else:
+            data = evolution_curve(cm, objs, args.out / name, cfg, workers=1, seeds=seeds, object_set="tuning")
+            keys = ("suc6_gain", "suc6_gain_se", "suc6_gain_per_seed", "train_suc6", "collapses")
+            measured = {"suc6_end": data["suc6"][-1], "pen_start": data["pen_mm"][0]}
         row = {
-            "benchmark": "evolution",
+            "benchmark": args.benchmark,
             "config": name,
             "model": args.model or "shipped",
             "overrides": over,
@@ -115,14 +98,9 @@ def main() -> None:
             "rounds": args.rounds,
             "seeds": seeds,
             "suc6_start": data["suc6"][0],
-            "suc6_end": data["suc6"][-1],
-            "suc6_gain": data["suc6_gain"],
-            "suc6_gain_se": data["suc6_gain_se"],
-            "suc6_gain_per_seed": data["suc6_gain_per_seed"],
-            "pen_start": data["pen_mm"][0],
+            **measured,
+            **{k: data[k] for k in keys},
             "pen_change_mm": data["pen_change_mm"],
-            "train_suc6": data["train_suc6"],
-            "collapses": data["collapses"],
             "seconds": time.perf_counter() - t0,
         }
         with (args.out / "tuning.jsonl").open("a") as f:
