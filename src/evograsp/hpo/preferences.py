@@ -72,6 +72,16 @@ WORST_SCORE = -1.0
 DRIFT_WEIGHT = 0.25
 
 
+def checked_depth_weight(depth_weight: float | None) -> float:
+    """The graded score's depth weight: ``EvolveConfig.depth_weight`` for None, refused below 0."""
+    from evograsp.hpo.config import EvolveConfig
+
+    depth_weight = EvolveConfig.depth_weight if depth_weight is None else depth_weight
+    if not depth_weight >= 0:
+        raise InputError(f"depth_weight must be 0 or more (depth is never rewarded), got {depth_weight}")
+    return depth_weight
+
+
 def graded_scores(res, protocol=None, depth_weight: float | None = None) -> np.ndarray:
     """(N,) a graded score of each judged grasp (an :class:`~evograsp.sim.evaluate.ObjectResult`) within
     [−1, 1], from what protocol v2 measures, not only pass/fail.
@@ -84,12 +94,9 @@ def graded_scores(res, protocol=None, depth_weight: float | None = None) -> np.n
     the score: a grasp pressed deeper is never ranked above the same grasp less deep. Inadmissible,
     invalid or unstable grasps score :data:`WORST_SCORE`, below any grasp the judge accepts.
     """
-    from evograsp.hpo.config import EvolveConfig
     from evograsp.sim import get_protocol
 
-    depth_weight = EvolveConfig.depth_weight if depth_weight is None else depth_weight
-    if not depth_weight >= 0:
-        raise InputError(f"depth_weight must be 0 or more (depth is never rewarded), got {depth_weight}")
+    depth_weight = checked_depth_weight(depth_weight)
     p = get_protocol(protocol if protocol is not None else res.protocol)
     held = np.asarray(res.directions, dtype=bool)
     disp = np.nan_to_num(np.asarray(res.displacement_mm, dtype=np.float64), nan=np.inf)
@@ -169,9 +176,7 @@ class SimPreference:
         self.top_k = top_k
         self.rest = rest
         self.rule = rule
-        self.depth_weight = EvolveConfig.depth_weight if depth_weight is None else depth_weight
-        if not self.depth_weight >= 0:
-            raise InputError(f"depth_weight must be 0 or more (depth is never rewarded), got {self.depth_weight}")
+        self.depth_weight = checked_depth_weight(depth_weight)
         self.protocol = get_protocol(protocol)
         self.workers = workers
 
