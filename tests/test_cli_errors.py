@@ -86,6 +86,8 @@ EVOLVE = [
     (["--lr", "nan"], "lr must be 0 or more"),
     (["--kl", "-1"], "kl"),
     (["--pull", "-1"], "pull"),
+    (["--anchor", "-1"], "anchor"),
+    (["--depth-tether", "-1"], "depth_tether must be 0 or more"),
     (["--n-ft", "0"], "n_ft"),
     (["--num", "0"], "num"),
     (["--eval-num", "0"], "eval_num"),

@@ -28,6 +28,8 @@ from evograsp.hpo.evolve import adapt_lr
 from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
 from evograsp.jsonio import read_jsonl
 from evograsp.objects import object_from_mesh
+from evograsp.objects.sdf import SDFBank
+from evograsp.physics.terms import penetration_mm
 from evograsp.sampling import GraspSampler
 from tiny import tiny_model
 
@@ -261,7 +263,7 @@ def test_evolve_loop_learns_a_preference_and_resumes(base, obj, tmp_path):
     # after the first update (θ = reference before it) the implicit reward ranks preferred grasps first
     assert lines[1]["pref_accuracy"] > 0.8
     # resuming with other settings would mix two configurations in one run: refused, nothing touched
-    with pytest.raises(InputError, match=r"pull 0\.2 → 0\.0"):
+    with pytest.raises(InputError, match=r"pull 0\.5 → 0\.0"):
         Evolver(
             base,
             [obj],
@@ -599,7 +601,7 @@ def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_
                 return float(transition_terms(*args).kl.mean())  # against the base network
 
         before = kl()
-        cfg = EvolveConfig(reference="previous", kl=0.0, pull=0.0, beta=0.0, anchor=anchor, n_ft=5)
+        cfg = EvolveConfig(reference="previous", kl=0.0, pull=0.0, beta=0.0, anchor=anchor, depth_tether=0.0, n_ft=5)
         opt = torch.optim.Adam(m.trainable_parameters(), lr=1e-2)
         finetune(m, tokens, opt, [batch], cfg, 1e-2, torch.Generator().manual_seed(0))
         return before, kl()
@@ -609,3 +611,67 @@ def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_
     assert kl_to_base_after(0.0)[1] == pytest.approx(before, rel=1e-4)  # nothing acts without it
     with pytest.raises(InputError, match="anchor"):
         EvolveConfig(anchor=-1.0)
+
+
+def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
+    """``depth_tether``: an estimate's depth beyond the base network's at the same state is penalised and
+    falls; off, nothing moves."""
+    from evograsp.hpo.batch import Batch
+    from evograsp.hpo.finetune import finetune
+    from evograsp.hpo.scoring import reference_estimates
+    from evograsp.models import GraspModel
+
+    def drifted() -> AdaptedModel:
+        m = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(dropout=0.0))
+        with torch.no_grad():
+            for i, p in enumerate(m.trainable_parameters()):
+                p.copy_(torch.randn(p.shape, generator=torch.Generator().manual_seed(i)) * 0.05)
+        return m
+
+    res = GraspSampler(drifted().model).sample(obj, 8, steps=3, guided=False, seed=0)
+    batch = Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
+
+    def depth(x: torch.Tensor, obj_index: torch.Tensor) -> torch.Tensor:  # any smooth "depth" in mm
+        return 1000.0 * x[:, :3].pow(2).sum(-1)
+
+    def excess_after(tether: float) -> tuple[float, float, bool]:
+        m = drifted()
+        tokens = m.model.encode(GraspSampler(m.model).objects([obj]))
+        args = (m, tokens, res.obj_index, res.trajectory, res.timesteps, 0)
+
+        def excess() -> float:
+            with torch.no_grad():
+                deep = depth(reference_estimates(*args), res.obj_index)
+                return float(torch.relu(depth(transition_terms(*args).estimate, res.obj_index) - deep).mean())
+
+        before, weights = excess(), [p.detach().clone() for p in m.trainable_parameters()]
+        cfg = EvolveConfig(kl=0.0, pull=0.0, beta=0.0, anchor=0.0, depth_tether=tether, n_ft=5)
+        opt = torch.optim.Adam(m.trainable_parameters(), lr=3e-3)
+        fit = finetune(m, tokens, opt, [batch], cfg, 3e-3, torch.Generator().manual_seed(0), depth)
+        moved = any(not torch.equal(w, p) for w, p in zip(weights, m.trainable_parameters()))
+        assert ("depth_excess_mm" in fit) == bool(tether)
+        return before, excess(), moved
+
+    before, after, _ = excess_after(1.0)
+    assert before > 1.0 and after < 0.5 * before  # the drifted adapter went deeper than the base; pulled back
+    assert not excess_after(0.0)[2]  # off (and β = 0): nothing moves
+    with pytest.raises(InputError, match="depth_tether"):
+        EvolveConfig(depth_tether=-1.0)
+
+
+def test_depth_measure_is_the_penetration_of_the_poses_it_is_given(base, obj, tmp_path):
+    """The depth tether's measure: model-space poses → the physics module's penetration (mm) of the
+    same poses, with a gradient."""
+    pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > p[:, 0].median(), 1, -1))
+    ev = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=8, steps=2, guided=False), tmp_path / "depth")
+    res = ev.propose(1)
+    poses = res.poses.clone()
+    poses[:, :3] = torch.linspace(-0.05, 0.05, len(poses))[:, None]  # some palms in the box, some beside it
+    centroids = ev.sampler.objects([obj]).centroids[res.obj_index]
+    x = ev.model.model.normalizer.normalize(poses, centroids).requires_grad_(True)
+    d = ev.depth_measure()(x, res.obj_index)
+    bound = SDFBank([obj.sdf]).bind(res.obj_index)
+    expected = penetration_mm(ev.sampler.hand, ev.model.model.normalizer.denormalize(x.detach(), centroids), bound)
+    assert torch.allclose(d.detach(), expected, atol=1e-3) and (expected > 1.0).any() and (expected == 0).any()
+    d.sum().backward()
+    assert x.grad is not None and x.grad.abs().sum() > 0

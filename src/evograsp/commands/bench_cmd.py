@@ -132,6 +132,11 @@ def bench(
         "--evolution-anchor",
         help="weight of the KL penalty to the base network in the evolution benchmarks (EvolveConfig.anchor)",
     ),
+    evolution_depth_tether: float = typer.Option(
+        _D.depth_tether,
+        "--evolution-depth-tether",
+        help="weight of the depth tether in the evolution benchmarks (EvolveConfig.depth_tether; 0: off)",
+    ),
     evolution_depth_weight: float = typer.Option(
         _D.depth_weight,
         "--evolution-depth-weight",
@@ -175,6 +180,7 @@ def bench(
         pull_to=evolution_pull_to,
         depth_weight=evolution_depth_weight,
         anchor=evolution_anchor,
+        depth_tether=evolution_depth_tether,
     )
     for option, given in (
         ("--teacher", teacher),
@@ -220,6 +226,7 @@ def bench(
         evolution_pull_to=evolution_pull_to,
         evolution_depth_weight=evolution_depth_weight,
         evolution_anchor=evolution_anchor,
+        evolution_depth_tether=evolution_depth_tether,
         protocol=protocol,
         evolution_eval_every=evolution_eval_every,
     )

@@ -63,6 +63,12 @@ def evolve(
         help="weight of a KL penalty to the base network besides the one to the reference "
         "(with --reference previous: the tether that keeps the moving policy near the base; 0: off)",
     ),
+    depth_tether: float = typer.Option(
+        _D.depth_tether,
+        "--depth-tether",
+        help="weight (per mm) of the penalty on each step's estimate for going deeper into the object than "
+        "the base network's estimate at the same state (0: off)",
+    ),
     pull: float = typer.Option(
         _D.pull,
         "--pull",
@@ -144,6 +150,7 @@ def evolve(
         loss=loss,
         kl=kl,
         anchor=anchor,
+        depth_tether=depth_tether,
         pull=pull,
         pull_to=pull_to,
         replay=replay,

@@ -69,28 +69,42 @@ class EvolveConfig:
     #: round, as it was before that round's finetuning: each round is one trust-region step from the
     #: last, so the policy can keep moving round after round instead of settling at a fixed distance
     #: from the base). Either way no second copy of the network: the reference's means are computed
-    #: once per round, before the first update. "previous" with the anchor below since 2026-12-17,
-    #: chosen on tuning objects only (docs/EVOLUTION.md "Tuning, 2026-12-17")
+    #: once per round, before the first update. "previous" since 2026-12-17 (with the anchor below, with
+    #: the depth tether since 2026-12-18), chosen on tuning objects only (docs/EVOLUTION.md "Tuning, …")
     reference: str = "previous"
     #: weight of a KL(πθ ‖ π_base) penalty to the base network (adapter disabled) besides the KL to the
     #: reference: with the moving reference ("previous") each round is one trust-region step from the
     #: last and nothing holds the policy near the base, so it can wander (measured on tuning objects:
     #: the training batches' depth rose round after round); the anchor is that tether (0: none; with
-    #: the base reference it adds to ``kl``). 0.25 since 2026-12-17 (tuning objects: the degraded model
+    #: the base reference it adds to ``kl``). 0.25 from 2026-12-17 (tuning objects: the degraded model
     #: gained +28 points with Pen. +0.07 mm, against +24 with Pen. +1.85 mm unanchored and +17 with the
-    #: base reference)
-    anchor: float = 0.25
+    #: base reference); 0 since 2026-12-18, when the depth tether below took its place: what drifted
+    #: was depth, and the tether holds depth alone (docs/EVOLUTION.md "Tuning, 2026-12-18")
+    anchor: float = 0.0
+    #: weight of the depth tether (0: off): each scored step's consistency estimate f_θ(x_n) is penalised,
+    #: per mm, for penetrating the object deeper than the base network's estimate at the same state
+    #: (hinge: max(0, depth_θ − depth_base), the hand's deepest surface point, the guidance's 512
+    #: points). The anchor holds the whole policy near the base; the tether holds only depth there, the
+    #: drift the anchor was measured to stop (docs/EVOLUTION.md), and leaves the policy free to move
+    #: elsewhere — away from a forbidden region, say. Depth is never rewarded: a shallower estimate than
+    #: the base's costs nothing and gains nothing. 1 since 2026-12-18, chosen on tuning objects only
+    #: (with the pull 0.5 on the judged poses and no anchor: the degraded model +31.8 points, Pen. +0.13 mm,
+    #: against +25.3, +0.1 mm with the anchor 0.25 of 2026-12-17; the shipped model +7.0 points with
+    #: Pen. −0.06 mm, against +5.5 / +7.8 with +0.08 / +0.06 mm)
+    depth_tether: float = 1.0
     #: weight of the pull (0: off, the paper's HPO): each scored step's consistency estimate f_θ(x_n) of a
     #: labelled trajectory is pulled (squared distance, model space) towards a final grasp — its own if
     #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
     #: mean only along the offset that step took, and pushes non-preferred grasps away from where they
     #: went without saying where to go instead; the pull gives them a direction: the nearest success.
-    #: 0.2: the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds with it, +3.0
-    #: with the paper's loss alone (docs/RESULTS.md).
-    pull: float = 0.2
+    #: 0.2 until 2026-12-18 (the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds
+    #: with it, +3.0 with the paper's loss alone, docs/RESULTS.md); 0.5 since, with the depth tether
+    #: (tuning objects only: docs/EVOLUTION.md "Tuning, 2026-12-18")
+    pull: float = 0.5
     #: the pull's targets (:data:`PULL_TARGETS`): the preferred trajectories' final samples, or the poses
-    #: the judge saw (after the projection: what a user gets from ``evograsp grasp``)
-    pull_to: str = "sample"
+    #: the judge saw (after the projection: what a user gets from ``evograsp grasp``): "judged" since
+    #: 2026-12-18 — the labels were given to those poses, not to the raw samples
+    pull_to: str = "judged"
     #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
     #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
     #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
@@ -169,6 +183,8 @@ class EvolveConfig:
             raise InputError("pull (the weight of the pull towards preferred grasps) must be 0 or more")
         if not self.anchor >= 0:
             raise InputError("anchor (the weight of the KL penalty to the base network) must be 0 or more")
+        if not self.depth_tether >= 0:
+            raise InputError(f"depth_tether must be 0 or more, got {self.depth_tether}")
         if not self.kl >= 0:
             raise InputError("kl (the weight of the KL penalty) must be 0 or more")
         if self.replay < 0:

@@ -22,7 +22,7 @@ from evograsp.data.safe_torch import load_pt
 from evograsp.hpo.batch import Batch
 from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.evaluation import Evaluator, held_out, sim_evaluator
-from evograsp.hpo.finetune import adapt_lr, finetune
+from evograsp.hpo.finetune import DepthFn, adapt_lr, finetune
 from evograsp.hpo.lora import AdaptedModel, load_adapter
 from evograsp.hpo.plots import plot_run_log
 from evograsp.hpo.preferences import Labels
@@ -31,6 +31,8 @@ from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
 from evograsp.hpo.sources import BatchSource, PreferenceSource, label_sample
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
+from evograsp.objects.sdf import SDFBank
+from evograsp.physics.terms import erf
 from evograsp.sampling import GraspSampler, SampleResult
 
 # the names this module has always offered, now defined beside it
@@ -219,11 +221,25 @@ class Evolver:
         centroids = self.sampler.objects(self.objects).centroids[res.obj_index]
         return self.model.model.normalizer.normalize(res.poses, centroids).detach()
 
+    def depth_measure(self) -> DepthFn:
+        """The depth tether's measure: (model-space poses x (N, D), their objects' indices (N,)) → the
+        depth (mm) of the hand's deepest surface point (the guidance's points) in the object (N,),
+        differentiable in x."""
+        centroids = self.sampler.objects(self.objects).centroids
+        bank = SDFBank([o.sdf for o in self.objects])
+        hand, normalizer = self.sampler.hand, self.model.model.normalizer
+
+        def depth(x: torch.Tensor, obj_index: torch.Tensor) -> torch.Tensor:
+            poses = normalizer.denormalize(x, centroids[obj_index])
+            return erf(hand, poses, bank.bind(obj_index)) * 1000.0
+
+        return depth
+
     def _finetune(self, batches: list[Batch], gen: torch.Generator) -> dict:
         self.model.eval()
         with torch.no_grad():
             tokens = self.model.model.encode(self.sampler.objects(self.objects))
-        return finetune(self.model, tokens, self.opt, batches, self.cfg, self.state["lr"], gen)
+        return finetune(self.model, tokens, self.opt, batches, self.cfg, self.state["lr"], gen, self.depth_measure())
 
     def _held_out(self, r: int) -> dict:
         """Round r's held-out evaluation (nothing without an evaluator)."""

@@ -4,6 +4,7 @@ the labelled batches, and the paper's adaptive learning rate between rounds."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -11,7 +12,18 @@ from evograsp.hpo.batch import Batch
 from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.lora import AdaptedModel
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
-from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
+from evograsp.hpo.scoring import (
+    pull_distance,
+    pull_targets,
+    reference_estimates,
+    reference_means,
+    transition_log_ratios,
+    transition_terms,
+)
+
+#: (model-space estimates (N, D), their objects' indices (N,)) → each one's depth in the object, mm (N,),
+#: differentiable in the estimates (see :meth:`evograsp.hpo.evolve.Evolver.depth_measure`)
+DepthFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 def adapt_lr(
@@ -41,12 +53,14 @@ def finetune(
     cfg: EvolveConfig,
     lr: float,
     generator: torch.Generator,
+    depth: DepthFn | None = None,
 ) -> dict:
     """N_ft passes over the K-1 scored transitions of this round's batch (the last) and the replayed
     ones; one Adam step per transition on the mean of the batches' losses. ``tokens``: the objects'
     encoding. Returns the mean loss, the implicit preference accuracy on this round's batch, the largest
     mean |log-ratio|, the mean KL to the reference of the last update and, with a pull, its mean
-    squared distance."""
+    squared distance. ``depth``: what the depth tether (``cfg.depth_tether``) measures the estimates with
+    (required when it is on)."""
     n_steps = len(batches[-1].timesteps) - 1
     model.eval()
 
@@ -61,16 +75,28 @@ def finetune(
         refs = means(cfg.reference == "previous")
         # the anchor's KL is to the base network whatever the reference
         anchors = (refs if cfg.reference == "base" else means(False)) if cfg.anchor else [None] * len(batches)
+        # the depth tether's yardstick: the base's estimates' depth at each scored state, once a round
+        if cfg.depth_tether and depth is None:
+            raise ValueError("the depth tether needs a depth function")
+        base_depth = [
+            [
+                depth(reference_estimates(model, tokens, b.obj_index, b.trajectory, b.timesteps, n), b.obj_index)
+                for n in range(n_steps)
+            ]
+            if cfg.depth_tether
+            else None
+            for b in batches
+        ]
     judged = cfg.pull_to == "judged"
     pulls_to = [pull_targets(b.final(judged), b.obj_index, b.labels) if cfg.pull else None for b in batches]
     model.train()
     for g in optimizer.param_groups:
         g["lr"] = lr
-    losses, ratios, kls, pulls = [], [], [], []
+    losses, ratios, kls, pulls, excess = [], [], [], [], []
     for _ in range(cfg.n_ft):
         for n in range(n_steps):
             loss = 0.0
-            for b, ref, to, anchor in zip(batches, refs, pulls_to, anchors):
+            for b, ref, to, anchor, deep in zip(batches, refs, pulls_to, anchors, base_depth):
                 terms = transition_terms(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
                 r, kl, estimate = terms.log_ratio, terms.kl, terms.estimate
                 if anchor is not None:
@@ -81,6 +107,10 @@ def finetune(
                     loss = loss + diffusion_dpo_loss(r, b.labels, cfg.beta, cfg.clip, generator)
                 if cfg.kl:
                     loss = loss + cfg.kl * kl.mean()
+                if deep is not None:
+                    over = torch.relu(depth(estimate, b.obj_index) - deep[n]).mean()
+                    loss = loss + cfg.depth_tether * over
+                    excess.append(float(over.detach()))
                 if cfg.pull:
                     pull = pull_distance(estimate, to)
                     loss = loss + cfg.pull * pull
@@ -99,6 +129,7 @@ def finetune(
         "max_abs_log_ratio": max(ratios, default=0.0),
         "kl": sum(kls[-last:]) / max(len(kls[-last:]), 1),
         **({"pull": sum(pulls[-last:]) / max(len(pulls[-last:]), 1)} if cfg.pull else {}),
+        **({"depth_excess_mm": sum(excess[-last:]) / max(len(excess[-last:]), 1)} if cfg.depth_tether else {}),
     }
 
 

@@ -83,6 +83,20 @@ def reference_means(
         return a_s.sqrt() * f
 
 
+def reference_estimates(
+    model: AdaptedModel,
+    tokens: torch.Tensor,
+    obj_index: torch.Tensor,
+    trajectory: torch.Tensor,
+    timesteps: list[int],
+    step: int,
+) -> torch.Tensor:
+    """The base network's consistency estimates f(x_n, τ_n) of the ``step``-th transition (N, D), without
+    gradients (what the depth tether compares the policy's estimates with)."""
+    with torch.no_grad(), model.reference():
+        return _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)[0]
+
+
 def transition_terms(
     model: AdaptedModel,
     tokens: torch.Tensor,
