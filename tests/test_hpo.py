@@ -576,20 +576,32 @@ def test_pull_to_judged_aims_at_the_projected_poses_and_the_batch_keeps_them(bas
         EvolveConfig(pull_to="elsewhere")
 
 
-def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_path):
-    from evograsp.hpo.batch import Batch
-    from evograsp.hpo.finetune import finetune
+def drifted_adapter(base) -> AdaptedModel:
+    """An adapter moved away from the base network (random LoRA weights, no dropout)."""
     from evograsp.models import GraspModel
 
-    def drifted() -> AdaptedModel:
-        m = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(dropout=0.0))
-        with torch.no_grad():
-            for i, p in enumerate(m.trainable_parameters()):
-                p.copy_(torch.randn(p.shape, generator=torch.Generator().manual_seed(i)) * 0.05)
-        return m
+    m = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(dropout=0.0))
+    with torch.no_grad():
+        for i, p in enumerate(m.trainable_parameters()):
+            p.copy_(torch.randn(p.shape, generator=torch.Generator().manual_seed(i)) * 0.05)
+    return m
 
-    res = GraspSampler(drifted().model).sample(obj, 8, steps=3, guided=False, seed=0)
-    batch = Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
+
+def drifted_batch(base, obj):
+    """(sample, labelled batch) of 8 unguided 3-step trajectories of a drifted adapter, preferred / not alternating."""
+    from evograsp.hpo.batch import Batch
+
+    res = GraspSampler(drifted_adapter(base).model).sample(obj, 8, steps=3, guided=False, seed=0)
+    return res, Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
+
+
+def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_path):
+    from evograsp.hpo.finetune import finetune
+
+    def drifted() -> AdaptedModel:
+        return drifted_adapter(base)
+
+    res, batch = drifted_batch(base, obj)
 
     def kl_to_base_after(anchor: float) -> tuple[float, float]:
         m = drifted()
@@ -616,20 +628,13 @@ def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_
 def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
     """``depth_tether``: an estimate's depth beyond the base network's at the same state is penalised and
     falls; off, nothing moves."""
-    from evograsp.hpo.batch import Batch
     from evograsp.hpo.finetune import finetune
     from evograsp.hpo.scoring import reference_estimates
-    from evograsp.models import GraspModel
 
     def drifted() -> AdaptedModel:
-        m = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(dropout=0.0))
-        with torch.no_grad():
-            for i, p in enumerate(m.trainable_parameters()):
-                p.copy_(torch.randn(p.shape, generator=torch.Generator().manual_seed(i)) * 0.05)
-        return m
+        return drifted_adapter(base)
 
-    res = GraspSampler(drifted().model).sample(obj, 8, steps=3, guided=False, seed=0)
-    batch = Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
+    res, batch = drifted_batch(base, obj)
 
     def depth(x: torch.Tensor, obj_index: torch.Tensor) -> torch.Tensor:  # any smooth "depth" in mm
         return 1000.0 * x[:, :3].pow(2).sum(-1)
