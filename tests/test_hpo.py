@@ -598,13 +598,10 @@ def drifted_batch(base, obj):
 def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_path):
     from evograsp.hpo.finetune import finetune
 
-    def drifted() -> AdaptedModel:
-        return drifted_adapter(base)
-
     res, batch = drifted_batch(base, obj)
 
     def kl_to_base_after(anchor: float) -> tuple[float, float]:
-        m = drifted()
+        m = drifted_adapter(base)
         tokens = m.model.encode(GraspSampler(m.model).objects([obj]))
         args = (m, tokens, res.obj_index, res.trajectory, res.timesteps, 0)
 
@@ -631,16 +628,13 @@ def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
     from evograsp.hpo.finetune import finetune
     from evograsp.hpo.scoring import reference_estimates
 
-    def drifted() -> AdaptedModel:
-        return drifted_adapter(base)
-
     res, batch = drifted_batch(base, obj)
 
     def depth(x: torch.Tensor, obj_index: torch.Tensor) -> torch.Tensor:  # any smooth "depth" in mm
         return 1000.0 * x[:, :3].pow(2).sum(-1)
 
     def excess_after(tether: float) -> tuple[float, float, bool]:
-        m = drifted()
+        m = drifted_adapter(base)
         tokens = m.model.encode(GraspSampler(m.model).objects([obj]))
         args = (m, tokens, res.obj_index, res.trajectory, res.timesteps, 0)
 

@@ -61,6 +61,8 @@ def finetune(
     mean |log-ratio|, the mean KL to the reference of the last update and, with a pull, its mean
     squared distance. ``depth``: what the depth tether (``cfg.depth_tether``) measures the estimates with
     (required when it is on)."""
+    if cfg.depth_tether and depth is None:
+        raise ValueError("the depth tether needs a depth function")
     n_steps = len(batches[-1].timesteps) - 1
     model.eval()
 
@@ -76,8 +78,6 @@ def finetune(
         # the anchor's KL is to the base network whatever the reference
         anchors = (refs if cfg.reference == "base" else means(False)) if cfg.anchor else [None] * len(batches)
         # the depth tether's yardstick: the base's estimates' depth at each scored state, once a round
-        if cfg.depth_tether and depth is None:
-            raise ValueError("the depth tether needs a depth function")
         base_depth = [
             [
                 depth(reference_estimates(model, tokens, b.obj_index, b.trajectory, b.timesteps, n), b.obj_index)
