@@ -192,6 +192,9 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
     assert reg["touching_drop_relative"] == pytest.approx(1 - reg["touching"][-1] / max(reg["touching"][0], 1e-9))
     centre, radius = reg["regions"][objs[0].name]["centre"], reg["regions"][objs[0].name]["radius"]
     assert len(centre) == 3 and radius == pytest.approx(0.025)
+    # each training round logs its batch's touching share; the goal (holds, avoids the region) excludes it
+    rounds = reg["per_object"][objs[0].name][1:]
+    assert rounds and all(0.0 <= r["touching"] <= 1.0 and r["goal_rate"] <= 1.0 - r["touching"] + 1e-6 for r in rounds)
     assert (tmp_path / "region.png").is_file()
 
 

@@ -25,7 +25,13 @@ from evograsp.hpo import (
     top_k_preferred,
 )
 from evograsp.hpo.evolve import adapt_lr
-from evograsp.hpo.scoring import pull_distance, pull_targets, reference_means, transition_log_ratios, transition_terms
+from evograsp.hpo.scoring import (
+    pull_distance,
+    pull_targets,
+    reference_estimates,
+    transition_log_ratios,
+    transition_terms,
+)
 from evograsp.jsonio import read_jsonl
 from evograsp.objects import object_from_mesh
 from evograsp.objects.sdf import SDFBank
@@ -196,10 +202,10 @@ def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, ob
     args = (adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
     base_r, base_kl = transition_terms(*args)[:2]
     assert base_kl.min() > 0 and not torch.allclose(base_r, torch.zeros_like(base_r))
-    prev = reference_means(*args, adapted=True)
+    prev = reference_estimates(*args, adapted=True).mean
     r, kl = transition_terms(*args, "next", prev)[:2]
     assert torch.allclose(r, torch.zeros_like(r), atol=1e-6) and torch.allclose(kl, torch.zeros_like(kl), atol=1e-9)
-    assert torch.allclose(transition_terms(*args, "next", reference_means(*args)).log_ratio, base_r)
+    assert torch.allclose(transition_terms(*args, "next", reference_estimates(*args).mean).log_ratio, base_r)
     # in the loop: each round starts at zero KL from its reference, so the logged KL is that round's step
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     cfg = EvolveConfig(rounds=2, num=16, steps=2, lr=3e-3, lr_max=1e-2, guided=False, reference="previous", kl=0.0)
@@ -325,6 +331,16 @@ def test_region_preference_never_prefers_touching_grasps(obj):
     assert RegionPreference(box, AllPass(top_k=1), rest=-1)(obj, poses).labels.tolist() == [1, -1, -1]
     with pytest.raises(InputError):
         RegionPreference(box, rest=1)
+    # a sample of two objects (interleaved): every per-grasp array is joined in sample order, the
+    # touching share too (the round's log reports it)
+    from types import SimpleNamespace
+
+    from evograsp.hpo.sources import label_sample
+
+    sample = SimpleNamespace(poses=torch.cat([far, far, near, near]), obj_index=torch.tensor([0, 1, 0, 1]))
+    joined = label_sample(RegionPreference(box, AllGood()), [obj, obj], sample)
+    assert joined.info["touching"].tolist() == [False, False, True, True]
+    assert joined.labels.tolist() == [1, 1, -1, -1] and joined.goal.tolist() == [True, True, False, False]
 
 
 def test_evolution_is_reproducible_whatever_the_global_rng(base, obj, tmp_path):
@@ -626,7 +642,6 @@ def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
     """``depth_tether``: an estimate's depth beyond the base network's at the same state is penalised and
     falls; off, nothing moves."""
     from evograsp.hpo.finetune import finetune
-    from evograsp.hpo.scoring import reference_estimates
 
     res, batch = drifted_batch(base, obj)
 
@@ -640,7 +655,7 @@ def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
 
         def excess() -> float:
             with torch.no_grad():
-                deep = depth(reference_estimates(*args), res.obj_index)
+                deep = depth(reference_estimates(*args).f, res.obj_index)
                 return float(torch.relu(depth(transition_terms(*args).estimate, res.obj_index) - deep).mean())
 
         before, weights = excess(), [p.detach().clone() for p in m.trainable_parameters()]

@@ -197,6 +197,8 @@ class Evolver:
             "collapse": bool(collapse),
             **{k: v for k, v in collapse.items() if k != "collapse"},
             **({"score": float(labels.info["score"].mean())} if "score" in labels.info else {}),
+            # a region preference's training batch: the share touching the region, beside its goal rate
+            **({"touching": float(labels.info["touching"].float().mean())} if "touching" in labels.info else {}),
             **fit,
             **(timing or {}),
             "time_finetuning_s": t1 - t0,

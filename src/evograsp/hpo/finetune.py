@@ -13,10 +13,10 @@ from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.lora import AdaptedModel
 from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
 from evograsp.hpo.scoring import (
+    Estimate,
     pull_distance,
     pull_targets,
     reference_estimates,
-    reference_means,
     transition_log_ratios,
     transition_terms,
 )
@@ -66,27 +66,27 @@ def finetune(
     n_steps = len(batches[-1].timesteps) - 1
     model.eval()
 
-    def means(adapted: bool) -> list[list[torch.Tensor]]:
+    steps = range(n_steps)
+
+    def estimates(adapted: bool) -> list[list[Estimate]]:
         return [
-            [reference_means(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, adapted) for n in range(n_steps)]
+            [reference_estimates(model, tokens, b.obj_index, b.trajectory, b.timesteps, s, adapted) for s in steps]
             for b in batches
         ]
 
     with torch.no_grad():
-        # the reference is fixed during the round: its means once, before the first update
-        refs = means(cfg.reference == "previous")
-        # the anchor's KL is to the base network whatever the reference
-        anchors = (refs if cfg.reference == "base" else means(False)) if cfg.anchor else [None] * len(batches)
-        # the depth tether's yardstick: the base's estimates' depth at each scored state, once a round
-        base_depth = [
-            [
-                depth(reference_estimates(model, tokens, b.obj_index, b.trajectory, b.timesteps, n), b.obj_index)
-                for n in range(n_steps)
-            ]
+        # the reference is fixed during the round: its estimates once, before the first update
+        ref_est = estimates(cfg.reference == "previous")
+        # the base network's, for the anchor (a KL to the base whatever the reference) and the depth
+        # tether (its depth at each scored state is the yardstick): one pass serves both
+        base_est = ref_est if cfg.reference == "base" else estimates(False) if cfg.anchor or cfg.depth_tether else None
+        refs = [[e.mean for e in row] for row in ref_est]
+        anchors = [[e.mean for e in row] for row in base_est] if cfg.anchor else [None] * len(batches)
+        base_depth = (
+            [[depth(e.f, b.obj_index) for e in row] for row, b in zip(base_est, batches)]
             if cfg.depth_tether
-            else None
-            for b in batches
-        ]
+            else [None] * len(batches)
+        )
     judged = cfg.pull_to == "judged"
     pulls_to = [pull_targets(b.final(judged), b.obj_index, b.labels) if cfg.pull else None for b in batches]
     model.train()

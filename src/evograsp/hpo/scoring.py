@@ -66,21 +66,16 @@ def _consistency_estimate(
     return sch.consistency_function(model(x_t, tt, tokens, obj_index), t, x_t), sch.alpha_bar(s, x_t)
 
 
-def reference_means(
-    model: AdaptedModel,
-    tokens: torch.Tensor,
-    obj_index: torch.Tensor,
-    trajectory: torch.Tensor,
-    timesteps: list[int],
-    step: int,
-    adapted: bool = False,
-) -> torch.Tensor:
-    """The reference policy's mean of the ``step``-th transition (N, D), without gradients: the base
-    network (adapter disabled), or with ``adapted=True`` the adapted network as it is now — a reference
-    that moves with the policy (see ``EvolveConfig.reference``)."""
-    with torch.no_grad(), contextlib.nullcontext() if adapted else model.reference():
-        f, a_s = _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)
-        return a_s.sqrt() * f
+class Estimate(NamedTuple):
+    """A reference's consistency estimate f(x_n, τ_n) of one transition (N, D) and that step's ᾱ_s: the
+    step's mean is √ᾱ_s f (:attr:`mean`); the depth tether measures f itself."""
+
+    f: torch.Tensor
+    alpha_bar: torch.Tensor
+
+    @property
+    def mean(self) -> torch.Tensor:
+        return self.alpha_bar.sqrt() * self.f
 
 
 def reference_estimates(
@@ -90,11 +85,13 @@ def reference_estimates(
     trajectory: torch.Tensor,
     timesteps: list[int],
     step: int,
-) -> torch.Tensor:
-    """The base network's consistency estimates f(x_n, τ_n) of the ``step``-th transition (N, D), without
-    gradients (what the depth tether compares the policy's estimates with)."""
-    with torch.no_grad(), model.reference():
-        return _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)[0]
+    adapted: bool = False,
+) -> Estimate:
+    """A reference policy's :class:`Estimate` of the ``step``-th transition, without gradients: the base
+    network (adapter disabled), or with ``adapted=True`` the adapted network as it is now — a reference
+    that moves with the policy (see ``EvolveConfig.reference``)."""
+    with torch.no_grad(), contextlib.nullcontext() if adapted else model.reference():
+        return Estimate(*_consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step))
 
 
 def transition_terms(
@@ -115,15 +112,15 @@ def transition_terms(
     is pulled towards the final grasps of preferred trajectories and pushed from the others'. With
     guided sampling the next sample's offset from the mean is the physics step, set by the state, so it
     says little about what was preferred; the offset to the endpoint carries what the later steps did.
-    ``mean_ref`` (N, D): the reference's means if already computed (:func:`reference_means`; default:
-    the base network's, computed here).
+    ``mean_ref`` (N, D): the reference's means if already computed (:func:`reference_estimates`;
+    default: the base network's, computed here).
     """
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}")
     f, a_s = _consistency_estimate(model, tokens, obj_index, trajectory, timesteps, step)
     mean = a_s.sqrt() * f
     if mean_ref is None:
-        mean_ref = reference_means(model, tokens, obj_index, trajectory, timesteps, step)
+        mean_ref = reference_estimates(model, tokens, obj_index, trajectory, timesteps, step).mean
     x_s = a_s.sqrt() * trajectory[-1] if target == "endpoint" else trajectory[step + 1]
     std = (1 - a_s).sqrt().expand_as(mean)
     return StepTerms(gaussian_log_ratio(x_s, mean, mean_ref, std), gaussian_kl(mean, mean_ref, std), f, mean, std)

@@ -41,24 +41,29 @@ class BatchSource(Protocol):
 
 def label_sample(source: PreferenceSource, objects: Sequence[GraspObject], res: SampleResult) -> Labels:
     """Labels of a sample of several objects from ``source``, object by object, joined in sample order;
-    ``success`` and ``goal`` only where the source gives them for every object."""
-    labels, success, pens, goals, scores = [], [], [], [], []
+    ``success``, ``goal`` and each per-grasp ``info`` array (penetration, score, touching, …) only where
+    the source gives them for every object."""
+    labels, success, goals, infos, where = [], [], [], [], []
     for k, obj in enumerate(objects):
-        lab = source(obj, res.poses[res.obj_index == k])
+        where.append(torch.nonzero(res.obj_index == k).flatten())
+        n = len(where[-1])
+        lab = source(obj, res.poses[where[-1]])
         labels.append(lab.labels)
         if lab.success is not None:
             success.append(lab.success)
-        if "pen_mm" in lab.info:
-            pens.append(lab.info["pen_mm"])
         if lab.goal is not None:
             goals.append(lab.goal)
-        if "score" in lab.info:
-            scores.append(lab.info["score"])
-    info = {"pen_mm": torch.cat(pens)} if pens else {}
-    if len(scores) == len(objects):
-        info["score"] = torch.cat(scores)
+        infos.append({key: v for key, v in lab.info.items() if isinstance(v, torch.Tensor) and v.shape[:1] == (n,)})
+    # object by object → sample order
+    order = torch.empty(len(res.obj_index), dtype=torch.long)
+    order[torch.cat(where)] = torch.arange(len(order))
+
+    def joined(parts: list[torch.Tensor]) -> torch.Tensor:
+        return torch.cat(parts)[order]
 
     def every(parts: list[torch.Tensor]) -> torch.Tensor | None:
-        return torch.cat(parts) if len(parts) == len(objects) else None
+        return joined(parts) if len(parts) == len(objects) else None
 
-    return Labels(torch.cat(labels), every(success), info, every(goals))
+    shared = set.intersection(*(set(i) for i in infos)) if infos else set()
+    info = {key: joined([i[key] for i in infos]) for key in sorted(shared)}
+    return Labels(joined(labels), every(success), info, every(goals))
