@@ -141,7 +141,7 @@ def test_a_collapsed_training_batch_rolls_the_adapter_back_and_lowers_the_lr(bas
     from peft import get_peft_model_state_dict
     from peft.utils import load_peft_weights
 
-    cfg = EvolveConfig(rounds=2, num=8, steps=2, lr=1e-3, guided=False)
+    cfg = EvolveConfig(rounds=2, num=8, steps=2, lr=1e-3, guided=False, lr_rule="paper")
     ev = Evolver(base, [obj], Falling(), cfg, tmp_path / "run")
     recs = ev.run()
     assert not any(r.get("collapse") for r in recs[1:])
@@ -158,6 +158,15 @@ def test_a_collapsed_training_batch_rolls_the_adapter_back_and_lowers_the_lr(bas
     assert rec["lr"] == pytest.approx(json.loads((ev.folder.round_dir(2) / "state.json").read_text())["lr"] * 0.5)
     state = json.loads((ev.folder.round_dir(3) / "state.json").read_text())
     assert state["lr"] == pytest.approx(rec["lr"]) and state["first_goal"] == 1.0
+    # the headroom rule recomputes the lr every round: a collapse halves its ceiling for the rest of the run
+    room = replace(cfg, lr_rule="headroom", rounds=2)
+    ev = Evolver(base, [obj], Falling(), room, tmp_path / "headroom")
+    ev.run()
+    ev = Evolver(base, [obj], Falling(ok_rounds=0), replace(room, rounds=4), ev.out)
+    recs = ev.run()
+    assert recs[-2]["collapse"] and recs[-2]["round"] == 3
+    state = json.loads((ev.folder.round_dir(4) / "state.json").read_text())
+    assert state["lr_scale"] == 0.5 ** sum(bool(r.get("collapse")) for r in recs[1:]) <= 0.5
 
 
 def test_no_collapse_without_a_real_drop_or_with_the_check_off(base, obj, tmp_path):

@@ -29,7 +29,6 @@ from evograsp.hpo.scoring import (
     pull_distance,
     pull_targets,
     reference_estimates,
-    transition_log_ratios,
     transition_terms,
 )
 from evograsp.jsonio import read_jsonl
@@ -165,15 +164,15 @@ def test_log_ratio_is_zero_at_the_reference_and_scores_the_next_sample(base, obj
     adapted = AdaptedModel(GraspModel.from_pretrained(base), base)
     res = GraspSampler(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
     tokens = adapted.model.encode(GraspSampler(adapted.model).objects([obj]))
-    r = transition_log_ratios(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
+    r = transition_terms(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1).log_ratio
     assert torch.allclose(r, torch.zeros_like(r))
     with torch.no_grad():
         for p in adapted.trainable_parameters():
             p.add_(torch.randn_like(p) * 0.05)
-    r1 = transition_log_ratios(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
+    r1 = transition_terms(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1).log_ratio
     traj = res.trajectory.clone()
     traj[2] += 0.5  # changing the *next* sample changes the score
-    r2 = transition_log_ratios(adapted, tokens, res.obj_index, traj, res.timesteps, 1)
+    r2 = transition_terms(adapted, tokens, res.obj_index, traj, res.timesteps, 1).log_ratio
     assert not torch.allclose(r1, r2)
     # the endpoint target scores √ᾱ_s x_0 under the same Gaussian: the next sample replaced by it
     from evograsp.schedulers import ConsistencyScheduler
@@ -182,8 +181,8 @@ def test_log_ratio_is_zero_at_the_reference_and_scores_the_next_sample(base, obj
     a_s = ConsistencyScheduler(cfg.schedule, cfg.consistency).alpha_bar(res.timesteps[2], res.trajectory[1])
     moved = res.trajectory.clone()
     moved[2] = a_s.sqrt() * res.trajectory[-1]
-    r_end = transition_log_ratios(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1, target="endpoint")
-    assert torch.allclose(r_end, transition_log_ratios(adapted, tokens, res.obj_index, moved, res.timesteps, 1))
+    r_end = transition_terms(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1, "endpoint").log_ratio
+    assert torch.allclose(r_end, transition_terms(adapted, tokens, res.obj_index, moved, res.timesteps, 1).log_ratio)
     assert not torch.allclose(r_end, r1)
     with pytest.raises(InputError):
         EvolveConfig(target="final")
@@ -237,7 +236,7 @@ def test_top_k_rule_and_region_parsing():
 
 
 def test_adaptive_lr():
-    cfg = EvolveConfig(lr=1e-4, lr_min=1e-5, lr_max=2e-4)
+    cfg = EvolveConfig(lr=1e-4, lr_min=1e-5, lr_max=2e-4, lr_rule="paper")
     assert adapt_lr(1e-4, 0.5, 0.4, cfg) == pytest.approx(1e-4 * cfg.lr_down)
     assert adapt_lr(1e-4, 0.3, 0.4, cfg) == pytest.approx(1.4e-4)
     assert adapt_lr(1.9e-4, 0.3, 0.4, cfg) == pytest.approx(2e-4)
@@ -246,6 +245,17 @@ def test_adaptive_lr():
     assert adapt_lr(1e-4, 0.5, 0.4, cfg, n=32) == 1e-4  # ±0.12 on 32 grasps
     assert adapt_lr(1e-4, 0.5, 0.4, cfg, n=400) == pytest.approx(1e-4 * cfg.lr_down)  # ±0.035
     assert adapt_lr(1e-4, 0.2, 0.4, cfg, n=32) == pytest.approx(1.4e-4)
+    # the headroom rule (the default): lr_max × the share of the batch that missed the goal, whatever
+    # the previous rate, within [lr_min, lr_max]
+    room = EvolveConfig(lr_min=1e-5, lr_max=2e-4)
+    assert room.lr_rule == "headroom"
+    assert adapt_lr(1e-4, 0.25, 0.9, room) == pytest.approx(1.5e-4)
+    assert adapt_lr(1e-4, 0.25, None, room, n=32) == pytest.approx(1.5e-4)
+    assert adapt_lr(1e-4, 1.0, 0.5, room) == pytest.approx(1e-5) and adapt_lr(1e-4, 0.0, 0.5, room) == 2e-4
+    assert adapt_lr(1e-4, None, 0.4, room) == 1e-4  # no goal rate: unchanged
+    assert adapt_lr(1e-4, 0.25, 0.9, room, scale=0.5) == pytest.approx(0.75e-4)  # after one collapse
+    with pytest.raises(InputError, match="lr_rule"):
+        EvolveConfig(lr_rule="cosine")
     with pytest.raises(InputError):
         EvolveConfig(steps=1)
 
@@ -471,11 +481,17 @@ def test_adaptive_lr_follows_the_sources_goal(base, obj, tmp_path):
             goal = torch.arange(n) < (n // 4 if self.calls == 1 else 3 * n // 4)
             return Labels(torch.where(goal, 1, -1), torch.ones(n, dtype=torch.bool), {}, goal=goal)
 
-    cfg = EvolveConfig(rounds=2, num=8, steps=2, lr=1e-3, lr_max=1e-2, guided=False)
+    cfg = EvolveConfig(rounds=2, num=8, steps=2, lr=1e-3, lr_max=1e-2, guided=False, lr_rule="paper")
     recs = Evolver(base, [obj], Goal(), cfg, tmp_path).run()
     assert [r["goal_rate"] for r in recs[1:]] == [0.25, 0.75] and [r["suc6"] for r in recs[1:]] == [1.0, 1.0]
     state = json.loads((tmp_path / "rounds" / "round_002" / "state.json").read_text())
     assert state["lr"] == pytest.approx(1e-3 * cfg.lr_down)  # success flat, goal up (beyond the band): lowered
+    # the headroom rule: each round's next lr from its own batch's goal rate, not its success
+    room = EvolveConfig(rounds=2, num=8, steps=2, lr=1e-3, lr_max=1e-2, guided=False)
+    recs = Evolver(base, [obj], Goal(), room, tmp_path / "headroom").run()
+    state = json.loads((tmp_path / "headroom" / "rounds" / "round_002" / "state.json").read_text())
+    assert [r["lr"] for r in recs[1:]] == pytest.approx([1e-3, 1e-2 * 0.75])
+    assert state["lr"] == pytest.approx(1e-2 * 0.25)
 
 
 def test_command_line_defaults_are_the_settings_and_load_no_torch():

@@ -40,7 +40,20 @@ def evolve(
     model: Path | None = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
     beta: float = typer.Option(_D.beta, "--beta"),
     n_ft: int = typer.Option(_D.n_ft, "--n-ft", help="finetuning passes per round"),
-    lr: float = typer.Option(_D.lr, "--lr"),
+    lr: float = typer.Option(_D.lr, "--lr", help="round 1's learning rate (later rounds': --lr-rule)"),
+    lr_rule: str = typer.Option(
+        _D.lr_rule,
+        "--lr-rule",
+        help="how the lr moves between rounds: headroom (lr-max × the share of the last batch that missed "
+        "the goal) or paper (×lr-down after a gain, ×lr-up after a loss)",
+    ),
+    lr_max: float = typer.Option(_D.lr_max, "--lr-max", help="the largest learning rate either rule gives"),
+    lr_down: float = typer.Option(
+        _D.lr_down, "--lr-down", help="the adaptive lr's factor after a round whose goal rate rose (1: never lower it)"
+    ),
+    lr_up: float = typer.Option(
+        _D.lr_up, "--lr-up", help="the adaptive lr's factor after a round whose goal rate fell"
+    ),
     loss: str = typer.Option(_D.loss, "--loss", help="hpo or dpo (paired Diffusion-DPO)"),
     target: str = typer.Option(
         _D.target,
@@ -147,6 +160,10 @@ def evolve(
         beta=beta,
         n_ft=n_ft,
         lr=lr,
+        lr_rule=lr_rule,
+        lr_max=lr_max,
+        lr_down=lr_down,
+        lr_up=lr_up,
         loss=loss,
         kl=kl,
         anchor=anchor,

@@ -32,6 +32,8 @@ class LoraSettings:
 LABEL_RULES = ("top-k", "graded")
 #: one adapter per object, or one adapter on all the objects together
 MODES = ("per-object", "dataset")
+#: how the learning rate moves between rounds (``EvolveConfig.lr_rule``)
+LR_RULES = ("headroom", "paper")
 #: the largest seed any command takes (seeds are 0 … MAX_SEED: torch generators take 64-bit seeds)
 MAX_SEED = 2**63 - 1
 
@@ -47,10 +49,20 @@ class EvolveConfig:
     num: int = 32
     beta: float = 1.0
     n_ft: int = 3
-    lr: float = 3e-4
+    #: round 1's learning rate; later rounds' follow ``lr_rule``
+    lr: float = 1.5e-3
     lr_min: float = 1e-5
-    lr_max: float = 1e-3
-    #: adaptive learning rate: ×lr_down when the success rate improves, ×lr_up when it drops
+    lr_max: float = 1.5e-3
+    #: how the learning rate moves between rounds (:data:`LR_RULES`): "headroom" — lr_max × the share of
+    #: the last labelled batch that missed the goal (the source's goal rate: success, or for a region
+    #: preference holding without touching), so the step shrinks as the goal is met and stays large while
+    #: most of the batch misses it; "paper" — the paper's rule: ×lr_down when the goal rate improved, ×lr_up
+    #: when it dropped (within ``lr_band``: no change). "headroom" with lr 1.5e-3 since 2026-12-18 (the
+    #: paper's rule from 3e-4 within [1e-5, 1e-3] before), chosen on tuning objects only: under the paper's
+    #: rule the region preference slowed as it began to work — the lr fell just as the grasps began to leave
+    #: the region (docs/EVOLUTION.md "Tuning, 2026-12-18 (evening)")
+    lr_rule: str = "headroom"
+    #: the paper's rule: ×lr_down when the goal rate improves, ×lr_up when it drops
     lr_down: float = 0.7
     lr_up: float = 1.4
     #: ... but only for a change beyond this many standard errors of the difference (0: any change)
@@ -169,6 +181,8 @@ class EvolveConfig:
             )
         if not self.lr >= 0:
             raise InputError(f"lr must be 0 or more, got {self.lr}")
+        if self.lr_rule not in LR_RULES:
+            raise InputError(f"lr_rule must be {' or '.join(LR_RULES)}, got {self.lr_rule!r}")
         if not (self.lr_down > 0 and self.lr_up > 0 and self.lr_band >= 0):
             raise InputError("lr_down and lr_up must be positive, lr_band 0 or more")
         if self.clip is not None and not self.clip > 0:

@@ -173,7 +173,8 @@ class Evolver:
         if self.collapsed(r, labels.goal_rate, len(labels.labels)):
             back = self.roll_back(r)
             lr = max(self.state["lr"] * self.cfg.collapse_lr, self.cfg.lr_min)
-            self.state = {**self.state, "lr": lr}
+            # the headroom rule recomputes the lr each round: the collapse lowers its ceiling for good
+            self.state = {**self.state, "lr": lr, "lr_scale": self.state.get("lr_scale", 1.0) * self.cfg.collapse_lr}
             collapse = {"collapse": True, "rolled_back_to": back, "first_goal": self.state["first_goal"]}
         gen = torch.Generator().manual_seed(seed_for(self.cfg.seed, Draw.PAIRING, r))
         batch = Batch(res.trajectory, res.obj_index, labels.labels, list(res.timesteps), self._judged(res))
@@ -209,11 +210,13 @@ class Evolver:
         # the adaptive learning rate follows the source's goal (its success rate unless it sets one)
         # after a collapse the lowered lr stands and the collapsed rate is not the next round's yardstick
         prev, first, lr = self.state["prev_success"], self.state.get("first_goal"), self.state["lr"]
+        scale = self.state.get("lr_scale", 1.0)
         self.state = {
             "round": r,
-            "lr": lr if collapse else adapt_lr(lr, goal, prev, self.cfg, len(labels.labels)),
+            "lr": lr if collapse else adapt_lr(lr, goal, prev, self.cfg, len(labels.labels), scale),
             "prev_success": prev if collapse or goal is None else goal,
             "first_goal": goal if first is None else first,
+            "lr_scale": scale,
         }
         self.folder.save_round(r, self.model, self.opt, record, self.state, batch)
         return record

@@ -17,7 +17,6 @@ from evograsp.hpo.scoring import (
     pull_distance,
     pull_targets,
     reference_estimates,
-    transition_log_ratios,
     transition_terms,
 )
 
@@ -27,14 +26,26 @@ DepthFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 def adapt_lr(
-    lr: float, success: float | None, previous: float | None, cfg: EvolveConfig, n: int | None = None
+    lr: float,
+    success: float | None,
+    previous: float | None,
+    cfg: EvolveConfig,
+    n: int | None = None,
+    scale: float = 1.0,
 ) -> float:
-    """The paper's adaptive learning rate: smaller steps once it improves, larger when it regresses.
+    """The next round's learning rate from the goal rate ``success`` of the batch just labelled (and the
+    one before it, ``previous``), by ``cfg.lr_rule``.
 
-    With ``n`` (grasps behind each rate), a change within ``cfg.lr_band`` standard errors of the
-    difference of two such rates counts as no change: on 32 grasps a rate moves by ±12 points between
-    two draws of the same model, and reacting to that is a random walk of the learning rate.
+    "headroom": ``scale`` × lr_max × (1 − success), within [lr_min, lr_max] — the step in proportion to
+    the share of the batch that still misses the goal (``scale``: each collapse of the run so far
+    multiplied it by ``cfg.collapse_lr``). "paper": the paper's adaptive rate, smaller steps once it
+    improves, larger when it regresses; with ``n`` (grasps behind each rate), a change within
+    ``cfg.lr_band`` standard errors of the difference of two such rates counts as no change: on 32
+    grasps a rate moves by ±12 points between two draws of the same model, and reacting to that is a
+    random walk of the learning rate. Either way a source without a goal rate leaves ``lr`` as it is.
     """
+    if cfg.lr_rule == "headroom":
+        return lr if success is None else min(max(scale * cfg.lr_max * (1.0 - success), cfg.lr_min), cfg.lr_max)
     if success is None or previous is None or success == previous:
         return lr
     if n:
@@ -141,9 +152,9 @@ def preference_accuracy(
     model.eval()
     with torch.no_grad():
         reward = sum(
-            transition_log_ratios(
+            transition_terms(
                 model, tokens, batch.obj_index, batch.trajectory, batch.timesteps, n, cfg.target, refs[n]
-            )
+            ).log_ratio
             for n in range(len(batch.timesteps) - 1)
         )
     pos, neg = reward[batch.labels > 0], reward[batch.labels < 0]

@@ -29,24 +29,6 @@ class StepTerms(NamedTuple):
         return gaussian_kl(self.mean, mean_ref, self.std)
 
 
-def transition_log_ratios(
-    model: AdaptedModel,
-    tokens: torch.Tensor,
-    obj_index: torch.Tensor,
-    trajectory: torch.Tensor,
-    timesteps: list[int],
-    step: int,
-    target: str = "next",
-    mean_ref: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """log πθ(x_{n-1} | x_n) − log πref(x_{n-1} | x_n) for the ``step``-th stochastic transition.
-
-    trajectory (K + 1, N, D): x at τ_K (initial noise), …, the final sample; ``step`` in 0 … K − 2.
-    Differentiable in the adapter's parameters; the reference pass runs without gradients.
-    """
-    return transition_terms(model, tokens, obj_index, trajectory, timesteps, step, target, mean_ref).log_ratio
-
-
 def _consistency_estimate(
     model: AdaptedModel,
     tokens: torch.Tensor,
@@ -105,7 +87,10 @@ def transition_terms(
     mean_ref: torch.Tensor | None = None,
 ) -> StepTerms:
     """(log-ratio (N,), KL(πθ ‖ πref) (N,), consistency estimate f_θ(x_n, τ_n) (N, D)) of the
-    ``step``-th stochastic transition.
+    ``step``-th stochastic transition: log πθ(x_{n-1} | x_n) − log πref(x_{n-1} | x_n) and its KL.
+
+    trajectory (K + 1, N, D): x at τ_K (initial noise), …, the final sample; ``step`` in 0 … K − 2.
+    Differentiable in the adapter's parameters; the reference pass runs without gradients.
 
     ``target="next"`` scores the next sample x_{n-1}. ``"endpoint"`` scores, under the same Gaussian,
     √ᾱ_s x_0 — where the trajectory actually ended, without the noise: the step's consistency estimate
