@@ -168,6 +168,7 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-target", "final"]) == 2
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-reference", "ema"]) == 2
     assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-kl", "-1"]) == 2
+    assert main(["bench", "--out", str(tmp_path / "x"), "--evolution-lr-rule", "cosine"]) == 2
 
 
 @pytest.mark.slow
@@ -183,10 +184,13 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
         workers=1,
         evolution_reference="previous",
         evolution_kl=1.0,
+        evolution_lr_rule="paper",
+        evolution_lr=1e-3,
         evolution_objects="multidex",
     )
     reg = json.loads((tmp_path / "region.json").read_text())
     assert reg["config"]["reference"] == "previous" and reg["config"]["kl"] == 1.0
+    assert reg["config"]["lr_rule"] == "paper" and reg["config"]["lr"] == 1e-3
     assert len(reg["touching"]) == len(reg["suc6"]) == 3  # round 0 + 2 quick rounds
     assert all(0.0 <= v <= 1.0 for v in reg["touching"] + reg["suc6"])
     assert reg["touching_drop_relative"] == pytest.approx(1 - reg["touching"][-1] / max(reg["touching"][0], 1e-9))

@@ -147,6 +147,15 @@ def bench(
         "--evolution-pull-to",
         help="what the pull aims at in the evolution benchmarks: sample or judged (EvolveConfig.pull_to)",
     ),
+    evolution_lr_rule: str = typer.Option(
+        _D.lr_rule,
+        "--evolution-lr-rule",
+        help="how the evolution benchmarks' lr moves between rounds: headroom or paper (EvolveConfig.lr_rule)",
+    ),
+    evolution_lr: float = typer.Option(_D.lr, "--evolution-lr", help="round 1's lr in the evolution benchmarks"),
+    evolution_lr_max: float = typer.Option(
+        _D.lr_max, "--evolution-lr-max", help="the largest lr of the evolution benchmarks (EvolveConfig.lr_max)"
+    ),
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
@@ -181,6 +190,9 @@ def bench(
         depth_weight=evolution_depth_weight,
         anchor=evolution_anchor,
         depth_tether=evolution_depth_tether,
+        lr_rule=evolution_lr_rule,
+        lr=evolution_lr,
+        lr_max=evolution_lr_max,
     )
     for option, given in (
         ("--teacher", teacher),
@@ -227,6 +239,9 @@ def bench(
         evolution_depth_weight=evolution_depth_weight,
         evolution_anchor=evolution_anchor,
         evolution_depth_tether=evolution_depth_tether,
+        evolution_lr_rule=evolution_lr_rule,
+        evolution_lr=evolution_lr,
+        evolution_lr_max=evolution_lr_max,
         protocol=protocol,
         evolution_eval_every=evolution_eval_every,
     )
