@@ -244,7 +244,8 @@ class Evolver:
         self.model.eval()
         with torch.no_grad():
             tokens = self.model.model.encode(self.sampler.objects(self.objects))
-        return finetune(self.model, tokens, self.opt, batches, self.cfg, self.state["lr"], gen, self.depth_measure())
+        depth = self.depth_measure() if self.cfg.depth_tether else None  # only the tether measures depth
+        return finetune(self.model, tokens, self.opt, batches, self.cfg, self.state["lr"], gen, depth)
 
     def _held_out(self, r: int) -> dict:
         """Round r's held-out evaluation (nothing without an evaluator)."""

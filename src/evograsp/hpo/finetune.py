@@ -105,7 +105,7 @@ def finetune(
         g["lr"] = lr
     losses, ratios, kls, pulls, excess = [], [], [], [], []
     for _ in range(cfg.n_ft):
-        for n in range(n_steps):
+        for n in steps:
             loss = 0.0
             for b, ref, to, anchor, deep in zip(batches, refs, pulls_to, anchors, base_depth):
                 terms = transition_terms(model, tokens, b.obj_index, b.trajectory, b.timesteps, n, cfg.target, ref[n])
