@@ -75,23 +75,12 @@ def broken(case: str, obj, poses, seed: int = 0):
 
 def _protocols(names: list[str], sets: list[str]):
     from evograsp.sim import get_protocol
+    from evograsp.sim.protocol import protocol_variant
 
     out = {n: get_protocol(n) for n in names}
     for s in sets:
-        name, _, assigns = s.partition(":")
-        base = get_protocol(name)
-        changes = {}
-        for assign in assigns.split(","):
-            field, _, value = assign.partition("=")
-            cur = getattr(base, field)
-            if value == "None":
-                changes[field] = None
-            elif isinstance(cur, bool):
-                changes[field] = value.lower() in ("1", "true", "yes")
-            else:
-                changes[field] = type(cur)(value) if cur is not None else float(value)
-        tag = f"{name}[{assigns}]"
-        out[tag] = base.with_(version=tag, **changes)
+        p = protocol_variant(s)
+        out[p.version] = p
     return out
 
 

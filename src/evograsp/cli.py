@@ -31,7 +31,17 @@ def _register() -> None:
 
     info_cmd.register(app)
     data_cmd.register(app)
-    for name in ("eval_cmd", "grasp_cmd", "train_cmd", "evolve_cmd", "label_cmd", "view_cmd", "demo_cmd", "bench_cmd"):
+    for name in (
+        "eval_cmd",
+        "grasp_cmd",
+        "train_cmd",
+        "evolve_cmd",
+        "label_cmd",
+        "view_cmd",
+        "demo_cmd",
+        "bench_cmd",
+        "export_cmd",
+    ):
         try:
             module = __import__(f"evograsp.commands.{name}", fromlist=["register"])
         except ModuleNotFoundError as e:

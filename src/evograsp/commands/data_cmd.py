@@ -10,7 +10,7 @@ data_app = typer.Typer(help="Benchmark datasets: check and convert.", no_args_is
 
 FORMAT_HELP = (
     "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt), "
-    "grasps (a canonical grasp file as --root)"
+    "dexgraspbench (its grasp folder: <object>/scaleXXX_pose000/<i>.npy), grasps (a canonical grasp file as --root)"
 )
 
 

@@ -1,4 +1,5 @@
-"""``evograsp eval``: shake-test grasps in MuJoCo (protocol v1) and report Suc.6, Suc.1, Pen., diversity."""
+"""``evograsp eval``: shake-test grasps in MuJoCo and report Suc.6, Suc.1, Pen., diversity (and, with
+``--json``, every grasp's verdict in file order)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from evograsp.errors import InputError
 
 FORMAT_HELP = (
     "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt), "
-    "grasps (a canonical grasp file as --root)"
+    "dexgraspbench (its grasp folder: <object>/scaleXXX_pose000/<i>.npy), grasps (a canonical grasp file as --root)"
 )
 
 
@@ -73,6 +74,7 @@ def eval_grasps(
         print(f"skipped (no mesh): {', '.join(summary['skipped_objects'])}")
     if json_out:
         summary["source"] = source
+        summary["grasps"] = res.verdicts()
         write_json(json_out, summary)
         print(f"wrote {json_out}")
 

@@ -43,6 +43,10 @@ class HandDescription:
     open_joints: tuple[float, ...]  # per joint: the open hand (a pre-grasp opens flexion joints towards it)
     fingertip_bodies: tuple[str, ...]
     wrist_joints: int = 0  # the first this many joints are a wrist (the judge's wrist servo drives them)
+    #: bodies that are the arm's rather than the hand's (a protocol may take them out of contact)
+    arm_bodies: tuple[str, ...] = ()
+    #: pairs of joint indices a real hand drives together (one tendon, one actuator on their sum)
+    coupled_joints: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self):
         n = len(self.mjcf_joint_names)
@@ -64,6 +68,11 @@ class HandDescription:
             raise InputError(f"hand {self.name}: wrist_joints must be between 0 and {n}")
         if not self.fingertip_bodies:
             raise InputError(f"hand {self.name}: no fingertip bodies")
+        flat = [i for pair in self.coupled_joints for i in pair]
+        if any(len(pair) != 2 for pair in self.coupled_joints) or len(set(flat)) != len(flat):
+            raise InputError(f"hand {self.name}: coupled joints must be disjoint pairs")
+        if any(not self.wrist_joints <= i < n for i in flat):
+            raise InputError(f"hand {self.name}: coupled joints must be finger joints")
 
     @property
     def num_joints(self) -> int:
@@ -130,6 +139,11 @@ def _shadow() -> HandDescription:
         open_joints=(0.0,) * len(m.MJCF_JOINT_NAMES),
         fingertip_bodies=m.FINGERTIP_BODIES,
         wrist_joints=2,
+        arm_bodies=("robot0:forearm", "robot0:wrist"),
+        # J2 and J1 of each finger (Shadow naming; J1 distal): one tendon in the real hand
+        coupled_joints=tuple(
+            (m.JOINT_NAMES.index(f + "J2"), m.JOINT_NAMES.index(f + "J1")) for f in ("FF", "MF", "RF", "LF")
+        ),
     )
 
 

@@ -14,6 +14,7 @@ _EXPORTS = {
     "PROTOCOL_V1": "evograsp.sim.protocol",
     "PROTOCOL_V1_STRICT": "evograsp.sim.protocol",
     "PROTOCOL_V2": "evograsp.sim.protocol",
+    "PROTOCOL_DEXGRASPBENCH": "evograsp.sim.protocol",
     "PROTOCOLS": "evograsp.sim.protocol",
     "DEFAULT_PROTOCOL": "evograsp.sim.protocol",
     "get_protocol": "evograsp.sim.protocol",

@@ -29,11 +29,14 @@ from evograsp.physics import penetration_mm
 from evograsp.pose import matrix_to_quat, rot6d_to_matrix
 from evograsp.sim import worker
 from evograsp.sim.parallel import default_workers, run_chunks
-from evograsp.sim.pregrasp import pregrasp
+from evograsp.sim.pregrasp import fold_wrist, pregrasp, staged_waypoints
 from evograsp.sim.protocol import DIRECTION_NAMES, Protocol, get_protocol
 from evograsp.sim.shake import ShakeBatch
 from evograsp.sim.squeeze import squeeze_targets
 
+#: A grasp set's per-grasp extras that carry its own pre-grasp and squeeze poses (e.g. converted from
+#: DexGraspBench); a protocol that executes three waypoints uses them instead of its rule.
+WAYPOINT_EXTRAS = ("pregrasp", "squeeze")
 #: Grasps per work item: small enough to balance the workers, large enough to amortise a task.
 CHUNK = 8
 #: A rot6d whose columns are shorter than this, or nearly parallel, does not define a rotation.
@@ -64,7 +67,13 @@ class ObjectResult:
     sim_suc6: np.ndarray  # (N,) bool, what the simulation alone says (before the admissibility gate)
     sim_suc1: np.ndarray
     pregrasp_pen_mm: np.ndarray  # (N,) depth of the pre-grasp hand inside the object (NaN: placed hand)
+    #: (N,) MuJoCo's deepest hand-object contact (mm) at the grasp and at the pre-grasp (execution "staged")
+    contact_pen_mm: np.ndarray = None
+    pregrasp_contact_mm: np.ndarray = None
+    blocked: np.ndarray = None  # (N,) bool, the pre-grasp overlapped the object past the protocol's bound
     error: str | None = None  # why the object could not be simulated (every grasp then fails)
+    #: (N,) each grasp's position in the grasp set it came from (set by :func:`evaluate_set`)
+    grasp_index: np.ndarray | None = None
     sim_seconds: float = 0.0  # worker CPU time spent simulating this object
     mass_kg: float = float("nan")
     volume_cm3: float = float("nan")
@@ -75,6 +84,49 @@ class ObjectResult:
     @property
     def clamped(self) -> np.ndarray:
         return self.limit_violation_rad > 1e-6
+
+    def reasons(self) -> list[str]:
+        """Why each grasp passed or failed, in a few words (the first test it failed)."""
+        p = self.protocol
+        out = []
+        for i in range(len(self)):
+            if self.error:
+                out.append("object not simulated")
+            elif not self.valid[i]:
+                out.append("invalid pose")
+            elif self.blocked is not None and self.blocked[i]:
+                out.append(f"pre-grasp inside the object ({self.pregrasp_contact_mm[i]:.1f} mm)")
+            elif self.unstable[i]:
+                out.append("unstable simulation")
+            elif not self.squeeze_held[i]:
+                out.append("object moved away during the execution")
+            elif not self.sim_suc6[i]:
+                j = int(np.argmin(self.directions[i]))
+                out.append(f"let go under the {DIRECTION_NAMES[j]} push")
+            elif not self.admissible[i]:
+                if p.max_penetration is not None and not self.pen_mm[i] <= p.max_penetration * 1e3:
+                    out.append(f"penetration {self.pen_mm[i]:.1f} mm past {p.max_penetration * 1e3:g} mm")
+                elif p.max_contact_depth is not None and not self.contact_pen_mm[i] <= p.max_contact_depth * 1e3:
+                    out.append(f"contact depth {self.contact_pen_mm[i]:.1f} mm past {p.max_contact_depth * 1e3:g} mm")
+                else:
+                    out.append(f"pre-grasp penetration {self.pregrasp_pen_mm[i]:.1f} mm")
+            else:
+                out.append("held")
+        return out
+
+    def verdicts(self) -> list[dict]:
+        """One record per grasp: index (in the grasp set), object, success (Suc.6), pen_mm, reason."""
+        index = self.grasp_index if self.grasp_index is not None else np.arange(len(self))
+        return [
+            {
+                "index": int(index[i]),
+                "object": self.name,
+                "success": bool(self.suc6[i]),
+                "pen_mm": float(self.pen_mm[i]) if np.isfinite(self.pen_mm[i]) else None,
+                "reason": why,
+            }
+            for i, why in enumerate(self.reasons())
+        ]
 
     def summary(self) -> dict:
         out = _summary(self.protocol, [self])
@@ -96,6 +148,11 @@ class SetResult:
     @property
     def num_grasps(self) -> int:
         return sum(len(r) for r in self.objects.values())
+
+    def verdicts(self) -> list[dict]:
+        """Every grasp's verdict (:meth:`ObjectResult.verdicts`), in the grasp set's order."""
+        out = [v for r in self.objects.values() for v in r.verdicts()]
+        return sorted(out, key=lambda v: v["index"])
 
     def summary(self) -> dict:
         res = list(self.objects.values())
@@ -162,6 +219,10 @@ def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
         "num_invalid": int((~valid).sum()),
         "num_clamped": int((cat("limit_violation_rad") > 1e-6).sum()),
         "num_unstable": int(cat("unstable").sum()),
+        # execution "staged": MuJoCo's contact depth at the grasp (DexGraspBench's penetration), and the
+        # share of grasps whose pre-grasp overlapped the object past the protocol's bound
+        "contact_pen_mm": _mean(cat("contact_pen_mm")),
+        "pregrasp_blocked": rate(cat("blocked")),
     }
 
 
@@ -177,6 +238,7 @@ class _Prepared:
     pen: np.ndarray
     joints: np.ndarray
     pre_pen: np.ndarray  # NaN unless the protocol executes from a pre-grasp
+    waypoints: tuple | None = None  # execution "staged": the (pre-grasp, grasp, squeeze) poses simulated
     spec: worker.SceneSpec | None = None
     chunks: list = field(default_factory=list)
     error: str | None = None
@@ -230,7 +292,9 @@ def _penetration(hand, poses: torch.Tensor, sdf) -> np.ndarray:
     return torch.cat(pen).numpy() if pen else np.zeros(0)
 
 
-def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDescription) -> _Prepared:
+def _prepare(
+    k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDescription, given: tuple | None = None
+) -> _Prepared:
     if desc.name == DEFAULT_HAND:  # the cache entry every other ShadowHand caller of load_hand shares
         hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
     else:
@@ -257,7 +321,16 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDes
         prep.error = str(e)
         return prep
     prep.pen[prep.valid] = _penetration(hand, good, g.sdf)
-    target = squeeze_targets(hand, good, g.sdf, protocol.squeeze_offset, protocol.squeeze_distance)
+    staged = protocol.execution == "staged"
+    if staged:
+        pre, sq = _staged(hand, good, g.sdf, protocol, given, valid)
+        if protocol.rigid_wrist:
+            good, pre, sq = fold_wrist(hand, good), fold_wrist(hand, pre), fold_wrist(hand, sq)
+        prep.waypoints = (pre, good, sq)
+        prep.pre_pen[prep.valid] = _penetration(hand, pre, g.sdf)
+        target = sq[:, 9:]
+    else:
+        target = squeeze_targets(hand, good, g.sdf, protocol.squeeze_offset, protocol.squeeze_distance)
     pre_pos = pre_q = None
     if protocol.execution == "approach":
         pos, q = pregrasp(hand, good, protocol.pregrasp_distance, protocol.pregrasp_open, protocol.pregrasp_open_max)
@@ -267,7 +340,16 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDes
     ident = f"{g.key}:{protocol!r}" if desc.name == DEFAULT_HAND else f"{g.key}:{protocol!r}:{desc.name}"
     key = hashlib.sha256(ident.encode()).hexdigest()[:24]
     spec = worker.SceneSpec(
-        key, desc.xml(), hand.mjcf_joint_names, tuple(parts), protocol, desc.name, desc.root_body, desc.wrist_joints
+        key,
+        desc.xml(),
+        hand.mjcf_joint_names,
+        tuple(parts),
+        protocol,
+        desc.name,
+        desc.root_body,
+        desc.wrist_joints,
+        desc.arm_bodies,
+        desc.coupled_joints,
     )
     try:
         scene = worker.scene_for(spec)  # compiled here once: a broken mesh fails here, not in a worker
@@ -280,12 +362,38 @@ def _prepare(k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDes
     rot = rot6d_to_matrix(good[:, 3:9])
     quat = matrix_to_quat(rot).numpy()
     idx = np.nonzero(prep.valid)[0]
-    t, q0, qt = good[:, :3].numpy(), qc.numpy(), target.numpy()
+    t, q0, qt = good[:, :3].numpy(), good[:, 9:].numpy(), target.numpy()
+    extra = {}
+    if staged:
+        pre, _, sq = prep.waypoints
+        extra = dict(
+            pre_pos=pre[:, :3].numpy(),
+            q_pre=pre[:, 9:].numpy(),
+            pre_quat=matrix_to_quat(rot6d_to_matrix(pre[:, 3:9])).numpy(),
+            sq_pos=sq[:, :3].numpy(),
+            sq_quat=matrix_to_quat(rot6d_to_matrix(sq[:, 3:9])).numpy(),
+        )
+    elif pre_pos is not None:
+        extra = dict(pre_pos=pre_pos, q_pre=pre_q)
     for s in range(0, len(idx), CHUNK):
         sl = slice(s, s + CHUNK)
-        pre = (None, None) if pre_pos is None else (pre_pos[sl], pre_q[sl])
-        prep.chunks.append(worker.Chunk(k, idx[sl], t[sl], quat[sl], q0[sl], qt[sl], *pre))
+        part = {key: v[sl] for key, v in extra.items()}
+        prep.chunks.append(worker.Chunk(k, idx[sl], t[sl], quat[sl], q0[sl], qt[sl], **part))
     return prep
+
+
+def _staged(hand, good: torch.Tensor, sdf, protocol: Protocol, given: tuple | None, valid: torch.Tensor):
+    """The pre-grasp and squeeze poses of the valid grasps: the grasp's own (``given``, all N) or the rule's.
+
+    A given pre-grasp is a state, clamped to the joint limits like the grasp; a given squeeze is a servo
+    target and stays as it is (past a limit it presses the joint against it, as in DexGraspBench)."""
+    if given is None:
+        return staged_waypoints(hand, good, sdf, protocol)
+    pre, sq = (torch.as_tensor(w, dtype=torch.float64)[valid].clone() for w in given)
+    if not (bool(torch.isfinite(pre).all()) and bool(torch.isfinite(sq).all())):
+        raise InputError("a grasp's pre-grasp or squeeze pose is not finite")
+    pre[:, 9:] = hand.clamp_joints(pre[:, 9:])
+    return pre, sq
 
 
 def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Protocol) -> ObjectResult:
@@ -293,8 +401,10 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
     admissible = prep.valid.copy()
     if protocol.max_penetration is not None:
         admissible &= np.nan_to_num(prep.pen, nan=np.inf) <= protocol.max_penetration * 1e3
-    if protocol.max_pregrasp_penetration is not None and protocol.execution == "approach":
+    if protocol.max_pregrasp_penetration is not None and protocol.execution in ("approach", "staged"):
         admissible &= np.nan_to_num(prep.pre_pen, nan=np.inf) <= protocol.max_pregrasp_penetration * 1e3
+    if protocol.max_contact_depth is not None:
+        admissible &= np.nan_to_num(batch.grasp_depth, nan=np.inf) <= protocol.max_contact_depth
     return ObjectResult(
         name=prep.name,
         protocol=protocol,
@@ -304,6 +414,9 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
         sim_suc1=sim1,
         admissible=admissible,
         pregrasp_pen_mm=prep.pre_pen,
+        contact_pen_mm=batch.grasp_depth * 1e3,
+        pregrasp_contact_mm=batch.pregrasp_depth * 1e3,
+        blocked=batch.blocked,
         approach_drift_mm=batch.approach_drift * 1e3,
         directions=batch.passed,
         displacement_mm=batch.displacement * 1e3,
@@ -338,7 +451,7 @@ def _run(
         raise InputError(f"workers must be at least 1, got {workers}")
     t0 = time.perf_counter()
     with _one_thread():
-        preps = [_prepare(k, obj, poses, protocol, desc) for k, (obj, poses) in enumerate(items)]
+        preps = [_prepare(k, it[0], it[1], protocol, desc, *it[2:]) for k, it in enumerate(items)]
     batches = [ShakeBatch.empty(p.n) for p in preps]
     seconds = [0.0] * len(preps)
     specs = [p.spec for p in preps]
@@ -371,13 +484,17 @@ def evaluate_object(
     progress: bool = True,
     backend: str = "process",
     hand: str | HandDescription = DEFAULT_HAND,
+    waypoints: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> ObjectResult:
     """Shake-test ``poses`` (N, 9 + J) of one object for the hand named ``hand`` (default: the canonical
-    ShadowHand, 33 numbers a pose). ``workers=None``: one per core.
+    ShadowHand, 33 numbers a pose). ``workers=None``: one per core. ``waypoints``: the grasps' own
+    (pre-grasp, squeeze) poses, each (N, 9 + J), for a protocol that executes three waypoints (None: the
+    protocol's rule makes them).
 
     A missing or undecomposable mesh raises :class:`~evograsp.errors.InputError` here (a set
     evaluation reports it per object instead)."""
-    res = _run([(obj, torch.as_tensor(poses))], protocol, workers, progress, backend, hand)
+    item = (obj, torch.as_tensor(poses)) if waypoints is None else (obj, torch.as_tensor(poses), waypoints)
+    res = _run([item], protocol, workers, progress, backend, hand)
     (out,) = res.objects.values()
     if out.error:
         raise InputError(out.error)
@@ -400,8 +517,17 @@ def evaluate_set(
         hand = grasps.hand
     if get_hand(hand).name != grasps.hand:
         raise InputError(f"these grasps are of the {grasps.hand} hand, not the {get_hand(hand).name} hand")
-    items = [(ref, grasps.poses[grasps.indices_of(k)]) for k, ref in enumerate(grasps.objects)]
-    items = [it for it in items if len(it[1])]
+    own = WAYPOINT_EXTRAS[0] in grasps.extras and WAYPOINT_EXTRAS[1] in grasps.extras
+    items, used = [], []
+    for k, ref in enumerate(grasps.objects):
+        idx = grasps.indices_of(k)
+        if not len(idx):
+            continue
+        used.append(k)
+        given = tuple(grasps.extras[e][idx] for e in WAYPOINT_EXTRAS) if own else None
+        items.append((ref, grasps.poses[idx], given))
     res = _run(items, protocol, workers, progress, backend, hand)
+    for r, k in zip(res.objects.values(), used):
+        r.grasp_index = grasps.indices_of(k).numpy()
     res.skipped_objects = list(grasps.info.get("skipped_objects", []))
     return res

@@ -34,3 +34,45 @@ def pregrasp(
         opening = opening.clamp(-open_max, open_max)
     q[:, flex] = q[:, flex] - opening
     return pos, hand.clamp_joints(q)
+
+
+def fold_wrist(hand: HandModel, poses: torch.Tensor) -> torch.Tensor:
+    """The same hand with its wrist joints at 0 and its root moved so that every body past the wrist is
+    where it was (a rigid wrist, as DexGraspBench's hand without one). Poses of a hand without a wrist
+    come back unchanged."""
+    w = hand.description.wrist_joints
+    if w == 0 or len(poses) == 0:
+        return poses
+    body = hand.tree.joint.index(w - 1)  # the body the last wrist joint moves: the palm
+    rot, pos = hand.link_frames(poses)
+    palm_r, palm_p = rot[:, body], pos[:, body]
+    zero = torch.zeros(1, poses.shape[1], dtype=poses.dtype)
+    zero[0, 3] = zero[0, 7] = 1.0
+    r0, p0 = hand.link_frames(zero)
+    root_r = palm_r @ r0[0, body].T
+    root_p = palm_p - (root_r @ p0[0, body][:, None])[..., 0]
+    out = poses.clone()
+    out[:, :3], out[:, 3:6], out[:, 6:9] = root_p, root_r[..., 0], root_r[..., 1]
+    out[:, 9 : 9 + w] = 0.0
+    return out
+
+
+def staged_waypoints(hand: HandModel, poses: torch.Tensor, distance, protocol) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pre-grasp and squeeze poses (B, 9 + J) evograsp gives a grasp that brings none of its own, for an
+    execution in three waypoints (protocol ``execution="staged"``; what ``evograsp export`` writes):
+
+    * squeeze: each finger joint with a hand surface point within ``squeeze_distance`` of the object is
+      moved ``squeeze_torque / kp`` rad the way that presses those points into it (:mod:`~evograsp.sim.squeeze`):
+      a blocked finger then presses with the squeeze torque;
+    * pre-grasp: the root backed off ``pregrasp_distance`` against the palm normal and each flexion joint
+      opened by its share ``pregrasp_open``, at most ``pregrasp_open_max`` rad (:func:`pregrasp`).
+
+    ``distance``: the object's signed distance function (an SDF grid)."""
+    from evograsp.sim.squeeze import squeeze_targets
+
+    p = protocol
+    pos, q = pregrasp(hand, poses, p.pregrasp_distance, p.pregrasp_open, p.pregrasp_open_max)
+    pre = torch.cat([pos, poses[:, 3:9], q], 1)
+    sq = poses.clone()
+    sq[:, 9:] = squeeze_targets(hand, poses, distance, p.squeeze_offset, p.squeeze_distance)
+    return pre, sq

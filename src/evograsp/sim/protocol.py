@@ -23,7 +23,8 @@ DIRECTIONS: tuple[tuple[float, float, float], ...] = (
     (0.0, 0.0, -1.0),
 )
 DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
-EXECUTIONS = ("place", "approach")
+EXECUTIONS = ("place", "approach", "staged")
+INTEGRATORS = ("euler", "implicitfast")
 
 
 @dataclass(frozen=True)
@@ -39,12 +40,19 @@ class Protocol:
     impratio: float = 100.0
     noslip_iterations: int = 0
     ccd_tolerance: float = 1e-6  # m, convex collision (GJK/EPA) tolerance
+    #: "euler" (joint and free-body damping implicit) or "implicitfast" (also the actuators' velocity terms)
+    integrator: str = "euler"
     # --- contact ------------------------------------------------------------------------------
     friction: float = 2.0  # sliding, hand and object
     torsional_friction: float = 0.005
     rolling_friction: float = 0.0001
     condim: int = 4
-    max_hull_vertices: int = 64  # per convex piece of the object
+    max_hull_vertices: int = 64  # per convex piece of the object (-1: the whole hull)
+    #: the hand's contact softness (MuJoCo solref, solimp); None: MuJoCo's defaults. A contact mixes both geoms'
+    hand_solref: tuple[float, float] | None = None
+    hand_solimp: tuple[float, float, float] | None = None
+    #: False: the bodies the hand's description calls its arm (the ShadowHand's forearm and wrist) touch nothing
+    arm_collisions: bool = True
     # --- object -------------------------------------------------------------------------------
     density: float = 1000.0  # kg/m³
     fixed_mass: float | None = None  # kg; None: density × volume of the convex pieces
@@ -57,6 +65,14 @@ class Protocol:
     #: than a finger joint, and a weak one lets the fingers' reaction turn the whole hand away
     wrist_kp: float | None = None  # N·m/rad
     wrist_force_limit: float | None = None  # N·m
+    #: False: a servo's target may lie past its joint's range (the joint's limit then stops the joint)
+    servo_ctrl_limited: bool = True
+    #: drive each pair of the description's coupled joints (the ShadowHand's two distal joints of a finger)
+    #: with one servo on their sum, as the real hand's tendon does
+    couple_joints: bool = False
+    #: hold the wrist joints at 0 by equality constraints, the poses re-expressed so that the palm is where
+    #: it was (a wrist mounted on an arm is not a compliant finger joint)
+    rigid_wrist: bool = False
     joint_damping: float = 0.1  # N·m·s/rad
     joint_armature: float = 0.001  # kg·m²
     joint_frictionloss: float = 0.001  # N·m, dry friction of each joint
@@ -82,6 +98,13 @@ class Protocol:
     #: the squeeze starts from the angles the fingers reached (a finger the surface stopped short of
     #: its grasp angle presses with the squeeze torque only, not with kp × the shortfall)
     squeeze_from_reached: bool = False
+    # --- execution "staged": pre-grasp → grasp → squeeze, three full hand poses ---------------------
+    #: s per stage; each stage moves root and servo targets linearly in ``stage_substeps`` equal jumps
+    stage_time: float = 0.4
+    stage_substeps: int = 10
+    #: m; a grasp whose pre-grasp hand overlaps the object deeper than this (MuJoCo contact depth on the
+    #: convex pieces) fails before it starts. None: not tested
+    max_pregrasp_contact_depth: float | None = None
     # --- squeeze ------------------------------------------------------------------------------
     squeeze_distance: float = 0.005  # a finger link with a surface point this close to the object squeezes
     squeeze_step: float = 0.5  # rad, one signed gradient step of each such finger joint
@@ -101,10 +124,16 @@ class Protocol:
     #: s; when set, a push is watched at this interval and fails as soon as the object has moved (or
     #: turned) past the limit: the verdict is on the largest motion, not only the final one.
     push_check_interval: float | None = None
+    #: True: a push's motion is measured from where the object stood before the execution began (so what
+    #: the execution moved it counts), False: from where the push began
+    motion_from_start: bool = False
     # --- admissibility (v2) -------------------------------------------------------------------
     #: m; a grasp whose hand, as generated, sinks deeper than this into the object is not a grasp a
     #: hand can take: it fails whatever the simulation says (None: not tested).
     max_penetration: float | None = None
+    #: m; the same bound on MuJoCo's deepest hand-object contact with the hand placed at the grasp
+    #: (DexGraspBench's penetration measure; execution "staged"). None: not tested
+    max_contact_depth: float | None = None
 
     def __post_init__(self):
         if not self.version:
@@ -116,12 +145,18 @@ class Protocol:
             raise InputError(f"protocol {self.version}: timestep {self.timestep} s is too coarse (≤ 0.01 s)")
         if self.execution not in EXECUTIONS:
             raise InputError(f"protocol {self.version}: execution must be one of {', '.join(EXECUTIONS)}")
+        if self.integrator not in INTEGRATORS:
+            raise InputError(f"protocol {self.version}: integrator must be one of {', '.join(INTEGRATORS)}")
+        if not self.stage_time > 0 or self.stage_substeps < 1:
+            raise InputError(f"protocol {self.version}: stage_time must be positive and stage_substeps ≥ 1")
         for f in (
             "squeeze_torque",
             "push_check_interval",
             "max_penetration",
             "max_squeeze_drift",
             "max_pregrasp_penetration",
+            "max_pregrasp_contact_depth",
+            "max_contact_depth",
         ):
             v = getattr(self, f)
             if v is not None and not v > 0:
@@ -193,7 +228,55 @@ PROTOCOL_V2 = Protocol(
     max_pregrasp_penetration=0.002,
 )
 
-PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2)}
+#: DexGraspBench's force-closure test (github JYChen18/DexGraspBench, ``task=eval``, ``setting=fc``) rebuilt on
+#: our simulator and hand; every constant's source file is in docs/EVAL.md ("Protocol dexgraspbench").
+PROTOCOL_DEXGRASPBENCH = Protocol(
+    version="dexgraspbench",
+    timestep=0.004,  # src/util/hand_util.py MjHO.__init__
+    integrator="implicitfast",
+    solver_iterations=100,  # MuJoCo's defaults (not set there)
+    solver_tolerance=1e-8,
+    impratio=10.0,  # hand_util.py _set_friction
+    noslip_iterations=2,
+    friction=0.6,  # config/task/eval.yaml miu_coef
+    torsional_friction=0.02,
+    rolling_friction=0.0001,  # MuJoCo's default (only the first two are set)
+    condim=4,
+    max_hull_vertices=-1,
+    hand_solref=(0.005, 1.0),  # hand_util.py _add_hand
+    hand_solimp=(0.5, 0.99, 0.0001),
+    arm_collisions=False,  # assets/hand/README.md: forearm and wrist removed
+    fixed_mass=0.1,  # eval.yaml obj_mass
+    linear_damping=0.0,
+    angular_damping=0.0,
+    kp=5.0,  # assets/hand/shadow/right_hand.xml, class right_hand
+    force_limit=3.0,
+    joint_damping=0.05,
+    joint_armature=0.0002,
+    joint_frictionloss=0.01,
+    servo_ctrl_limited=False,
+    couple_joints=True,  # its tendons rh_FFJ0 … rh_LFJ0
+    rigid_wrist=True,
+    execution="staged",  # src/task/eval_func/fc_mocap.py
+    stage_time=0.4,  # hand_util.py control_hand_with_interp: 10 jumps × 10 steps × 4 ms
+    stage_substeps=10,
+    max_pregrasp_contact_depth=0.01,  # eval.yaml simulation_metrics.max_pene
+    # the waypoints of a grasp that brings none of its own: evograsp's rule (docs/EVAL.md)
+    pregrasp_distance=0.01,
+    pregrasp_open=1.0,
+    pregrasp_open_max=0.1,
+    squeeze_torque=0.5,
+    max_squeeze_drift=None,
+    push_acceleration=10.0,  # fc_mocap.py: 10 × obj_mass along ±x, ±y, ±z
+    push_duration=2.0,  # fc_mocap.py: 10 × 50 steps
+    push_check_interval=0.2,
+    reset_per_direction=True,  # each direction re-executes the grasp from the pre-grasp
+    motion_from_start=True,  # base.py: compared with the object's pose before the execution
+    max_displacement=0.05,  # eval.yaml trans_thre
+    max_rotation=0.2617994,  # eval.yaml angle_thre, 15°
+)
+
+PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2, PROTOCOL_DEXGRASPBENCH)}
 
 #: The protocol every command, label and benchmark uses unless told otherwise.
 DEFAULT_PROTOCOL = PROTOCOL_V2
@@ -208,3 +291,33 @@ def get_protocol(name: str | Protocol | None = None) -> Protocol:
     if name not in PROTOCOLS:
         raise InputError(f"unknown protocol '{name}' (use one of {', '.join(PROTOCOLS)})")
     return PROTOCOLS[name]
+
+
+def protocol_variant(spec: str | None) -> Protocol:
+    """A protocol by name, or a variant of one: ``"v2"``, ``"dexgraspbench:squeeze_torque=1.0,pregrasp_distance=0.02"``
+    (each value parsed as the field's type, ``None`` for none). A variant's version is the spec itself;
+    ``None``: the default protocol."""
+    if spec is None:
+        return get_protocol(None)
+    name, _, assigns = spec.partition(":")
+    base = get_protocol(name)
+    if not assigns:
+        return base
+    changes = {}
+    for assign in assigns.split(","):
+        field, _, value = assign.partition("=")
+        if field not in {f.name for f in dataclasses.fields(Protocol)} or field == "version":
+            raise InputError(f"protocol variant '{spec}': no setting '{field}'")
+        cur = getattr(base, field)
+        try:
+            if value == "None":
+                changes[field] = None
+            elif isinstance(cur, bool):
+                changes[field] = value.lower() in ("1", "true", "yes")
+            elif isinstance(cur, tuple):
+                changes[field] = tuple(float(v) for v in value.split("/"))
+            else:
+                changes[field] = type(cur)(value) if cur is not None else float(value)
+        except ValueError:
+            raise InputError(f"protocol variant '{spec}': '{value}' is not a value of {field}") from None
+    return base.with_(version=f"{name}[{assigns}]", **changes)

@@ -47,13 +47,18 @@ class Scene:
     volume: float
     joint_lower: np.ndarray  # (J,)
     joint_upper: np.ndarray  # (J,)
+    #: (nu, J) servo targets from joint angles (ctrl = ctrl_map @ q): the identity unless joints are coupled
+    ctrl_map: np.ndarray | None = None
 
 
 def _options(spec: mujoco.MjSpec, p: Protocol) -> None:
     o = spec.option
     o.timestep = p.timestep
     o.gravity = [0.0, 0.0, 0.0]
-    o.integrator = mujoco.mjtIntegrator.mjINT_EULER  # joint and free-body damping are implicit in Euler
+    # joint and free-body damping are implicit in Euler; implicitfast adds the actuators' velocity terms
+    o.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[
+        p.integrator
+    ]
     o.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if p.cone_elliptic else mujoco.mjtCone.mjCONE_PYRAMIDAL
     o.impratio = p.impratio
     o.noslip_iterations = p.noslip_iterations
@@ -70,32 +75,70 @@ def build_scene(
     protocol: Protocol,
     root_body: str = HAND_ROOT,
     wrist_joints: int = WRIST_JOINTS,
+    arm_bodies: tuple[str, ...] = (),
+    coupled_joints: tuple[tuple[int, int], ...] = (),
 ) -> Scene:
     """Compile the scene. ``parts``: convex pieces (V (n, 3) metres, F (m, 3)) in the object frame;
     ``joint_names``: the MJCF joints in pose order; ``root_body``: the hand's mocap root; the first
-    ``wrist_joints`` joints take the protocol's wrist servo."""
+    ``wrist_joints`` joints take the protocol's wrist servo; ``arm_bodies`` leave contact when the protocol
+    says so; ``coupled_joints`` (pairs of pose indices) share one servo on their sum when it says so."""
     p = protocol
     spec = mujoco.MjSpec.from_string(hand_xml)
     _options(spec, p)
     spec.compiler.alignfree = True
     friction = [p.friction, p.torsional_friction, p.rolling_friction]
 
+    arm = set(arm_bodies) if not p.arm_collisions else set()
     for g in spec.geoms:
         if g.contype or g.conaffinity:  # collision geoms of the hand (visual ones are inert)
+            if g.parent.name in arm:
+                g.contype = g.conaffinity = 0
+                continue
             g.friction = friction
             g.condim = p.condim
+            if p.hand_solref is not None:
+                g.solref = list(p.hand_solref)
+            if p.hand_solimp is not None:
+                g.solimp = list(p.hand_solimp) + [0.5, 2.0]
+    pairs = coupled_joints if p.couple_joints else ()
+    paired = {i: pair for pair in pairs for i in pair}
+    n = len(joint_names)
+    rows = []
     for k, name in enumerate(joint_names):
         wrist = k < wrist_joints
-        kp = p.wrist_kp if wrist and p.wrist_kp is not None else p.kp
-        limit = p.wrist_force_limit if wrist and p.wrist_force_limit is not None else p.force_limit
         j = spec.joint(name)
         j.damping = [p.joint_damping, 0.0, 0.0]  # MuJoCo 4: linear, quadratic, cubic coefficients
         j.armature = p.joint_armature
         j.frictionloss = p.joint_frictionloss
-        a = spec.add_actuator(name=f"servo:{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        if wrist and p.rigid_wrist:
+            e = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=name)
+            e.data = [0.0] * len(e.data)  # polycoef: the joint held at 0
+            continue
+        if k in paired and paired[k][0] != k:
+            continue  # the pair's servo is added with its first joint
+        kp = p.wrist_kp if wrist and p.wrist_kp is not None else p.kp
+        limit = p.wrist_force_limit if wrist and p.wrist_force_limit is not None else p.force_limit
+        row = np.zeros(n)
+        if k in paired:
+            a_, b_ = paired[k]
+            t = spec.add_tendon(name=f"couple:{name}")
+            t.wrap_joint(joint_names[a_], 1.0)
+            t.wrap_joint(joint_names[b_], 1.0)
+            a = spec.add_actuator(name=f"servo:{name}", target=t.name, trntype=mujoco.mjtTrn.mjTRN_TENDON)
+            row[[a_, b_]] = 1.0
+            lo = spec.joint(joint_names[a_]).range[0] + spec.joint(joint_names[b_]).range[0]
+            hi = spec.joint(joint_names[a_]).range[1] + spec.joint(joint_names[b_]).range[1]
+        else:
+            a = spec.add_actuator(name=f"servo:{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            row[k] = 1.0
+            lo, hi = j.range
+        rows.append(row)
         a.set_to_position(kp=kp)
-        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        a.ctrlrange = list(j.range)
+        if p.servo_ctrl_limited:
+            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            a.ctrlrange = [lo, hi]
+        else:
+            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.forcerange = [-limit, limit]
 
@@ -106,7 +149,8 @@ def build_scene(
         mesh = spec.add_mesh(name=f"object_part{i}")
         mesh.uservert = np.asarray(v, dtype=np.float64).ravel().tolist()
         mesh.userface = np.asarray(f, dtype=np.int32).ravel().tolist()
-        mesh.maxhullvert = p.max_hull_vertices
+        if p.max_hull_vertices > 0:
+            mesh.maxhullvert = p.max_hull_vertices
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX
         g = body.add_geom(name=f"object_part{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name)
         g.density = p.density
@@ -151,4 +195,5 @@ def build_scene(
         volume=volume,
         joint_lower=model.jnt_range[jids, 0].copy(),
         joint_upper=model.jnt_range[jids, 1].copy(),
+        ctrl_map=np.stack(rows) if rows else np.zeros((0, n)),
     )

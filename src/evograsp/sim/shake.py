@@ -51,6 +51,11 @@ class ShakeBatch:
     contacts: np.ndarray  # (K,) int, hand links touching the object after the squeeze
     held: np.ndarray  # (K,) bool, the squeeze moved the object less than max_squeeze_drift
     unstable: np.ndarray  # (K,) bool
+    #: (K,) m, MuJoCo's deepest hand-object contact with the hand placed at the pre-grasp / the grasp
+    #: (execution "staged"; NaN otherwise)
+    pregrasp_depth: np.ndarray
+    grasp_depth: np.ndarray
+    blocked: np.ndarray  # (K,) bool, the pre-grasp overlapped the object past the protocol's bound
 
     @staticmethod
     def empty(k: int) -> ShakeBatch:
@@ -62,6 +67,9 @@ class ShakeBatch:
             np.full(k, np.nan),
             np.zeros(k, np.int64),
             np.zeros(k, bool),
+            np.zeros(k, bool),
+            np.full(k, np.nan),
+            np.full(k, np.nan),
             np.zeros(k, bool),
         )
 
@@ -101,11 +109,12 @@ def _touching_links(scene: Scene) -> int:
     return len(links)
 
 
-def _push(scene: Scene, n_push: int, n_check: int) -> tuple[float, float, bool]:
-    """Step one push; → (displacement, rotation, unstable). With ``n_check < n_push`` the largest
-    motion over the checks counts and the push ends at the first check past a limit."""
+def _push(scene: Scene, n_push: int, n_check: int, ref: tuple | None = None) -> tuple[float, float, bool]:
+    """Step one push; → (displacement, rotation, unstable), measured from ``ref`` (position, quaternion) or
+    from where the push began. With ``n_check < n_push`` the largest motion over the checks counts and the
+    push ends at the first check past a limit."""
     m, d, p = scene.model, scene.data, scene.protocol
-    pos, quat = _origin(scene), _quat(scene)
+    pos, quat = ref if ref is not None else (_origin(scene), _quat(scene))
     disp = rot = 0.0
     done = 0
     while done < n_push:
@@ -205,4 +214,112 @@ def shake(
         out.unstable[i] = True
         out.displacement[i] = np.nan
         out.rotation[i] = np.nan
+    return out
+
+
+def _set_ctrl(scene: Scene, q: np.ndarray) -> None:
+    scene.data.ctrl[:] = scene.ctrl_map @ q
+
+
+def contact_depth(scene: Scene) -> float:
+    """m: the deepest overlap of a hand geom with the object in the current state (0: none)."""
+    m, d = scene.model, scene.data
+    deepest = 0.0
+    for c in d.contact[: d.ncon]:
+        b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+        if (b1 == scene.obj_body and scene.hand_bodies[b2]) or (b2 == scene.obj_body and scene.hand_bodies[b1]):
+            deepest = max(deepest, -float(c.dist))
+    return deepest
+
+
+def _place(scene: Scene, pos: np.ndarray, quat: np.ndarray, q: np.ndarray) -> None:
+    m, d = scene.model, scene.data
+    mujoco.mj_resetData(m, d)
+    d.mocap_pos[0], d.mocap_quat[0] = pos, quat
+    d.qpos[scene.hand_qadr] = q
+    _set_ctrl(scene, q)
+    mujoco.mj_forward(m, d)
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        out = q0 + s * (q1 - q0)
+        return out / np.linalg.norm(out)
+    theta = np.arccos(dot)
+    return (np.sin((1 - s) * theta) * q0 + np.sin(s * theta) * q1) / np.sin(theta)
+
+
+def _stage(scene: Scene, a: tuple, b: tuple, jumps: int, steps: int) -> None:
+    """Move root and servo targets from waypoint ``a`` to ``b`` (pos, quat, q) in ``jumps`` equal jumps,
+    ``steps`` simulation steps after each (DexGraspBench's ``control_hand_with_interp``)."""
+    m, d = scene.model, scene.data
+    for j in range(1, jumps + 1):
+        s = j / jumps
+        d.mocap_pos[0] = a[0] + s * (b[0] - a[0])
+        d.mocap_quat[0] = _slerp(a[1], b[1], s)
+        _set_ctrl(scene, a[2] + s * (b[2] - a[2]))
+        mujoco.mj_step(m, d, nstep=steps)
+
+
+def shake_staged(scene: Scene, pre: tuple, grasp: tuple, squeeze: tuple) -> ShakeBatch:
+    """Run K grasps given as three waypoints each, (pos (K, 3), quat (K, 4), q (K, J)): the hand starts at
+    the pre-grasp (which must not overlap the object deeper than ``max_pregrasp_contact_depth``), is driven
+    to the grasp, then to the squeeze, in two linear stages; then each direction's push runs from the same
+    post-squeeze state (the execution is deterministic, so this equals re-executing it per direction)."""
+    m, d, p = scene.model, scene.data, scene.protocol
+    k = len(grasp[2])
+    out = ShakeBatch.empty(k)
+    steps = p.steps(p.stage_time / p.stage_substeps)
+    n_push = p.steps(p.push_duration)
+    n_check = p.steps(p.push_check_interval) if p.push_check_interval else n_push
+    force = p.acceleration * scene.mass
+    state = np.empty(mujoco.mj_stateSize(m, _STATE))
+    for i in range(k):
+        w_pre = (pre[0][i], pre[1][i], pre[2][i])
+        w_grasp = (grasp[0][i], grasp[1][i], grasp[2][i])
+        w_sq = (squeeze[0][i], squeeze[1][i], squeeze[2][i])
+        _place(scene, *w_grasp)
+        out.grasp_depth[i] = contact_depth(scene)
+        _place(scene, *w_pre)
+        out.pregrasp_depth[i] = contact_depth(scene)
+        if p.max_pregrasp_contact_depth is not None and out.pregrasp_depth[i] > p.max_pregrasp_contact_depth:
+            out.blocked[i] = True
+            continue
+        start_pos, start_quat = _origin(scene), _quat(scene)
+        _stage(scene, w_pre, w_grasp, p.stage_substeps, steps)
+        closed = _origin(scene)
+        _stage(scene, w_grasp, w_sq, p.stage_substeps, steps)
+        if _unstable(d):
+            out.unstable[i] = True
+            continue
+        end = _origin(scene)
+        out.approach_drift[i] = float(np.linalg.norm(closed - start_pos))
+        out.squeeze_drift[i] = float(np.linalg.norm(end - closed))
+        out.contacts[i] = _touching_links(scene)
+        out.held[i] = p.max_squeeze_drift is None or float(np.linalg.norm(end - start_pos)) < p.max_squeeze_drift
+        if not out.held[i]:
+            continue
+        mujoco.mj_getState(m, d, state, _STATE)
+        ref = (start_pos, start_quat) if p.motion_from_start else None
+        bad = False
+        for j, direction in enumerate(DIRECTIONS):
+            if j:
+                mujoco.mj_setState(m, d, state, _STATE)  # also clears the previous push force
+            d.xfrc_applied[scene.obj_body, :3] = force * np.asarray(direction)
+            disp, rot, bad = _push(scene, n_push, n_check, ref)
+            if bad:
+                break
+            out.displacement[i, j], out.rotation[i, j] = disp, rot
+        if bad:
+            out.unstable[i] = True
+            out.displacement[i] = np.nan
+            out.rotation[i] = np.nan
+            continue
+        ok = out.displacement[i] < p.max_displacement
+        if p.max_rotation is not None:
+            ok &= out.rotation[i] < p.max_rotation
+        out.passed[i] = ok
     return out

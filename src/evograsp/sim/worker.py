@@ -15,7 +15,7 @@ import numpy as np
 
 from evograsp.sim.protocol import Protocol
 from evograsp.sim.scene import HAND_ROOT, WRIST_JOINTS, Scene, build_scene
-from evograsp.sim.shake import ShakeBatch, shake
+from evograsp.sim.shake import ShakeBatch, shake, shake_staged
 
 MAX_SCENES = 4
 
@@ -36,6 +36,8 @@ class SceneSpec:
     hand: str = "shadow"
     root_body: str = HAND_ROOT
     wrist_joints: int = WRIST_JOINTS
+    arm_bodies: tuple[str, ...] = ()
+    coupled_joints: tuple[tuple[int, int], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -48,8 +50,11 @@ class Chunk:
     root_quat: np.ndarray  # (K, 4)
     q0: np.ndarray  # (K, J)
     q_target: np.ndarray  # (K, J)
-    pre_pos: np.ndarray | None = None  # (K, 3) pre-grasp root positions (execution "approach")
+    pre_pos: np.ndarray | None = None  # (K, 3) pre-grasp root positions (executions "approach", "staged")
     q_pre: np.ndarray | None = None  # (K, J) pre-grasp joint angles
+    pre_quat: np.ndarray | None = None  # (K, 4) pre-grasp root orientations (execution "staged")
+    sq_pos: np.ndarray | None = None  # (K, 3) squeeze root positions (execution "staged")
+    sq_quat: np.ndarray | None = None  # (K, 4)
 
 
 _scenes: OrderedDict[str, Scene] = OrderedDict()
@@ -59,7 +64,14 @@ def scene_for(spec: SceneSpec) -> Scene:
     scene = _scenes.get(spec.key)
     if scene is None:
         scene = build_scene(
-            spec.hand_xml, spec.joint_names, list(spec.parts), spec.protocol, spec.root_body, spec.wrist_joints
+            spec.hand_xml,
+            spec.joint_names,
+            list(spec.parts),
+            spec.protocol,
+            spec.root_body,
+            spec.wrist_joints,
+            spec.arm_bodies,
+            spec.coupled_joints,
         )
         _scenes[spec.key] = scene
         while len(_scenes) > MAX_SCENES:
@@ -72,5 +84,12 @@ def run_chunk(spec: SceneSpec, chunk: Chunk) -> tuple[int, np.ndarray, ShakeBatc
     """→ (object, index, outcomes, CPU seconds spent, worker pid). CPU time, not wall time: it is the
     per-core cost, unaffected by other processes sharing the cores."""
     t0 = time.process_time()
-    out = shake(scene_for(spec), chunk.root_pos, chunk.root_quat, chunk.q0, chunk.q_target, chunk.pre_pos, chunk.q_pre)
+    scene = scene_for(spec)
+    c = chunk
+    if spec.protocol.execution == "staged":
+        out = shake_staged(
+            scene, (c.pre_pos, c.pre_quat, c.q_pre), (c.root_pos, c.root_quat, c.q0), (c.sq_pos, c.sq_quat, c.q_target)
+        )
+    else:
+        out = shake(scene, c.root_pos, c.root_quat, c.q0, c.q_target, c.pre_pos, c.q_pre)
     return chunk.obj, chunk.index, out, time.process_time() - t0, os.getpid()

@@ -1,0 +1,306 @@
+"""DexGraspBench's grasp layout, both ways (its ShadowHand: MuJoCo Menagerie's ``right_hand.xml``).
+
+DexGraspBench (the BODex / Dexonomy papers' MuJoCo benchmark) reads one ``.npy`` file per grasp,
+``<grasp_dir>/<object>/scaleXXX_pose000/<i>.npy``, each a pickled dict::
+
+    obj_path       str, the object folder in its processed layout (info/simplified.json, urdf/meshes/*.obj)
+    obj_scale      float, multiplies the folder's (normalised) meshes
+    obj_pose       (7,) the object's pose, position + quaternion (w, x, y, z); identity for its force-closure test
+    pregrasp_qpos  (29,) the hand where the test starts: root position (3) + quaternion (w, x, y, z) (4) +
+    grasp_qpos     (29,) 22 joints rh_FFJ4 … rh_THJ1 (Menagerie order);
+    squeeze_qpos   (29,) the hand is driven pre-grasp → grasp → squeeze in two linear stages
+
+How its hand maps onto the canonical one (measured by forward kinematics, ``tests/test_dexgraspbench.py``):
+its root body is our ``robot0:palm`` frame moved by (0, 0, −0.034) m in the palm frame, same rotation (it has
+no forearm or wrist, so our wrist angles fold into its root); its joints are ours by Shadow name, with the
+signs of FFJ4, MFJ4, THJ2 and THJ1 flipped (their axes point the other way in Menagerie's file).
+
+Reading a DexGraspBench file unpickles: :func:`read_grasp_file` allows only numpy's reconstruction helpers,
+builtin scalars, strings and dicts, and checks every value it returns.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from evograsp.errors import InputError
+from evograsp.pose import JOINT_NAMES, matrix_to_quat, quat_to_matrix, rot6d_to_matrix
+
+#: DexGraspBench's (Menagerie's) ShadowHand joints, in its qpos order; ``DGB_JOINT_NAMES[i]`` is canonical
+#: ``JOINT_NAMES[i + 2]`` (the canonical hand's first two joints are its wrist).
+DGB_JOINT_NAMES: tuple[str, ...] = tuple(f"rh_{n}" for n in JOINT_NAMES[2:])
+#: multiply DexGraspBench joint angles by this to get canonical ones (and back: the same).
+DGB_JOINT_SIGN = np.array([-1.0 if n in ("FFJ4", "MFJ4", "THJ2", "THJ1") else 1.0 for n in JOINT_NAMES[2:]])
+#: DexGraspBench's hand root in the canonical palm frame (metres).
+ROOT_IN_PALM = np.array([0.0, 0.0, -0.034])
+PALM_BODY = "robot0:palm"
+QPOS_KEYS = ("pregrasp_qpos", "grasp_qpos", "squeeze_qpos")
+IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+
+_ALLOWED = {
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("builtins", "dict"),
+    ("builtins", "float"),
+    ("builtins", "str"),
+}
+
+
+class _NumpyOnlyUnpickler(pickle.Unpickler):
+    def find_class(self, module, name):
+        if (module, name) in _ALLOWED:
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"refused to unpickle {module}.{name}")
+
+
+# --- the hand map ---------------------------------------------------------------------------------
+
+
+def _palm_frames(poses: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    from evograsp.hand import load_hand
+
+    hand = load_hand(dtype=torch.float64)
+    rot, pos = hand.link_frames(poses.to(torch.float64))
+    k = hand.body_names.index(PALM_BODY)
+    return rot[:, k], pos[:, k]
+
+
+def canonical_to_qpos(poses: torch.Tensor) -> np.ndarray:
+    """Canonical ShadowHand poses (N, 33) → DexGraspBench qpos (N, 29), float64."""
+    poses = torch.as_tensor(poses, dtype=torch.float64)
+    if poses.ndim != 2 or poses.shape[1] != 9 + len(JOINT_NAMES):
+        raise InputError(f"ShadowHand poses must have shape (N, {9 + len(JOINT_NAMES)}), got {tuple(poses.shape)}")
+    rot, pos = _palm_frames(poses)
+    root = pos + (rot @ torch.as_tensor(ROOT_IN_PALM)[:, None])[..., 0]
+    quat = matrix_to_quat(rot)
+    q = poses[:, 11:].numpy() * DGB_JOINT_SIGN
+    return np.concatenate([root.numpy(), quat.numpy(), q], 1)
+
+
+def qpos_to_canonical(qpos: np.ndarray) -> torch.Tensor:
+    """DexGraspBench qpos (N, 29) → canonical poses (N, 33), float64, wrist angles 0."""
+    qpos = np.asarray(qpos, dtype=np.float64)
+    if qpos.ndim != 2 or qpos.shape[1] != 7 + len(DGB_JOINT_NAMES):
+        raise InputError(f"DexGraspBench qpos must have shape (N, {7 + len(DGB_JOINT_NAMES)}), got {qpos.shape}")
+    quat = torch.as_tensor(qpos[:, 3:7])
+    norm = quat.norm(dim=1, keepdim=True)
+    if not bool((norm > 1e-6).all()):
+        raise InputError("DexGraspBench qpos holds a zero quaternion")
+    rot = quat_to_matrix(quat / norm)
+    palm = torch.as_tensor(qpos[:, :3]) - (rot @ torch.as_tensor(ROOT_IN_PALM)[:, None])[..., 0]
+    # the palm's pose in the canonical root frame with the wrist at 0, measured by FK (not assumed)
+    zero = torch.zeros(1, 9 + len(JOINT_NAMES), dtype=torch.float64)
+    zero[0, 3], zero[0, 7] = 1.0, 1.0
+    r0, p0 = _palm_frames(zero)
+    root_rot = rot @ r0[0].T
+    root_pos = palm - (root_rot @ p0[0][:, None])[..., 0]
+    q = torch.as_tensor(qpos[:, 7:] * DGB_JOINT_SIGN)
+    wrist = torch.zeros(len(qpos), 2, dtype=torch.float64)
+    return torch.cat([root_pos, root_rot[..., 0], root_rot[..., 1], wrist, q], 1)
+
+
+# --- files ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GraspFile:
+    """One DexGraspBench grasp, checked."""
+
+    obj_path: str
+    obj_scale: float
+    obj_pose: np.ndarray
+    qpos: dict[str, np.ndarray]  # the three QPOS_KEYS, each (29,)
+
+
+def read_npy_dict(path: str | Path) -> dict:
+    """One dict saved by ``np.save`` (DexGraspBench's grasp and evaluation files), unpickled with only numpy's
+    reconstruction helpers, builtin scalars, strings and dicts allowed."""
+    path = Path(path)
+    try:
+        f = io.BytesIO(path.read_bytes())
+        version = np.lib.format.read_magic(f)
+        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, _, dtype = read_header(f)
+        if dtype != np.dtype(object):
+            raise InputError(f"{path}: expected a dict saved by numpy, got an array of {dtype}")
+        item = _NumpyOnlyUnpickler(f).load()
+    except InputError:
+        raise
+    except Exception as e:
+        raise InputError(f"{path}: not a readable DexGraspBench file: {e}") from None
+    item = np.asarray(item, dtype=object).reshape(shape)
+    if item.shape != ():
+        raise InputError(f"{path}: expected one dict, got an array of shape {item.shape}")
+    d = item.item()
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: expected a dict, got {type(d).__name__}")
+    return d
+
+
+def read_grasp_file(path: str | Path) -> GraspFile:
+    """Read one DexGraspBench ``.npy`` grasp dict (restricted unpickling, values checked)."""
+    path = Path(path)
+    d = read_npy_dict(path)
+    missing = [k for k in ("obj_path", "obj_scale", *QPOS_KEYS) if k not in d]
+    if missing:
+        raise InputError(f"{path}: lacks {', '.join(missing)}")
+    qpos = {}
+    for k in QPOS_KEYS:
+        v = np.asarray(d[k], dtype=np.float64)
+        if v.shape != (7 + len(DGB_JOINT_NAMES),) or not np.isfinite(v).all():
+            raise InputError(f"{path}: {k} must be 29 finite numbers, got shape {v.shape}")
+        qpos[k] = v
+    scale = float(d["obj_scale"])
+    if not np.isfinite(scale) or scale <= 0:
+        raise InputError(f"{path}: obj_scale must be positive, got {scale}")
+    pose = np.asarray(d.get("obj_pose", IDENTITY_POSE), dtype=np.float64)
+    if pose.shape != (7,) or not np.isfinite(pose).all():
+        raise InputError(f"{path}: obj_pose must be 7 finite numbers")
+    if not isinstance(d["obj_path"], str):
+        raise InputError(f"{path}: obj_path must be a string")
+    return GraspFile(d["obj_path"], scale, pose, qpos)
+
+
+def scale_folder(scale: float) -> str:
+    """DexGraspBench's folder name for an object scale: ``scale006_pose000`` for 0.06."""
+    return f"scale{round(scale * 100):03d}_pose000"
+
+
+def object_folder_info(folder: Path) -> dict | None:
+    """The processed-object facts of a DexGraspBench object folder (None if ``folder`` is not one)."""
+    info = folder / "info" / "simplified.json"
+    if not info.is_file() or not (folder / "urdf" / "meshes").is_dir():
+        return None
+    try:
+        return json.loads(info.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def processed_folder_of(mesh: str | Path) -> Path | None:
+    """The DexGraspBench object folder a mesh file lies in (``<folder>/mesh/<file>``), if any."""
+    p = Path(mesh).resolve()
+    folder = p.parent.parent
+    return folder if p.parent.name == "mesh" and object_folder_info(folder) is not None else None
+
+
+def write_object_folder(folder: Path, parts: list[tuple[np.ndarray, np.ndarray]], volume: float) -> None:
+    """Write an object in DexGraspBench's processed layout from its convex pieces (object frame, metres).
+
+    The pieces are written at scale 1 (so ``obj_scale`` is 1); ``info/simplified.json`` says mass =
+    volume at density 1, as its own files do, from which it sets the density that makes the test's mass."""
+    (folder / "urdf" / "meshes").mkdir(parents=True, exist_ok=True)
+    (folder / "info").mkdir(parents=True, exist_ok=True)
+    lines_all = []
+    offset = 0
+    for i, (v, f) in enumerate(parts):
+        lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in np.asarray(v, dtype=np.float64)]
+        faces = [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(f, dtype=np.int64)]
+        (folder / "urdf" / "meshes" / f"convex_piece_{i:03d}.obj").write_text("\n".join(lines + faces) + "\n")
+        lines_all += [f"o convex_{i}", *lines]
+        lines_all += [f"f {a + 1 + offset} {b + 1 + offset} {c + 1 + offset}" for a, b, c in np.asarray(f)]
+        offset += len(v)
+    (folder / "mesh").mkdir(parents=True, exist_ok=True)
+    (folder / "mesh" / "coacd.obj").write_text("\n".join(lines_all) + "\n")
+    info = {"scale": 1.0, "density": 1.0, "mass": float(volume)}
+    (folder / "info" / "simplified.json").write_text(json.dumps(info, indent=1))
+
+
+def grasp_dict(obj_path: str, scale: float, qpos: dict[str, np.ndarray]) -> dict:
+    """The dict one DexGraspBench grasp file holds."""
+    out = {"obj_pose": IDENTITY_POSE.copy(), "obj_scale": np.float64(scale), "obj_path": str(obj_path)}
+    out.update({k: np.asarray(qpos[k], dtype=np.float64) for k in QPOS_KEYS})
+    return out
+
+
+def save_grasp_dict(path: Path, d: dict) -> None:
+    """Write one grasp file the way DexGraspBench does (``np.save`` of a dict)."""
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(d, dtype=object), allow_pickle=True)
+    path.write_bytes(buf.getvalue())
+
+
+def pose_rotation(poses: torch.Tensor) -> torch.Tensor:
+    """(N, 3, 3) root rotations of canonical poses (for tests and checks)."""
+    return rot6d_to_matrix(torch.as_tensor(poses)[:, 3:9])
+
+
+# --- a grasp folder ↔ a grasp set ------------------------------------------------------------------
+
+
+def _resolve_object(obj_path: str, grasp_dir: Path) -> Path | None:
+    p = Path(obj_path)
+    if p.is_absolute():
+        return p if object_folder_info(p) is not None else None
+    # DexGraspBench writes obj_path relative to its own checkout (where it runs): try the folders above
+    for base in (grasp_dir, *grasp_dir.parents):
+        if object_folder_info(base / p) is not None:
+            return (base / p).resolve()
+    return None
+
+
+def load_dexgraspbench(root: str | Path, split: str = "all", limit: int | None = None):
+    """Read a DexGraspBench grasp folder (``<root>/<object>/scaleXXX_pose000/<i>.npy``) into a grasp set.
+
+    Each grasp keeps its own pre-grasp and squeeze as the extras ``pregrasp`` and ``squeeze`` (canonical
+    poses), which a three-waypoint protocol executes; objects are ``<folder name>@<scale>`` whose mesh is
+    the folder's ``mesh/coacd.obj`` (the convex pieces its simulator collides with). Files are read in
+    (object, scale folder, grasp number) order."""
+    from evograsp.data.format import GraspSet, ObjectRef
+
+    root = Path(root)
+    if split != "all":
+        raise InputError("a DexGraspBench grasp folder has no splits (use --split all)")
+    files = [f for f in root.glob("*/*/*.npy") if f.stem.isdigit()]
+    files.sort(key=lambda f: (f.parent.parent.name, f.parent.name, int(f.stem)))
+    if not files:
+        raise InputError(f"{root}: no DexGraspBench grasps (expected <object>/scaleXXX_pose000/<i>.npy)")
+    objects: dict[tuple[str, float], int] = {}
+    refs, index, rows, skipped, kept = [], [], {k: [] for k in QPOS_KEYS}, [], []
+    counts: dict[int, int] = {}
+    for f in files:
+        g = read_grasp_file(f)
+        if not np.allclose(g.obj_pose, IDENTITY_POSE, atol=1e-9):
+            raise InputError(f"{f}: obj_pose is not the identity (only the force-closure layout is read)")
+        folder = _resolve_object(g.obj_path, root)
+        if folder is None:
+            if g.obj_path not in skipped:
+                skipped.append(g.obj_path)
+            continue
+        key = (str(folder), round(g.obj_scale, 9))
+        if key not in objects:
+            objects[key] = len(refs)
+            refs.append(ObjectRef(f"{folder.name}@{g.obj_scale:g}", str(folder / "mesh" / "coacd.obj"), g.obj_scale))
+        k = objects[key]
+        if limit is not None and counts.get(k, 0) >= limit:
+            continue
+        counts[k] = counts.get(k, 0) + 1
+        index.append(k)
+        kept.append(str(f.relative_to(root)))
+        for name in QPOS_KEYS:
+            rows[name].append(g.qpos[name])
+    if not index:
+        raise InputError(f"{root}: no grasp whose object folder was found (looked for {skipped[:2]})")
+    poses = {name: qpos_to_canonical(np.stack(v)) for name, v in rows.items()}
+    extras = {"pregrasp": poses["pregrasp_qpos"].float(), "squeeze": poses["squeeze_qpos"].float()}
+    # files: each grasp's file (relative to root), in grasp order
+    info = {"source": "dexgraspbench", "root": str(root.resolve()), "skipped_objects": skipped, "files": kept}
+    return GraspSet(poses["grasp_qpos"], torch.tensor(index), refs, extras, info)
+
+
+def trimesh_volume(v: np.ndarray, f: np.ndarray) -> float:
+    """Volume of a closed triangle mesh (a convex piece) by the divergence theorem."""
+    v = np.asarray(v, dtype=np.float64)
+    tri = v[np.asarray(f, dtype=np.int64)]
+    return float(abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0)
