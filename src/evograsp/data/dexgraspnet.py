@@ -62,8 +62,13 @@ def read_npy(path: Path) -> np.ndarray:
         raise
     except Exception as e:
         raise InputError(f"{path}: not a readable DexGraspNet grasp file: {e}") from None
-    arr = np.asarray(arr, dtype=object).reshape(shape)
-    return arr
+    arr = np.asarray(arr, dtype=object)
+    if arr.size != int(np.prod(shape)):
+        raise InputError(
+            f"{path}: the .npy header says shape {tuple(shape)} but the file holds {arr.size} entries "
+            "(a damaged or hand-edited file): re-download or re-export it"
+        )
+    return arr.reshape(shape)
 
 
 def _grasp_values(path: Path, i: int, item) -> tuple[np.ndarray, float]:

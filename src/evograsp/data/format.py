@@ -15,6 +15,7 @@ Metadata (the safetensors header's ``evograsp`` entry, JSON):
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,7 +133,7 @@ class GraspSet:
         meta_raw = (header.get("__metadata__") or {}).get("evograsp")
         if meta_raw is None:
             raise InputError(f"{path} is a safetensors file but not an evograsp grasp file (no 'evograsp' metadata)")
-        meta = json.loads(meta_raw)
+        meta = _parse_meta(path, meta_raw)
         if meta.get("format") != FORMAT_NAME or int(meta.get("version", 0)) > FORMAT_VERSION:
             raise InputError(f"{path}: unsupported grasp format {meta.get('format')} v{meta.get('version')}")
         hand = meta.get("hand", DEFAULT_HAND)
@@ -158,3 +159,36 @@ class GraspSet:
             return GraspSet(tensors["poses"], tensors["object_index"], objects, extras, meta.get("info", {}), hand)
         except InputError as e:
             raise InputError(f"{path}: {e}") from None
+
+
+def _parse_meta(path: Path, raw) -> dict:
+    """The ``evograsp`` metadata, its shape checked: a file written by another tool (or edited by hand)
+    is refused in one line rather than failing deep inside a command."""
+    bad = f"{path}: the 'evograsp' metadata of this grasp file is malformed"
+    try:
+        meta = json.loads(raw)
+    except (json.JSONDecodeError, TypeError):
+        raise InputError(f"{bad} (not JSON); rewrite it with GraspSet.save or a 'data convert'") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{bad} (not a JSON object)")
+    objects = meta.get("objects")
+    if not isinstance(objects, list):
+        raise InputError(f"{bad}: 'objects' must be a list of {{name, mesh, scale}}")
+    for o in objects:
+        if not (
+            isinstance(o, dict)
+            and isinstance(o.get("name"), str)
+            and isinstance(o.get("mesh"), str)
+            and isinstance(o.get("scale", 1.0), (int, float))
+            and not isinstance(o.get("scale", 1.0), bool)
+            and math.isfinite(o.get("scale", 1.0))
+            and o.get("scale", 1.0) > 0
+        ):
+            raise InputError(
+                f"{bad}: each object must be {{name: str, mesh: str, scale: positive number}}, got {o!r:.80}"
+            )
+    if not isinstance(meta.get("info", {}), dict) or not isinstance(meta.get("joint_names", []), list):
+        raise InputError(f"{bad}: 'info' must be an object and 'joint_names' a list")
+    if not isinstance(meta.get("version", 0), int) or not isinstance(meta.get("hand", DEFAULT_HAND), str):
+        raise InputError(f"{bad}: 'version' must be an integer and 'hand' a name")
+    return meta

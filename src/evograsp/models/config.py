@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
+from evograsp.bounds import check_number
 from evograsp.errors import InputError
 from evograsp.jsonio import JsonConfig
 
 MODEL_KINDS = ("teacher", "consistency")
+BETA_SCHEDULES = ("linear", "cosine")
 
 
 @dataclass(frozen=True)
@@ -72,9 +74,40 @@ class ModelConfig(JsonConfig):
     def __post_init__(self):
         if self.kind not in MODEL_KINDS:
             raise InputError(f"model kind must be one of {MODEL_KINDS}, got {self.kind!r}")
+        # a hand-edited or foreign config.json: every size a positive integer, every rate finite and in
+        # range, so that a bad one is refused here rather than building a network that samples NaN
+        for part in (self.encoder, self.denoiser):
+            for f in fields(part):
+                if f.name != "dropout":
+                    check_number(getattr(part, f.name), f"model config {f.name}", low=1, integer=True)
+        e, d, sch, c = self.encoder, self.denoiser, self.schedule, self.consistency
+        check_number(d.dropout, "model config dropout", low=0, high=0.99)
+        for width, heads in ((e.width, e.heads), (d.width, d.heads)):
+            if width % heads:
+                raise InputError(f"model config: width {width} is not a multiple of its {heads} attention heads")
+        check_number(sch.num_train_timesteps, "model config num_train_timesteps", low=1, integer=True)
+        check_number(sch.beta_start, "model config beta_start", low=0, high=1, low_open=True)
+        check_number(sch.beta_end, "model config beta_end", low=0, high=1, low_open=True)
+        if not sch.beta_start <= sch.beta_end:
+            raise InputError(f"model config: beta_start {sch.beta_start} must not exceed beta_end {sch.beta_end}")
+        if sch.beta_schedule not in BETA_SCHEDULES:
+            raise InputError(f"model config beta_schedule must be one of {BETA_SCHEDULES}, got {sch.beta_schedule!r}")
+        check_number(c.sigma_data, "model config sigma_data", low=0, low_open=True)
+        check_number(c.timestep_scaling, "model config timestep_scaling", low=0, low_open=True)
+        if len(self.anchor_offset) != 3:
+            raise InputError(f"model config anchor_offset must be 3 numbers, got {self.anchor_offset!r}")
+        for x in self.anchor_offset:
+            check_number(x, "model config anchor_offset", low=-1, high=1)
 
     @staticmethod
     def from_dict(d: dict) -> ModelConfig:
+        known = {f.name for f in fields(ModelConfig)}
+        if not isinstance(d, dict) or set(d) - known:
+            extra = sorted(set(d) - known) if isinstance(d, dict) else []
+            raise InputError(
+                f"not an evograsp model config (unknown fields {', '.join(extra[:4]) or type(d).__name__}): "
+                "give a folder written by evograsp (config.json + model.safetensors)"
+            )
         try:
             return ModelConfig(
                 kind=d.get("kind", "teacher"),
@@ -84,5 +117,5 @@ class ModelConfig(JsonConfig):
                 consistency=ConsistencyConfig(**d.get("consistency", {})),
                 anchor_offset=tuple(d.get("anchor_offset", (0.01, -0.03, 0.35))),
             )
-        except TypeError as e:
-            raise InputError(f"model config has unknown or missing fields: {e}") from None
+        except (TypeError, AttributeError) as e:
+            raise InputError(f"model config has unknown, missing or malformed fields: {e}") from None

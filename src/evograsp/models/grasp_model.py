@@ -126,5 +126,11 @@ class GraspModel(nn.Module):
             raise InputError(
                 f"{path}: weights do not match config.json ({detail}): a checkpoint of another model config?"
             )
+        bad = sorted(k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all())
+        if bad:
+            raise InputError(
+                f"{path / WEIGHTS_NAME}: {len(bad)} weight tensors hold NaN or infinite values (e.g. {bad[0]}): "
+                "the model diverged or the file is damaged; use an earlier checkpoint or retrain"
+            )
         model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
         return model.eval()

@@ -14,6 +14,8 @@ from evograsp.errors import InputError
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 #: A grasped object's bounding box must have its largest side within these bounds (metres).
 MIN_SIZE, MAX_SIZE = 0.01, 0.60
+#: ... and its smallest side at least this (metres): a flat sheet has no inside to grasp or judge.
+MIN_THICKNESS = 0.001
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,8 @@ def validate_mesh(mesh: trimesh.Trimesh, name: str, scale: float = 1.0) -> tuple
     """Scale, check and (where possible) repair a mesh. Raises :class:`InputError` on bad input.
 
     Checks: non-empty, finite, a largest bounding-box side between 1 cm and 60 cm after ``scale``
-    (so a mesh in millimetres is caught and the error names the ``--scale`` to use).
+    (so a mesh in millimetres is caught and the error names the ``--scale`` to use), some faces of
+    non-zero area, and a smallest side of at least 1 mm (a flat sheet is refused).
     A mesh that is not watertight is repaired (merge vertices, fill holes, fix winding); if it stays
     open it is kept and reported: signed distances use the generalised winding number, which is
     robust to holes.
@@ -89,9 +92,17 @@ def validate_mesh(mesh: trimesh.Trimesh, name: str, scale: float = 1.0) -> tuple
             f"{MIN_SIZE * 100:g}–{MAX_SIZE * 100:g} cm (units are metres){hint}"
         )
     out = trimesh.Trimesh(vertices=v, faces=f, process=True)
+    # zero-area faces carry no surface: area-weighted point sampling divides by their total area
+    out.update_faces(out.area_faces > 0)
     out.remove_unreferenced_vertices()
     if len(out.faces) == 0:
-        raise InputError(f"{name}: the mesh has only degenerate faces")
+        raise InputError(f"{name}: the mesh has only degenerate (zero-area) faces; export it with real triangles")
+    thickness = float(np.min(out.extents))
+    if thickness < MIN_THICKNESS:
+        raise InputError(
+            f"{name}: the mesh is flat ({thickness * 1000:.3g} mm thick, at least {MIN_THICKNESS * 1000:g} mm "
+            "needed): a sheet has no inside to grasp; give the object a thickness"
+        )
     repaired = False
     if not out.is_watertight:
         trimesh.repair.fill_holes(out)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import torch
 
+from evograsp.bounds import check_draws
 from evograsp.errors import InputError
 from evograsp.hand import HandModel, load_hand
 from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
@@ -117,6 +118,7 @@ class GraspSampler:
         (fingers on the surface, none too deep) kept, best first (trajectories and noises are those of
         the kept grasps)."""
         objs = [objs] if isinstance(objs, GraspObject) else list(objs)
+        check_draws(num, self.oversample)
         start = time.perf_counter()
         gen = torch.Generator().manual_seed(seed)
         batch = self.objects(objs)
