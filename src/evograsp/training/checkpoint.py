@@ -9,9 +9,11 @@ import shutil
 from pathlib import Path
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from evograsp.data.safe_torch import load_pt
+from evograsp.errors import InputError
 
 CHECKPOINT_DIR = "checkpoint"
 
@@ -60,10 +62,18 @@ def load_training_checkpoint(out: Path, modules: dict[str, torch.nn.Module], opt
             ckpt = old
         else:
             return None
-    for name, m in modules.items():
-        m.load_state_dict(load_file(str(ckpt / f"{name}.safetensors")))
-    state = load_pt(ckpt / "train_state.pt")
-    optimizer.load_state_dict(state["optimizer"])
-    lr_sched.load_state_dict(state["lr_scheduler"])
-    torch.set_rng_state(state["torch_rng"])
+    try:
+        for name, m in modules.items():
+            m.load_state_dict(load_file(str(ckpt / f"{name}.safetensors")))
+        state = load_pt(ckpt / "train_state.pt")
+        optimizer.load_state_dict(state["optimizer"])
+        lr_sched.load_state_dict(state["lr_scheduler"])
+        torch.set_rng_state(state["torch_rng"])
+        int(state["step"])
+    except (InputError, SafetensorError, OSError, RuntimeError, KeyError, TypeError, ValueError) as e:
+        detail = " ".join(str(e).split())[:160]
+        raise InputError(
+            f"{ckpt}: the checkpoint to resume from is damaged ({type(e).__name__}: {detail}); "
+            "pass --fresh to start over, or restore the folder"
+        ) from None
     return state

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from evograsp.errors import InputError
@@ -69,6 +71,12 @@ class TrainConfig(JsonConfig):
             raise InputError(f"stage must be one of {STAGES}")
         if self.stage == "distill" and not self.teacher:
             raise InputError("distillation needs --teacher PATH (a teacher model folder)")
+        # an infinite rate or weight passes the commands' sign checks and trains to non-finite weights
+        for part in (self, self.physics):
+            for f in dataclasses.fields(part):
+                value = getattr(part, f.name)
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise InputError(f"{f.name} must be a finite number, got {value}")
 
     @staticmethod
     def from_dict(d: dict) -> TrainConfig:

@@ -10,6 +10,7 @@ Checkpoints every ``checkpoint_every`` steps resume exactly (see :mod:`checkpoin
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -25,7 +26,9 @@ from evograsp.data import GraspSet, load_dataset
 from evograsp.data.merge import concat_sets
 from evograsp.errors import InputError
 from evograsp.hand import load_hand
+from evograsp.hand.registry import DEFAULT_HAND
 from evograsp.models import GraspModel, ModelConfig
+from evograsp.paths import FolderLock
 from evograsp.physics import physics_terms
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler
 from evograsp.training.checkpoint import load_training_checkpoint, save_training_checkpoint
@@ -52,7 +55,12 @@ def init_distributed() -> tuple[int, int]:
 def load_training_grasps(cfg: TrainConfig) -> GraspSet:
     split = "all" if cfg.data_format == "grasps" else cfg.split
     main = load_dataset(cfg.data_format, cfg.data_root, split=split)
-    return concat_sets([main, *(GraspSet.load(p) for p in cfg.extra_data)])
+    sets = [(cfg.data_root, main), *((p, GraspSet.load(p)) for p in cfg.extra_data)]
+    for where, gs in sets:
+        # the networks' 33-number pose is the ShadowHand's: another hand's joints would be read as its own
+        if gs.hand != DEFAULT_HAND:
+            raise InputError(f"{where}: grasps of the {gs.hand} hand; training data must be {DEFAULT_HAND} grasps")
+    return concat_sets([gs for _, gs in sets])
 
 
 def lr_lambda(cfg: TrainConfig):
@@ -81,6 +89,11 @@ class Trainer:
             self.teacher = None
         else:
             self.teacher = GraspModel.from_pretrained(cfg.teacher).eval().requires_grad_(False)
+            if self.teacher.config.kind != "teacher":
+                raise InputError(
+                    f"--teacher {cfg.teacher}: a {self.teacher.config.kind} model; distillation needs a teacher "
+                    "(train one with 'evograsp train teacher')"
+                )
             student_cfg = ModelConfig.from_dict({**self.teacher.config.to_dict(), "kind": "consistency"})
             self.model = GraspModel(student_cfg)
             self.model.load_state_dict(self.teacher.state_dict())
@@ -171,6 +184,11 @@ class Trainer:
         return True
 
     def train(self, resume: bool = True) -> Path:
+        lock = FolderLock(self.out, "training folder") if self.rank == 0 else contextlib.nullcontext()
+        with lock:  # two trainings never write one folder
+            return self._train(resume)
+
+    def _train(self, resume: bool) -> Path:
         cfg = self.cfg
         writer = self.rank == 0
         if writer:
