@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import math
+from dataclasses import asdict, dataclass, field, fields
 
+from evograsp.bounds import MAX_DRAWS, check_number
 from evograsp.errors import InputError
 
 #: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or the
@@ -219,6 +221,15 @@ class EvolveConfig:
             raise InputError("collapse_band must be 0 or more and collapse_lr within (0, 1]")
         if self.explore is not None and not 0.0 <= self.explore <= 1.0:
             raise InputError("explore (the training rounds' guidance strength) must be within [0, 1]")
+        # the checks above bound each value from one side; an infinity passes them and trains to NaN
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise InputError(f"{f.name} must be a finite number, got {value}")
+        for name in ("num", "eval_num"):
+            check_number(
+                getattr(self, name), name, low=1, high=MAX_DRAWS, integer=True, why=" (grasps that fit in memory)"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)

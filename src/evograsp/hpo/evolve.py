@@ -19,6 +19,7 @@ import torch
 
 from evograsp.console import progress
 from evograsp.data.safe_torch import load_pt
+from evograsp.errors import InputError
 from evograsp.hpo.batch import Batch
 from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.evaluation import Evaluator, held_out, sim_evaluator
@@ -71,12 +72,21 @@ class Evolver:
         self.out = self.folder.path
         self.evaluator = evaluator
         self.state = {"round": 0, "lr": cfg.lr, "prev_success": None}
-        if self.folder.started():  # before anything is written: a run of other settings is refused
-            self.folder.check_settings(self._settings())
+        if self.out.is_dir():  # another process's run is refused before anything here is read or written
+            self.folder.lock()
+        # before anything is written: a folder holding other settings (a run, or a labelling session
+        # before its first round) is refused
+        self.folder.check_settings(self._settings())
         last = self.folder.last_round()
         if last is not None:
-            self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
-            self.state = json.loads((last / "state.json").read_text())
+            try:
+                self.model = load_adapter(self.base_path, last / "adapter", trainable=True)
+                self.state = json.loads((last / "state.json").read_text())
+                int(self.state["round"]), float(self.state["lr"])
+            except InputError:
+                raise
+            except Exception as e:  # a truncated adapter or state: peft, safetensors and json raise many types
+                raise self.folder.damaged(last, e) from None
         else:
             self.model = AdaptedModel(
                 GraspModel.from_pretrained(self.base_path),
@@ -86,10 +96,14 @@ class Evolver:
             )
         self.opt = torch.optim.Adam(self.model.trainable_parameters(), lr=self.state["lr"])
         if last is not None and (last / "optimizer.pt").is_file():
-            self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
+            try:
+                self.opt.load_state_dict(load_pt(last / "optimizer.pt"))
+            except (InputError, ValueError, KeyError, RuntimeError) as e:
+                raise self.folder.damaged(last / "optimizer.pt", e) from None
         self._make_samplers()
         # every way of running rounds (run, learn from the label store) records what the run is
         self.folder.write_settings(self._settings())
+        self.folder.reconcile_log()
 
     def _make_samplers(self) -> None:
         self.sampler = GraspSampler(self.model.model, project_steps=self.cfg.project)

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -222,6 +223,8 @@ class Region:
             v = [float(x) for x in nums.split(",") if x.strip()]
         except ValueError:
             raise InputError(f"region '{spec}': numbers expected") from None
+        if not all(math.isfinite(x) for x in v):
+            raise InputError(f"region '{spec}': every coordinate and the radius must be finite numbers (metres)")
         if kind == "sphere" and len(v) == 4 and v[3] > 0:
             return Region("sphere", tuple(v[:3]), v[3])
         if kind == "box" and len(v) == 6 and all(v[i] < v[i + 3] for i in range(3)):

@@ -17,8 +17,8 @@ import torch
 
 from evograsp.errors import InputError
 from evograsp.hpo.batch import Batch
-from evograsp.jsonio import append_jsonl, read_json, read_jsonl
-from evograsp.paths import atomic_write_text
+from evograsp.jsonio import append_jsonl, dumps, read_json, read_jsonl
+from evograsp.paths import FolderLock, atomic_write_text
 
 SETTINGS = "evolve_config.json"
 LOG = "evolve.jsonl"
@@ -33,6 +33,39 @@ class RunFolder:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.log = self.path / LOG
+        self._lock = FolderLock(self.path)
+
+    def lock(self) -> None:
+        """Hold the folder's lock for this object's life (see :class:`~evograsp.paths.FolderLock`):
+        two processes never run rounds into one folder."""
+        self._lock.acquire()
+
+    def unlock(self) -> None:
+        self._lock.release()
+
+    def damaged(self, where: Path, e: Exception) -> InputError:
+        """The one-line error for resume state that cannot be read."""
+        detail = " ".join(str(e).split())[:160]
+        return InputError(
+            f"{where}: this run's saved round is damaged ({type(e).__name__}: {detail}); delete that round "
+            f"folder to redo the round, or start over with another --out"
+        )
+
+    def reconcile_log(self) -> None:
+        """Append the record of every finished round the log lacks: a kill between a round's rename
+        and its log append leaves the round on disk and its record in ``record.json`` only."""
+        rounds = self.path / "rounds"
+        if not rounds.is_dir():
+            return
+        logged = {rec.get("round") for rec in self.read_log()}
+        for state in sorted(rounds.glob("round_*/state.json")):
+            rec_file = state.parent / "record.json"
+            if not rec_file.is_file():
+                continue
+            record = read_json(rec_file)
+            if record.get("round") not in logged:
+                append_jsonl(self.log, record)
+                logged.add(record.get("round"))
 
     def round_dir(self, r: int) -> Path:
         return self.path / "rounds" / f"round_{r:03d}"
@@ -53,7 +86,9 @@ class RunFolder:
         path = self.path / SETTINGS
         if not path.is_file():
             return
-        stored, now = read_json(path), json.loads(json.dumps(settings))
+        stored, now = read_json(path), json.loads(dumps(settings))  # as it would read back
+        if not isinstance(stored, dict):
+            raise InputError(f"{path}: not a settings record; start over with another --out")
         # a setting the stored record lacks (a run older than that setting) cannot be compared
         differ = [k for k in sorted(stored) if k != "rounds" and k in now and stored[k] != now[k]]
         if differ:
@@ -65,7 +100,8 @@ class RunFolder:
 
     def write_settings(self, settings: dict) -> None:
         self.path.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.path / SETTINGS, json.dumps(settings, indent=2))
+        self.lock()
+        atomic_write_text(self.path / SETTINGS, dumps(settings, indent=2))
 
     def replayed(self, r: int, replay: int, steps: int) -> list[Batch]:
         """The labelled batches of the ``replay`` rounds before r saved here (same K only)."""
@@ -87,14 +123,18 @@ class RunFolder:
         model.save(tmp / "adapter", {"round": r})
         batch.save(tmp / "batch.safetensors")
         torch.save(optimizer.state_dict(), tmp / "optimizer.pt")
-        atomic_write_text(tmp / "record.json", json.dumps(record, indent=2) + "\n")
-        atomic_write_text(tmp / "state.json", json.dumps(state) + "\n")  # written last: marks the round done
+        atomic_write_text(tmp / "record.json", dumps(record, indent=2) + "\n")
+        atomic_write_text(tmp / "state.json", dumps(state) + "\n")  # written last: marks the round done
         if d.exists():
             shutil.rmtree(d)
         tmp.rename(d)
         self.append_log(record)
 
     def append_log(self, record: dict) -> None:
+        """Append a round's record unless the log has it already (a resumed run redoing the append
+        after a kill): each round is in the log exactly once."""
+        if any(rec.get("round") == record.get("round") for rec in self.read_log()):
+            return
         append_jsonl(self.log, record)
 
     def read_log(self) -> list[dict]:
