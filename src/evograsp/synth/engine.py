@@ -34,10 +34,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from evograsp.bounds import MAX_DRAWS, check_number
 from evograsp.console import progress
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import InputError
 from evograsp.jsonio import JsonConfig, read_json, write_json
+from evograsp.paths import FolderLock
 from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
 from evograsp.synth.sources import SynthObject, evaluation_object
 
@@ -67,6 +69,7 @@ class SynthConfig(JsonConfig):
         object.__setattr__(self, "proposers", tuple(self.proposers))
         if self.num < 1:
             raise InputError(f"--num must be at least 1, got {self.num}")
+        check_number(self.num, "--num", low=1, high=MAX_DRAWS, integer=True, why=" (grasps that fit in memory)")
         bad = [p for p in self.proposers if p not in PROPOSERS]
         if bad or not self.proposers:
             raise InputError(f"--proposer must be one of {', '.join(PROPOSERS)}, got {', '.join(bad) or 'none'}")
@@ -276,8 +279,6 @@ def synthesize(
     """Make, judge and keep grasps for ``objects`` into the run folder ``out`` (see the module doc).
 
     ``group`` objects are judged together by one pool of workers (it does not change any result)."""
-    from evograsp.sim.parallel import default_workers
-
     if group < 1:
         raise InputError(f"group must be at least 1, got {group}")
     out = Path(out)
@@ -288,6 +289,13 @@ def synthesize(
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise InputError(f"two objects share a name: {', '.join(dup)}")
+    with FolderLock(out, "synthesis folder"):  # two processes never synthesise into one folder
+        return _synthesize(objects, out, cfg, workers, backend, fresh, show_progress, group)
+
+
+def _synthesize(objects, out: Path, cfg: SynthConfig, workers, backend, fresh, show_progress, group) -> SynthResult:
+    from evograsp.sim.parallel import default_workers
+
     _check_config(out, cfg, fresh)
     skipped_path = out / "skipped.json"
     skipped: dict[str, str] = read_json(skipped_path) if skipped_path.exists() else {}

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from evograsp.errors import InputError
 from evograsp.jsonio import JsonConfig, read_json, write_json
+from evograsp.paths import FolderLock
 from evograsp.sim.protocol import DEFAULT_PROTOCOL
 from evograsp.synth.engine import GRASPS_FILE, SynthConfig, synthesize
 from evograsp.synth.sources import SynthObject, procedural_objects
@@ -113,11 +114,15 @@ def self_improve(
     teacher = str(teacher or shipped_model_path("teacher"))
     cm = str(cm or shipped_model_path("consistency"))
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "improve_config.json"
     # more (or fewer) rounds continue the same run; any other setting would mix two runs
     if path.exists() and dataclasses.replace(ImproveConfig.from_dict(read_json(path)), rounds=cfg.rounds) != cfg:
         raise InputError(f"{out} holds self-improvement rounds with other settings: use another --out")
+    with FolderLock(out, "self-improvement folder"):  # two processes never run rounds into one folder
+        return _rounds(out, cfg, teacher, cm, synth_model, meshes, evaluate, workers, backend, path)
+
+
+def _rounds(out: Path, cfg, teacher: str, cm: str, synth_model: str, meshes, evaluate, workers, backend, path) -> dict:
     cfg.save(path)
     curve = [_evaluated(evaluate, cm, teacher, out / "round0" / "eval", 0)]
     kept_files: list[str] = []
