@@ -182,7 +182,8 @@ class Store:
         try:
             con = self._connect()
             try:
-                con.execute("PRAGMA journal_mode = WAL")
+                # WAL rewrites the file's header: switched on only once the file is known to be ours
+                checked = False
                 while True:
                     con.execute("BEGIN IMMEDIATE")
                     try:
@@ -197,14 +198,20 @@ class Store:
                                 f"{self.path} has store schema v{version}, newer than this evograsp reads "
                                 f"(up to v{latest}): upgrade evograsp to open it"
                             )
-                        if version == latest:
+                        if not checked:
+                            con.execute("COMMIT")
+                        elif version == latest:
                             con.execute("COMMIT")
                             return
-                        schema.apply_migration(con, version + 1)
-                        con.execute("COMMIT")
+                        else:
+                            schema.apply_migration(con, version + 1)
+                            con.execute("COMMIT")
                     except BaseException:
                         con.execute("ROLLBACK")
                         raise
+                    if not checked:
+                        con.execute("PRAGMA journal_mode = WAL")
+                        checked = True
             finally:
                 con.close()
         except sqlite3.DatabaseError as e:
