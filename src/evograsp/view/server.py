@@ -2,13 +2,19 @@
 
 Requests are routed by (method, path). Errors are JSON ``{"error": "..."}`` with a 4xx status; a POST
 must carry ``Content-Type: application/json`` (so another site open in the same browser cannot post to
-it without a CORS preflight, which this server never grants) and a body of at most 64 KiB.
+it without a CORS preflight, which this server never grants) and a body of at most 64 KiB. Every
+request must name this server in its Host (the bound address, an IP literal or localhost: a
+DNS-rebinding page's own domain is refused) and, if it carries an Origin, come from this server's own
+page; both are refused with 403. Malformed requests (bad JSON, JSON nested too deeply, ids out of
+range) are 400s.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import math
+import socket
 import sys
 import threading
 import traceback
@@ -18,6 +24,54 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from urllib.parse import parse_qs, urlsplit
 
 MAX_BODY = 64 * 1024
+#: ids are SQLite integers: anything outside this range names nothing and must not reach the store
+MAX_ID = 2**63 - 1
+LOOPBACK_NAMES = ("localhost", "localhost.")
+
+
+def _host_name(host_header: str) -> tuple[str, int | None] | None:
+    """(hostname, port) of a Host header or an origin's authority; None if it is malformed."""
+    try:
+        parts = urlsplit(f"//{host_header}")
+        return (parts.hostname or "").lower(), parts.port
+    except ValueError:
+        return None
+
+
+def _is_ip(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+        return True
+    except ValueError:
+        return False
+
+
+def allowed_host(host_header: str | None, bound: str, port: int) -> bool:
+    """Whether a request's Host names this server: its port, and the bound address, an IP literal or
+    localhost. A DNS-rebinding page reaches the server under its own domain name, so a name other
+    than localhost is refused (when bound to every interface, this machine's own names are accepted too)."""
+    if not host_header:
+        return False
+    found = _host_name(host_header)
+    if found is None:
+        return False
+    name, got_port = found
+    if (got_port or 80) != port or not name:
+        return False
+    if name in LOOPBACK_NAMES or _is_ip(name) or name == bound.lower():
+        return True
+    if bound in ("0.0.0.0", "::", ""):
+        return name in {socket.gethostname().lower(), socket.getfqdn().lower()}
+    return False
+
+
+def same_origin(origin: str | None, host_header: str | None) -> bool:
+    """Whether an Origin header (absent for non-browser clients) is the server's own: the page this
+    server served, at the Host the request was sent to."""
+    if origin is None:
+        return True
+    parts = urlsplit(origin)
+    return parts.scheme == "http" and bool(host_header) and parts.netloc.lower() == host_header.lower()
 
 
 class HttpError(Exception):
@@ -47,6 +101,8 @@ class Request:
                 raise HttpError(400, f"field '{name}' must be an integer") from None
         if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
             raise HttpError(400, f"field '{name}' must be an integer")
+        if kind is int and not -MAX_ID <= value <= MAX_ID:
+            raise HttpError(400, f"field '{name}' is out of range")
         if kind is str and not isinstance(value, str):
             raise HttpError(400, f"field '{name}' must be a string")
         return value
@@ -116,12 +172,20 @@ def _handler_class(routes: dict[tuple[str, str], Handler], errors: tuple[tuple[t
                 body = json.loads(raw)
             except (UnicodeDecodeError, json.JSONDecodeError) as e:
                 raise HttpError(400, f"malformed JSON: {e}") from None
+            except RecursionError:
+                raise HttpError(400, "malformed JSON: nested too deeply") from None
             if not isinstance(body, dict):
                 raise HttpError(400, "the JSON body must be an object")
             return body
 
         def _dispatch(self, method: str) -> None:
             try:
+                bound, port = self.server.server_address[:2]
+                host = self.headers.get("Host")
+                if not allowed_host(host, bound, port):
+                    raise HttpError(403, "this server answers only requests addressed to it (Host)")
+                if not same_origin(self.headers.get("Origin"), host):
+                    raise HttpError(403, "cross-origin requests are refused (Origin)")
                 url = urlsplit(self.path)
                 route = routes.get((method, url.path))
                 if route is None:
