@@ -160,7 +160,7 @@ def bench(
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
     from evograsp.models.shipped import shipped_model_path
-    from evograsp.paths import find_data
+    from evograsp.paths import check_writable, find_data
     from evograsp.sim import get_protocol
 
     names = tuple(n.strip() for n in only.split(",")) if only else suite.BENCHMARKS
@@ -168,6 +168,7 @@ def bench(
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {', '.join(suite.BENCHMARKS)}")
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
+    check_writable(out, "--out", folder=True)
     from evograsp.benchmarks.evolution import OBJECT_SETS
 
     seeds = _seeds(evolution_seeds, evolution_seed, quick)

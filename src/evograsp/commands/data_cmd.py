@@ -30,7 +30,10 @@ def check(
     from evograsp.console import print_table, write_json
     from evograsp.data import load_dataset
     from evograsp.data.check import check_grasps
+    from evograsp.paths import check_writable
 
+    if json_out:
+        check_writable(json_out, "--json")
     grasps = load_dataset(format, root, split=split, limit=limit)
     res = check_grasps(grasps)
     cols = ["object", "grasps", "pen median mm", "pen p95 mm", "contact ratio", "limit violations"]
@@ -74,7 +77,9 @@ def convert(
 ) -> None:
     """Convert a dataset into one canonical grasp file."""
     from evograsp.data import load_dataset
+    from evograsp.paths import check_writable
 
+    check_writable(out, "--out")
     grasps = load_dataset(format, root, split=split, limit=limit)
     grasps.save(out)
     print(f"wrote {len(grasps)} grasps of {len(grasps.objects)} objects to {out}")
@@ -101,8 +106,10 @@ def synth(
     fresh: bool = typer.Option(False, "--fresh", help="discard what --out holds and start over"),
 ) -> None:
     """Make grasps for any meshes and procedural objects: propose, refine, judge (v2), keep the successes."""
+    from evograsp.bounds import check_number, check_scale
     from evograsp.console import print_table
     from evograsp.errors import InputError
+    from evograsp.paths import check_writable
     from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
     from evograsp.sim import get_protocol
     from evograsp.synth.engine import SynthConfig, synthesize
@@ -110,6 +117,11 @@ def synth(
 
     if meshes is None and procedural == 0:
         raise InputError("nothing to synthesise on: give --meshes DIR and/or --procedural N")
+    # every option before anything is written (the procedural meshes go into --out)
+    check_scale(scale, "--scale")
+    if workers is not None:
+        check_number(workers, "--workers", low=1, integer=True)
+    check_writable(out, "--out", folder=True)
     cfg = SynthConfig(
         num=num,
         proposers=tuple(proposer),
@@ -158,12 +170,16 @@ def improve(
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
 ) -> None:
     """Self-improvement rounds: synthesise with the current model, finetune on it, benchmark, repeat."""
+    from evograsp.bounds import check_number
     from evograsp.console import print_table
     from evograsp.errors import InputError
-    from evograsp.paths import find_data
+    from evograsp.paths import check_writable, find_data
     from evograsp.synth.improve import ImproveConfig, self_improve
     from evograsp.synth.sources import mesh_objects
 
+    if workers is not None:
+        check_number(workers, "--workers", low=1, integer=True)
+    check_writable(out, "--out", folder=True)
     data_root = root or find_data("MultiDex_UR")
     if data_root is None:
         raise InputError("no --root given and no MultiDex_UR under the data roots (set EVOGRASP_DATA)")

@@ -25,7 +25,9 @@ def demo(
     from dataclasses import replace
 
     from evograsp.demo.run import DemoConfig, run_demo
+    from evograsp.paths import check_writable
 
+    check_writable(out, "--out", folder=True)
     cfg = DemoConfig.quick() if quick else DemoConfig()
     cfg = replace(cfg, seed=seed, workers=workers, rounds=rounds if rounds is not None else cfg.rounds)
     index = run_demo(out, cfg)

@@ -34,6 +34,7 @@ def eval_grasps(
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""
     from evograsp.console import print_table, write_json
     from evograsp.data import load_dataset
+    from evograsp.paths import check_writable
     from evograsp.sim import evaluate_set, get_protocol
 
     if (grasps is None) == (format is None):
@@ -43,6 +44,8 @@ def eval_grasps(
     if limit is not None and limit < 1:
         raise InputError(f"--limit must be at least 1, got {limit}")
     proto = get_protocol(protocol)
+    if json_out is not None:
+        check_writable(json_out, "--json")
     if grasps is not None:
         data = load_dataset("grasps", grasps, limit=limit)
         source = str(grasps)

@@ -146,6 +146,7 @@ def evolve(
     from evograsp.hpo import evolve_runs, plan_runs, sim_evaluator
     from evograsp.hpo.preferences import parse_preference
     from evograsp.models.shipped import shipped_model_path
+    from evograsp.paths import check_writable
 
     if (mesh is None) == (dataset is None):
         raise InputError("give exactly one of --mesh FILE or --dataset NAME --root PATH")
@@ -184,6 +185,7 @@ def evolve(
         project=project,
         collapse_band=collapse_band,
     )
+    check_writable(out, "--out", folder=True)
     source = parse_preference(preference, store, top_k, labels, depth_weight)
     evaluator = None if no_eval else sim_evaluator()
     plans = plan_runs(_objects(mesh, scale, dataset, root, split, objects), cfg.mode, out)

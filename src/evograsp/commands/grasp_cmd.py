@@ -46,11 +46,15 @@ def grasp(
         "(1: every grasp drawn)",
     ),
 ) -> None:
+    from evograsp.bounds import check_draws
     from evograsp.data import GraspSet, ObjectRef
     from evograsp.models.shipped import load_model
     from evograsp.objects import load_object
+    from evograsp.paths import check_writable
     from evograsp.sampling import GraspSampler, check_sampling
 
+    check_draws(num, oversample)
+    check_writable(out, "--out")
     refine_steps = 0 if no_guidance else refine  # refinement polishes guided samples only
     net = load_model(model)
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once

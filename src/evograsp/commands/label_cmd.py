@@ -36,6 +36,7 @@ def build_session(
     from evograsp.errors import InputError
     from evograsp.models.shipped import shipped_model_path
     from evograsp.objects import load_object
+    from evograsp.paths import check_writable
     from evograsp.store import Store
 
     if mesh is None and store is None:
@@ -44,6 +45,10 @@ def build_session(
         raise InputError("--num must be at least 2")
     # the settings first: a bad one is refused before the store is created
     cfg = EvolveConfig(rounds=1, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, guided=guided, seed=seed)
+    if model is not None:  # and the model: a foreign folder is refused before the store is created
+        from evograsp.models import GraspModel
+
+        GraspModel.from_pretrained(model)
     latest = None
     if mesh is None:
         db = Store(store, create=False)
@@ -55,6 +60,8 @@ def build_session(
     else:
         obj = load_object(mesh, scale)
         out = out or Path("labelling") / obj.name
+        check_writable(out, "--out", folder=True)
+        check_writable(store or out / "labels.sqlite", "--store")
         db = Store(store or out / "labels.sqlite")
     if out is None:
         if latest is None or latest.run_dir is None:

@@ -96,11 +96,13 @@ def _train(
     import torch
 
     from evograsp.errors import InputError
+    from evograsp.paths import check_writable
     from evograsp.training import TrainConfig, Trainer
 
     for p in [*(extra_data or []), *([init / "model.safetensors"] if init else [])]:
         if not p.is_file():
             raise InputError(f"not found: {p}")
+    check_writable(out, "--out", folder=True)
     config = TrainConfig(
         data_format=format,
         data_root=_data_root(root),

@@ -67,6 +67,7 @@ def view(
     title: str | None = typer.Option(None, "--title", help="page title"),
 ) -> None:
     from evograsp.errors import InputError
+    from evograsp.paths import check_writable
     from evograsp.view import scene_html, write_glb, write_html
     from evograsp.view.glb import LAYOUTS
 
@@ -74,6 +75,9 @@ def view(
         raise InputError("give --html FILE, --glb FILE and/or --serve")
     if glb is not None and layout not in LAYOUTS:  # checked here: the HTML would be written before the GLB fails
         raise InputError(f"--layout must be one of {', '.join(LAYOUTS)}, got '{layout}'")
+    for path, option in ((html, "--html"), (glb, "--glb")):
+        if path is not None:
+            check_writable(path, option)
     if serve:
         check_address(host, port)
     scenes = load_scenes(grasps, object_name, limit)
