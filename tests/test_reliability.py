@@ -560,6 +560,10 @@ def test_json_everywhere_is_strict_with_nan_and_infinities_as_null(tmp_path):
     expected = {"round": 1, "loss": None, "lr": [None, 1.0], "x": {"y": None}}
     assert _strict((tmp_path / "log.jsonl").read_text()) == expected
     assert _strict((tmp_path / "r.json").read_text()) == expected
+    gs = GraspSet(torch.zeros(1, 33), torch.zeros(1), [ObjectRef("o", "o.stl")], info={"seconds": float("nan")})
+    raw = gs.save(tmp_path / "g.safetensors").read_bytes()
+    header = json.loads(raw[8 : 8 + int.from_bytes(raw[:8], "little")])
+    assert _strict(header["__metadata__"]["evograsp"])["info"] == {"seconds": None}
 
 
 def test_an_evolve_log_is_strict_json(one_round):

@@ -15,6 +15,7 @@ from evograsp.benchmarks import evolution, generalization, generation
 from evograsp.benchmarks.common import machine, portable, protocol_version, test_objects
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
+from evograsp.jsonio import dumps
 
 BENCHMARKS = (
     "table1",
@@ -238,7 +239,7 @@ def run(
     }
     runs = out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
     with runs.open("a") as f:
-        f.write(json.dumps(summary) + "\n")
+        f.write(dumps(summary) + "\n")
     write_json(out / "summary.json", summary)
     # results.md gathers every benchmark present in the folder, so ``--only`` runs add up
     assemble(out, list(BENCHMARKS))

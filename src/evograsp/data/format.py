@@ -27,6 +27,7 @@ from safetensors.torch import save as st_save
 
 from evograsp.errors import InputError
 from evograsp.hand.registry import DEFAULT_HAND, get_hand
+from evograsp.jsonio import dumps
 from evograsp.paths import atomic_write_bytes
 from evograsp.pose import JOINT_NAMES
 
@@ -114,7 +115,7 @@ class GraspSet:
         }
         if self.hand != DEFAULT_HAND:
             meta["hand"] = self.hand
-        atomic_write_bytes(path, st_save(tensors, metadata={"evograsp": json.dumps(meta)}))
+        atomic_write_bytes(path, st_save(tensors, metadata={"evograsp": dumps(meta)}))
         return path
 
     @staticmethod

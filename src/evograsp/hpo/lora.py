@@ -18,6 +18,7 @@ from peft import LoraConfig, PeftModel, get_peft_model
 
 from evograsp.errors import InputError
 from evograsp.hpo.config import LoraSettings
+from evograsp.jsonio import dumps
 from evograsp.models import GraspModel
 from evograsp.models.grasp_model import WEIGHTS_NAME
 from evograsp.paths import atomic_write_text
@@ -99,7 +100,7 @@ class AdaptedModel:
             "lora": asdict(self.settings),
             **(info or {}),
         }
-        atomic_write_text(path / RECORD, json.dumps(record, indent=2) + "\n")
+        atomic_write_text(path / RECORD, dumps(record, indent=2) + "\n")
         return path
 
     def merged(self) -> GraspModel:

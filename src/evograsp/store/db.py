@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from evograsp.errors import InputError
+from evograsp.jsonio import dumps
 from evograsp.store import schema
 
 SOURCES = ("human", "sim", "rule")
@@ -492,7 +493,7 @@ class Store:
             con.execute(
                 "INSERT INTO rounds (batch_id, run_dir, round, adapter_path, record, created)"
                 " VALUES (?, ?, ?, ?, ?, ?)",
-                (batch_id, str(run_dir), int(round), str(adapter_path), json.dumps(record), time.time()),
+                (batch_id, str(run_dir), int(round), str(adapter_path), dumps(record), time.time()),
             )
             con.execute("UPDATE batches SET status = 'used' WHERE id = ?", (batch_id,))
 
