@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from evograsp.errors import InputError
+from evograsp.jsonio import dumps
 from evograsp.store import schema
 
 SOURCES = ("human", "sim", "rule")
@@ -182,7 +183,8 @@ class Store:
         try:
             con = self._connect()
             try:
-                con.execute("PRAGMA journal_mode = WAL")
+                # WAL rewrites the file's header: switched on only once the file is known to be ours
+                checked = False
                 while True:
                     con.execute("BEGIN IMMEDIATE")
                     try:
@@ -197,14 +199,20 @@ class Store:
                                 f"{self.path} has store schema v{version}, newer than this evograsp reads "
                                 f"(up to v{latest}): upgrade evograsp to open it"
                             )
-                        if version == latest:
+                        if not checked:
+                            con.execute("COMMIT")
+                        elif version == latest:
                             con.execute("COMMIT")
                             return
-                        schema.apply_migration(con, version + 1)
-                        con.execute("COMMIT")
+                        else:
+                            schema.apply_migration(con, version + 1)
+                            con.execute("COMMIT")
                     except BaseException:
                         con.execute("ROLLBACK")
                         raise
+                    if not checked:
+                        con.execute("PRAGMA journal_mode = WAL")
+                        checked = True
             finally:
                 con.close()
         except sqlite3.DatabaseError as e:
@@ -485,7 +493,7 @@ class Store:
             con.execute(
                 "INSERT INTO rounds (batch_id, run_dir, round, adapter_path, record, created)"
                 " VALUES (?, ?, ?, ?, ?, ?)",
-                (batch_id, str(run_dir), int(round), str(adapter_path), json.dumps(record), time.time()),
+                (batch_id, str(run_dir), int(round), str(adapter_path), dumps(record), time.time()),
             )
             con.execute("UPDATE batches SET status = 'used' WHERE id = ?", (batch_id,))
 
