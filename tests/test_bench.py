@@ -94,6 +94,7 @@ def test_plots_redraw_from_the_result_json(tmp_path):
 
 
 def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reused(tmp_path):
+    from evograsp.sim import get_protocol
     from evograsp.benchmarks.evolution import compare_degraded, stored_curve
     from evograsp.hpo import EvolveConfig
 
@@ -103,7 +104,7 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
         "pen_mm": [7.0, 7.1, 7.2],
         "config": json.loads(json.dumps(cfg.to_dict())),
         "objects": ["a"],
-        "protocol": "v2",
+        "protocol": get_protocol().version,  # a stored curve is reused only if judged by the current protocol
     }
     degraded = compare_degraded({"suc6": [0.4, 0.55, 0.63], "pen_mm": [8.0, 7.5, 7.4]}, original, tmp_path)
     assert degraded["ends_above_original_start"] and not degraded["ends_above_original_evolved"]
@@ -242,13 +243,14 @@ def test_generalization_judges_each_set_with_both_judges_and_times_the_teacher(m
     )
     assert list(data["sets"]) == ["procedural-heldout", "multidex-test"]
     assert data["sets"]["procedural-heldout"]["objects"] == ["proc-heldout-0000-box"]
+    assert data["protocol"] == "v3" and data["judges"] == ["v3", "v2", "v1"]  # the default, then the earlier two
     for row in data["sets"].values():
-        for judge in ("v2", "v1"):
+        for judge in ("v3", "v2", "v1"):
             assert 0.0 <= row[judge]["suc6"] <= row[judge]["suc1"] <= 1.0 and row[judge]["time_per_object_s"] > 0
     assert "ground_truth" in data["sets"]["multidex-test"] and "ground_truth" not in data["sets"]["procedural-heldout"]
     # the unseen mean is over the sets outside training only
     assert data["unseen"]["sets"] == ["procedural-heldout"]
-    assert data["unseen"]["v2"]["suc6"] == data["sets"]["procedural-heldout"]["v2"]["suc6"]
+    assert data["unseen"]["v3"]["suc6"] == data["sets"]["procedural-heldout"]["v3"]["suc6"]
     t = data["timing"]
     assert t["teacher_steps"] == 3
     assert t["speedup"] == pytest.approx(t["teacher_time_per_object_s"] / t["cm_time_per_object_s"])

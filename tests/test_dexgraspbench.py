@@ -23,7 +23,7 @@ from evograsp.errors import InputError
 from evograsp.hand import load_hand
 from evograsp.objects import object_from_mesh
 from evograsp.pose import make_pose, matrix_to_rot6d, random_rotations
-from evograsp.sim import PROTOCOL_DEXGRASPBENCH, evaluate_object, get_protocol
+from evograsp.sim import DEFAULT_PROTOCOL, PROTOCOL_DEXGRASPBENCH, PROTOCOL_V3, evaluate_object, get_protocol
 
 #: a DexGraspBench checkout with Menagerie's shadow_hand in third_party (the FK check against its hand file)
 DGB_ROOT = os.environ.get("EVOGRASP_DGB_ROOT")
@@ -138,8 +138,10 @@ def test_a_dexgraspbench_folder_converts_and_exports_back_to_the_same_files(tmp_
             assert np.abs(a[k] - b[k]).max() < 1e-6, k
         assert b["obj_scale"] == a["obj_scale"]
         assert Path(b["obj_path"]).resolve() == (tmp_path / "dgb" / "assets" / "object" / "box").resolve()
-    r = _cli("export", str(tmp_path / "g.st"), "--out", str(tmp_path / "back"))
-    assert r.returncode == 2 and "not an empty folder" in r.stderr and "Traceback" not in r.stderr
+    for out, says in ((tmp_path / "back", "not an empty folder"), (tmp_path / "g.st" / "sub", "is a file")):
+        r = _cli("export", str(tmp_path / "g.st"), "--out", str(out))
+        assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_a_grasp_without_waypoints_is_exported_with_the_protocol_s_and_its_object_written(tmp_path):
@@ -209,24 +211,45 @@ def test_an_empty_hand_far_from_the_object_lets_it_go(box):
     assert res.reasons()[0] == "let go under the +x push"
 
 
-@pytest.mark.shared
-def test_real_multidex_grasps_mostly_hold_and_their_copies_10_cm_away_never_do(multidex_root):
-    gs = load_dataset("multidex", multidex_root, split="test", limit=3)
-    gs = gs.subset(torch.cat([gs.indices_of(k) for k in range(4)]))
-    from evograsp.sim import evaluate_set
+def test_v3_is_the_default_the_field_s_test_with_v2_s_depth_gate():
+    assert DEFAULT_PROTOCOL is PROTOCOL_V3 and get_protocol() is PROTOCOL_V3 and get_protocol("v3") is PROTOCOL_V3
+    a, b = PROTOCOL_V3.to_json(), PROTOCOL_DEXGRASPBENCH.to_json()
+    differ = {k for k in a if a[k] != b[k]}
+    assert differ == {"version", "max_penetration"} and PROTOCOL_V3.max_penetration == 0.005
 
-    real = evaluate_set(gs, protocol="dexgraspbench", workers=2, progress=False).summary()
-    away = gs.subset(torch.arange(len(gs)))
+
+def test_under_v3_a_hand_sunk_into_the_object_fails_whatever_the_simulation_says(box):
+    sunk = make_pose(torch.tensor([[0.0, 0.0, -0.29]]), torch.eye(3)[None], torch.zeros(1, 24))
+    outside = make_pose(torch.tensor([[0.3, 0.0, 0.0]]), torch.eye(3)[None], torch.zeros(1, 24))
+    res = evaluate_object(box, sunk, "v3", workers=1, progress=False, waypoints=(outside, sunk.clone()))
+    assert res.pen_mm[0] > 5 and not res.admissible[0] and not res.suc1[0] and not res.blocked[0]
+
+
+def _moved(gs, how: str):
+    """A copy of the grasps moved 2 cm into the object (root → object centre) or 10 cm away from it."""
+    from evograsp.objects import load_object
+
+    out = gs.subset(torch.arange(len(gs)))
     hand = load_hand(dtype=torch.float64)
-    palm = hand.link_frames(away.poses.double())[1][:, hand.body_names.index("robot0:palm")]
-    for k, ref in enumerate(away.objects):
-        idx = away.indices_of(k)
+    palm = hand.link_frames(out.poses.double())[1][:, hand.body_names.index("robot0:palm")]
+    for k, ref in enumerate(out.objects):
+        idx = gs.indices_of(k)
         if not len(idx):
             continue
-        from evograsp.objects import load_object
-
         c = load_object(ref.mesh, ref.scale).points.double().mean(0)
-        out = palm[idx] - c
-        away.poses[idx, :3] += (0.10 * out / out.norm(dim=1, keepdim=True)).float()
-    far = evaluate_set(away, protocol="dexgraspbench", workers=2, progress=False).summary()
-    assert real["suc6"] >= 0.5 and far["suc6"] == 0.0
+        d = (c - out.poses[idx, :3].double()) if how == "in" else (palm[idx] - c)
+        step = 0.02 if how == "in" else 0.10
+        out.poses[idx, :3] += (step * d / d.norm(dim=1, keepdim=True)).float()
+    return out
+
+
+@pytest.mark.shared
+def test_under_v3_real_multidex_grasps_mostly_hold_and_broken_copies_do_not(multidex_root):
+    from evograsp.sim import evaluate_set
+
+    gs = load_dataset("multidex", multidex_root, split="test", limit=3)
+    gs = gs.subset(torch.cat([gs.indices_of(k) for k in range(4)]))
+    rate = {}
+    for case, g in (("real", gs), ("in", _moved(gs, "in")), ("away", _moved(gs, "away"))):
+        rate[case] = evaluate_set(g, protocol="v3", workers=2, progress=False).summary()["suc6"]
+    assert rate["real"] >= 0.5 and rate["in"] <= 0.25 and rate["away"] == 0.0

@@ -114,12 +114,14 @@ def test_weights_are_validated():
 def _verify(hand_name: str, obj, num: int, seed: int = 0):
     hand = load_hand(hand=hand_name)
     poses, _ = optimize_grasps(hand, obj, num, seed=seed, steps=200)
-    res = evaluate_object(obj, poses, workers=1, progress=False, hand=hand_name)  # protocol v2 (default)
+    # protocol v2: the optimizer's proposals are calibrated against it (v3's constants are the ShadowHand's
+    # of DexGraspBench; the other hands' v3 calibration belongs to the hands issue)
+    res = evaluate_object(obj, poses, "v2", workers=1, progress=False, hand=hand_name)
     # the same hands, 10 cm back along their approach (against the palm normal): nothing within reach
     palm = rot6d_to_matrix(poses[:, 3:9]) @ torch.tensor(hand.description.palm_normal)
     far = poses.clone()
     far[:, :3] -= 0.10 * palm
-    away = evaluate_object(obj, far, workers=1, progress=False, hand=hand_name)
+    away = evaluate_object(obj, far, "v2", workers=1, progress=False, hand=hand_name)
     return res, away
 
 

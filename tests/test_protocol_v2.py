@@ -36,8 +36,8 @@ def _palm_on_top(gap: float, joints: torch.Tensor | None = None) -> torch.Tensor
     return make_pose(t[None], rot[None], q)
 
 
-def test_v2_is_the_default_frozen_and_v1_stays_selectable():
-    assert DEFAULT_PROTOCOL is PROTOCOL_V2 and get_protocol() is PROTOCOL_V2 and get_protocol("v2") is PROTOCOL_V2
+def test_v2_stays_frozen_and_selectable_beside_v1():
+    assert DEFAULT_PROTOCOL is not PROTOCOL_V2 and get_protocol("v2") is PROTOCOL_V2
     assert get_protocol("v1") is PROTOCOL_V1 and PROTOCOL_V1.execution == "place"
     with pytest.raises(dataclasses.FrozenInstanceError):
         PROTOCOL_V2.max_penetration = 0.1  # type: ignore[misc]
@@ -70,7 +70,7 @@ def test_pregrasp_backs_off_against_the_palm_normal_and_opens_the_flexion_joints
 
 def test_a_free_object_fails_every_direction_as_soon_as_it_leaves(box):
     far = make_pose(torch.tensor([[0.5, 0.0, 0.0]]), torch.eye(3)[None], torch.zeros(1, 24))
-    res = evaluate_object(box, far, workers=1, progress=False)
+    res = evaluate_object(box, far, protocol="v2", workers=1, progress=False)
     assert res.protocol is PROTOCOL_V2 and not res.suc1[0] and not res.sim_suc1[0]
     # the push stops at the first check past 2 cm: a 1 g push moves a free object 2 cm in < 0.1 s
     assert (res.displacement_mm[0] >= 20).all() and (res.displacement_mm[0] < 40).all()
@@ -81,7 +81,7 @@ def test_a_hand_inside_the_object_is_not_admissible_and_cannot_begin_there(box):
     """Palm 1.5 cm inside the box: inadmissible as generated, whatever the simulation makes of it; its
     pre-grasp is clear, so the approach itself shoves the object (the hand does not start inside)."""
     inside, touching = _palm_on_top(-0.015), _palm_on_top(0.008)
-    res = evaluate_object(box, torch.cat([inside, touching]).float(), workers=1, progress=False)
+    res = evaluate_object(box, torch.cat([inside, touching]).float(), protocol="v2", workers=1, progress=False)
     assert res.pen_mm[0] > 10 and not res.admissible[0] and not res.suc6[0] and not res.suc1[0]
     assert res.pen_mm[1] < PROTOCOL_V2.max_penetration * 1e3 and res.admissible[1]
     assert res.pregrasp_pen_mm[0] < 1e-6  # 5 cm back, the flat hand is clear of the box
@@ -94,13 +94,13 @@ def test_a_hand_inside_the_object_is_not_admissible_and_cannot_begin_there(box):
     palm = load_hand(dtype=torch.float64).link_frames(flipped)[1][0, 2]
     # the back of the hand on the top face, the palm facing up
     flipped[:, :3] += torch.tensor([0.0, 0.0, 0.02 + 0.015], dtype=torch.float64) - palm
-    res = evaluate_object(box, flipped.float(), workers=1, progress=False)
+    res = evaluate_object(box, flipped.float(), protocol="v2", workers=1, progress=False)
     assert res.pregrasp_pen_mm[0] > PROTOCOL_V2.max_pregrasp_penetration * 1e3 and not res.admissible[0]
 
 
 def test_summary_keeps_every_v1_key_and_adds_v2s(box):
     far = make_pose(torch.tensor([[0.5, 0.0, 0.0]] * 2), torch.eye(3).repeat(2, 1, 1), torch.zeros(2, 24))
-    s = evaluate_object(box, far, workers=1, progress=False).summary()
+    s = evaluate_object(box, far, protocol="v2", workers=1, progress=False).summary()
     for key in ("protocol", "num_grasps", "suc6", "suc1", "pen_mm", "diversity", "grasps_per_s"):
         assert key in s
     for key in (

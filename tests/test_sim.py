@@ -200,7 +200,7 @@ def test_real_dexgraspnet_grasps_pass_v2(dexgraspnet_root):
     """DexGraspNet's light-touch grasps hold under v2 (v1's position squeeze shoved most of them away)."""
     g = load_dataset("dexgraspnet", dexgraspnet_root, limit=12)
     g = g.subset(g.indices_of(2))  # one scale (0.1; each scale costs a convex decomposition of its own)
-    res = evaluate_set(g, workers=2, progress=False)
+    res = evaluate_set(g, protocol="v2", workers=2, progress=False)
     suc6 = np.concatenate([r.suc6 for r in res.objects.values()])
     assert len(suc6) == 12 and suc6.mean() >= 0.7, suc6
     assert res.summary()["admissible"] >= 0.9
@@ -251,7 +251,7 @@ def test_eval_cli_writes_json(box, tmp_path):
         "directions",
     ):
         assert key in res
-    assert res["protocol"] == "v2" and res["num_grasps"] == 2 and res["suc6"] == 0.0
+    assert res["protocol"] == "v3" and res["num_grasps"] == 2 and res["suc6"] == 0.0  # the default
     for key in ("suc6_ungated", "admissible", "approach_drift_mm", "max_penetration_mm", "pen_median_mm"):
         assert key in res  # what v2 adds
     for key in ("protocol", "num_grasps", "suc6", "suc1", "pen_mm", "diversity", "grasps_per_s"):

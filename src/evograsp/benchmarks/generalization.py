@@ -94,6 +94,8 @@ def generalization(
     from evograsp.sim import evaluate_set
 
     version = protocol_version(protocol)
+    # the grasps judged by the protocol asked for, and by v2 and v1 beside it (their keys: the versions)
+    judges = list(dict.fromkeys([version, "v2", "v1"]))
     sets = object_sets(root, dexgraspnet_root, heldout, multidex)
     sampler = GraspSampler(GraspModel.from_pretrained(cm), project_steps=project, oversample=oversample)
     results, all_objects = {}, []
@@ -111,7 +113,8 @@ def generalization(
             index.append(torch.full((num,), k, dtype=torch.long))
         grasps = GraspSet(torch.cat(poses), torch.cat(index), list(refs))
         row = {"objects": [r.name for r in refs]}
-        for label, proto in (("v2", protocol), ("v1", "v1")):
+        for label in judges:
+            proto = protocol if label == version else label
             s = evaluate_set(grasps, protocol=proto, workers=workers, progress=False).summary()
             row[label] = _set_row(s, times)
         if gt is not None:
@@ -119,11 +122,12 @@ def generalization(
             row["ground_truth"] = _set_row(s, None)
         results[set_name] = row
     timing = _teacher_timing(teacher, all_objects[:teacher_timed], num, teacher_steps, seed)
-    timing["cm_time_per_object_s"] = float(np.mean([r["v2"]["time_per_object_s"] for r in results.values()]))
+    timing["cm_time_per_object_s"] = float(np.mean([r[version]["time_per_object_s"] for r in results.values()]))
     timing["speedup"] = timing["teacher_time_per_object_s"] / timing["cm_time_per_object_s"]
     data = {
         "benchmark": "generalization",
         "protocol": version,
+        "judges": judges,
         "model": cm,
         "config": {
             "num": num,
@@ -134,7 +138,7 @@ def generalization(
             "heldout": heldout,
         },
         "sets": results,
-        "unseen": _unseen(results),
+        "unseen": _unseen(results, judges),
         "timing": timing,
         "targets": TARGETS,
         "machine": machine(),
@@ -155,19 +159,20 @@ def _teacher_timing(teacher: str, objs, num: int, steps: int, seed: int) -> dict
     return {"teacher_steps": steps, "teacher_objects": len(objs), "teacher_time_per_object_s": float(np.mean(times))}
 
 
-def _unseen(results: dict) -> dict:
+def _unseen(results: dict, judges: list[str]) -> dict:
     """Means over the sets outside training (every set but MultiDex test), set by set."""
     names = [n for n in results if n != "multidex-test"]
     out = {"sets": names}
-    for label in ("v2", "v1"):
+    for label in judges:
         out[label] = {k: float(np.mean([results[n][label][k] for n in names])) for k in ("suc6", "suc1", "pen_mm")}
     return out
 
 
 def tables(data: dict) -> list[Table]:
     rows = []
+    judges = data.get("judges", ["v2", "v1"])  # results written before v3 judged by these two
     for name, r in data["sets"].items():
-        for label in ("v2", "v1"):
+        for label in judges:
             x = r[label]
             rows.append(
                 [
@@ -184,10 +189,19 @@ def tables(data: dict) -> list[Table]:
         if "ground_truth" in r:
             x = r["ground_truth"]
             rows.append(
-                [name, "dataset grasps (v2)", x["suc6"], x["suc1"], x["pen_mm"], x["admissible"], x["diversity"], "—"]
+                [
+                    name,
+                    f"dataset grasps ({data['protocol']})",
+                    x["suc6"],
+                    x["suc1"],
+                    x["pen_mm"],
+                    x["admissible"],
+                    x["diversity"],
+                    "—",
+                ]
             )
     u = data["unseen"]
-    for label in ("v2", "v1"):
+    for label in judges:
         rows.append(
             ["unseen (mean of sets)", label, u[label]["suc6"], u[label]["suc1"], u[label]["pen_mm"], "", "", ""]
         )
@@ -196,7 +210,7 @@ def tables(data: dict) -> list[Table]:
     generator = f"CM-{cfg['steps']} guided + project {cfg['project']}" + (f", best of {k}×" if k > 1 else "")
     title = (
         f"Generalization: {generator}, {cfg['num']} grasps per object, "
-        f"protocol {data['protocol']} (v1 on the same grasps)"
+        f"protocol {data['protocol']} ({', '.join(j for j in judges if j != data['protocol'])} on the same grasps)"
     )
     speed = Table(
         f"Speed: {cfg['num']} grasps per object, this run",

@@ -218,8 +218,9 @@ def improve(
     for p in curve["rounds"]:
         e = p.get("eval")
         if e:
-            md = e["sets"].get("multidex-test", {}).get("v2", {})
-            rows.append([p["round"], e["unseen"]["v2"]["suc6"], e["unseen"]["v2"]["pen_mm"], md.get("suc6", "")])
+            judge = e.get("protocol", "v2")  # the default protocol's key (v2 before v3 was the default)
+            md = e["sets"].get("multidex-test", {}).get(judge, {})
+            rows.append([p["round"], e["unseen"][judge]["suc6"], e["unseen"][judge]["pen_mm"], md.get("suc6", "")])
     if rows:
         print_table(["round", "unseen Suc.6", "unseen Pen. mm", "MultiDex test Suc.6"], rows, title="self-improvement")
     print(f"wrote {out / 'curve.json'}")

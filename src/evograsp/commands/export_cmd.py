@@ -33,6 +33,7 @@ def export(
 ) -> None:
     """Write grasps in another tool's format (the waypoints are the ones the judge executes)."""
     from evograsp.data import GraspSet
+    from evograsp.paths import check_writable
     from evograsp.sim import get_protocol
     from evograsp.sim.export import export_dexgraspbench
 
@@ -40,6 +41,7 @@ def export(
         raise InputError(f"unknown export format '{format}' (use one of {', '.join(EXPORT_FORMATS)})")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise InputError(f"{out} exists and is not an empty folder: export into a new one")
+    check_writable(out, "--out", folder=True)
     proto = get_protocol(protocol)
     data = GraspSet.load(grasps)
     index = export_dexgraspbench(data, out, proto)

@@ -1,4 +1,4 @@
-"""The judge: a MuJoCo shake test of grasps (protocol v2 by default; v1 selectable) and its metrics.
+"""The judge: a MuJoCo shake test of grasps (protocol v3 by default; v2, v1, dexgraspbench selectable) and its metrics.
 
 ``from evograsp.sim import PROTOCOL_V2, PROTOCOL_V1, Protocol, evaluate_object, evaluate_set``. The names are
 imported on first use, so a simulation worker process (which needs only :mod:`evograsp.sim.worker`,
@@ -15,6 +15,7 @@ _EXPORTS = {
     "PROTOCOL_V1_STRICT": "evograsp.sim.protocol",
     "PROTOCOL_V2": "evograsp.sim.protocol",
     "PROTOCOL_DEXGRASPBENCH": "evograsp.sim.protocol",
+    "PROTOCOL_V3": "evograsp.sim.protocol",
     "PROTOCOLS": "evograsp.sim.protocol",
     "DEFAULT_PROTOCOL": "evograsp.sim.protocol",
     "get_protocol": "evograsp.sim.protocol",

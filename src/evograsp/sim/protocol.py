@@ -261,10 +261,11 @@ PROTOCOL_DEXGRASPBENCH = Protocol(
     stage_time=0.4,  # hand_util.py control_hand_with_interp: 10 jumps × 10 steps × 4 ms
     stage_substeps=10,
     max_pregrasp_contact_depth=0.01,  # eval.yaml simulation_metrics.max_pene
-    # the waypoints of a grasp that brings none of its own: evograsp's rule (docs/EVAL.md)
-    pregrasp_distance=0.01,
+    # the waypoints of a grasp that brings none of its own: evograsp's rule, chosen on DexGraspBench's own
+    # example objects (docs/EVAL.md, "Protocol dexgraspbench")
+    pregrasp_distance=0.005,
     pregrasp_open=1.0,
-    pregrasp_open_max=0.1,
+    pregrasp_open_max=0.02,
     squeeze_torque=0.5,
     max_squeeze_drift=None,
     push_acceleration=10.0,  # fc_mocap.py: 10 × obj_mass along ±x, ±y, ±z
@@ -276,10 +277,16 @@ PROTOCOL_DEXGRASPBENCH = Protocol(
     max_rotation=0.2617994,  # eval.yaml angle_thre, 15°
 )
 
-PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2, PROTOCOL_DEXGRASPBENCH)}
+#: Protocol v3: the field's test (DexGraspBench's, as ``dexgraspbench`` above: 100 g, friction 0.6, 1 N pushes
+#: for 2 s along ±x, ±y, ±z, 5 cm / 15° from where the object stood, a pre-grasp that must start outside)
+#: and v2's admissibility: a grasp whose hand, as generated, is more than 5 mm inside the object fails,
+#: so that depth never buys a label (docs/EVAL.md, "Protocol v3").
+PROTOCOL_V3 = dataclasses.replace(PROTOCOL_DEXGRASPBENCH, version="v3", max_penetration=0.005)
+
+PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2, PROTOCOL_DEXGRASPBENCH, PROTOCOL_V3)}
 
 #: The protocol every command, label and benchmark uses unless told otherwise.
-DEFAULT_PROTOCOL = PROTOCOL_V2
+DEFAULT_PROTOCOL = PROTOCOL_V3
 
 
 def get_protocol(name: str | Protocol | None = None) -> Protocol:
