@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from evograsp.benchmarks import generation, suite
 from evograsp.cli import main
 from evograsp.objects import load_object
-from tiny import tiny_model, write_meshes
+from tiny import judged, tiny_model, write_meshes
 
 
 @pytest.fixture(scope="module")
@@ -211,6 +211,54 @@ def test_hyperparameter_rows_record_the_settings_they_share(models, objects, tmp
     assert [(r["K"], r["beta"], r["n_ft"]) for r in data["rows"]] == [(2, 0.1, 1)]
     stored = json.loads((tmp_path / "hyperparameters.json").read_text())
     assert stored["config"]["pull"] == 0.0 and stored["config"]["kl"] == 0.5  # what a row does not say
+
+
+def _round_records(folder: Path) -> list[dict]:
+    """Every training round's record under ``folder`` (each run folder's evolve.jsonl, round 0 left out)."""
+    lines = [json.loads(x) for log in sorted(folder.rglob("evolve.jsonl")) for x in log.read_text().splitlines()]
+    return [r for r in lines if r["round"] > 0]
+
+
+def test_the_hyper_benchmark_labels_by_its_configuration_and_records_the_mode_inside_it(
+    models, objects, tmp_path, monkeypatch
+):
+    import evograsp.sim
+    from evograsp.benchmarks.evolution import hyperparameter_table
+    from evograsp.hpo import EvolveConfig
+
+    # a judge under which every grasp holds: a batch's preferred count is then exactly the source's top k
+    monkeypatch.setattr(evograsp.sim, "evaluate_object", lambda obj, poses, **kw: judged(len(poses)))
+    base = EvolveConfig(rounds=2, num=4, eval_num=2, labels="top-k", top_k=1, mode="dataset")
+    data = hyperparameter_table(str(models / "cm"), objects[:1], tmp_path, base, grid=((2, 0.1, 1),), workers=1)
+    rounds = _round_records(tmp_path / "hyper")
+    assert len(rounds) == 2 and all(r["preferred"] == 1 and r["not_preferred"] == 3 for r in rounds)
+    stored = json.loads((tmp_path / "hyperparameters.json").read_text())
+    assert stored["mode"] == stored["config"]["mode"] == data["config"]["mode"] == "dataset"
+    assert (stored["config"]["labels"], stored["config"]["top_k"]) == ("top-k", 1)
+
+
+def test_the_suite_hands_the_evolution_mode_and_label_options_to_the_benchmarks_in_the_configuration(
+    models, objects, tmp_path, monkeypatch
+):
+    from evograsp.benchmarks import evolution
+
+    got = {}
+    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
+    monkeypatch.setattr(evolution, "hyperparameter_table", lambda cm, objs, out, base, **kw: got.update(base=base))
+    m = suite.Models(str(models / "teacher"), str(models / "cm"))
+    suite.run(
+        m,
+        tmp_path,
+        quick=True,
+        only=("hyper",),
+        workers=1,
+        evolution_mode="dataset",
+        evolution_labels="top-k",
+        evolution_top_k=1,
+        evolution_depth_weight=0.3,
+    )
+    cfg = got["base"]
+    assert (cfg.mode, cfg.labels, cfg.top_k, cfg.depth_weight) == ("dataset", "top-k", 1, 0.3)
 
 
 @pytest.mark.slow

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from evograsp.errors import InputError
 from evograsp.hpo import EvolveConfig, Evolver
 from evograsp.hpo.preferences import WORST_SCORE, Labels, SimPreference, graded_preferred, graded_scores
 from evograsp.objects import object_from_mesh
-from tiny import tiny_model
+from tiny import judged, tiny_model
 
 
 @pytest.fixture(scope="module")
@@ -29,29 +28,6 @@ def base(tmp_path_factory):
 @pytest.fixture(scope="module")
 def obj():
     return object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box")
-
-
-def judged(n: int, **over) -> SimpleNamespace:
-    """A stand-in for an ObjectResult of n grasps that all hold still, touch lightly, are admissible."""
-    from evograsp.sim import get_protocol
-
-    res = dict(
-        protocol=get_protocol("v2"),
-        suc6=np.ones(n, bool),
-        suc1=np.ones(n, bool),
-        directions=np.ones((n, 6), bool),
-        displacement_mm=np.full((n, 6), 1.0),
-        rotation_deg=np.full((n, 6), 1.0),
-        pen_mm=np.full(n, 1.0),
-        squeeze_drift_mm=np.zeros(n),
-        approach_drift_mm=np.zeros(n),
-        admissible=np.ones(n, bool),
-        valid=np.ones(n, bool),
-        unstable=np.zeros(n, bool),
-    )
-    for k, v in over.items():
-        res[k] = np.asarray(v)
-    return SimpleNamespace(**res)
 
 
 def test_graded_score_orders_by_how_still_it_holds_and_never_rewards_depth():

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import torch
 import trimesh
 
@@ -67,3 +69,26 @@ def synthetic_grasps(folder: Path, per_object: int = 12, seed: int = 0) -> Path:
         index.append(torch.full((per_object,), k))
     gs = GraspSet(torch.cat(poses), torch.cat(index), [ObjectRef(m.stem, str(m), 1.0) for m in meshes])
     return gs.save(folder / "grasps.safetensors")
+
+
+def judged(n: int, **over) -> SimpleNamespace:
+    """A stand-in for an ObjectResult of n grasps that all hold still, touch lightly, are admissible."""
+    from evograsp.sim import get_protocol
+
+    res = dict(
+        protocol=get_protocol("v2"),
+        suc6=np.ones(n, bool),
+        suc1=np.ones(n, bool),
+        directions=np.ones((n, 6), bool),
+        displacement_mm=np.full((n, 6), 1.0),
+        rotation_deg=np.full((n, 6), 1.0),
+        pen_mm=np.full(n, 1.0),
+        squeeze_drift_mm=np.zeros(n),
+        approach_drift_mm=np.zeros(n),
+        admissible=np.ones(n, bool),
+        valid=np.ones(n, bool),
+        unstable=np.zeros(n, bool),
+    )
+    for k, v in over.items():
+        res[k] = np.asarray(v)
+    return SimpleNamespace(**res)

@@ -123,11 +123,9 @@ def _evolve_objects(
     evaluator_for,
     fresh: bool = True,
     desc: str = "",
-    mode: str = "per-object",
 ) -> dict[str, list[dict]]:
-    """Per-round logs per object name. In dataset mode (an object-independent source and evaluator)
-    each object's log is the shared run's with that object's held-out means as ``eval_*``."""
-    cfg = replace(cfg, mode=mode)  # the mode is checked where every setting is
+    """Per-round logs per object name. In dataset mode (``cfg.mode``: an object-independent source and
+    evaluator) each object's log is the shared run's with that object's held-out means as ``eval_*``."""
     plans = plan_runs(objects, cfg.mode, out, nested=True)
     results = evolve_runs(
         base,
@@ -201,7 +199,6 @@ def evolution_curve(
     cfg: EvolveConfig | None = None,
     name: str = "evolution",
     workers: int | None = None,
-    mode: str = "per-object",
     protocol=None,
     seeds: list[int] | None = None,
     object_set: str | None = None,
@@ -220,7 +217,6 @@ def evolution_curve(
             lambda o: sim_source(c, protocol, workers),
             lambda o: sim_evaluator(protocol, workers=workers),
             desc=f"{name} seed {c.seed}",
-            mode=mode,
         )
 
     runs = _seed_runs(seeds, cfg, Path(out) / name, one)
@@ -232,7 +228,7 @@ def evolution_curve(
         "protocol": protocol_version(protocol),
         "model": cm,
         "config": cfg.to_dict(),
-        "mode": mode,
+        "mode": cfg.mode,  # also inside the config: kept beside it for the readers of older files
         **({"object_set": object_set} if object_set else {}),
         "objects": [o.name for o in objects],
         "suc6": suc,
@@ -375,8 +371,9 @@ def region_benchmark(
     seeds: list[int] | None = None,
 ) -> dict:
     """A region preference: the share of held-out grasps touching a forbidden region per round (and
-    Suc.6); with several ``seeds`` means over seeds, their standard errors and each seed's change."""
-    cfg = cfg or EvolveConfig()
+    Suc.6); with several ``seeds`` means over seeds, their standard errors and each seed's change.
+    Always per object, whatever ``cfg.mode``: each object has a region of its own."""
+    cfg = replace(cfg or EvolveConfig(), mode="per-object")
     regions = {o.name: forbidden_region(cm, o) for o in objects}
 
     def evaluator_for(obj):
@@ -459,9 +456,10 @@ def hyperparameter_table(
     base: EvolveConfig,
     grid=HYPER_GRID,
     workers: int | None = None,
-    mode: str = "per-object",
     protocol=None,
 ) -> dict:
+    """Each (K, β, N_ft) of ``grid`` replacing those of ``base``; everything else, the preference source's
+    label rule, top k and depth weight and the mode included, is ``base``'s."""
     results = []
     for k, beta, n_ft in grid:
         cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
@@ -471,10 +469,9 @@ def hyperparameter_table(
             objects,
             cfg,
             Path(out) / "hyper" / tag,
-            lambda o: SimPreference(protocol=protocol, workers=workers),
+            lambda o, c=cfg: sim_source(c, protocol, workers),
             lambda o: sim_evaluator(protocol, workers=workers),
             desc=tag,
-            mode=mode,
         )
         suc, pen = _mean_curve(logs, "eval_suc6"), _mean_curve(logs, "eval_pen_mm")
         results.append(
@@ -494,7 +491,7 @@ def hyperparameter_table(
         "benchmark": "hyperparameters",
         "protocol": protocol_version(protocol),
         "rounds": base.rounds,
-        "mode": mode,
+        "mode": base.mode,  # also inside the config: kept beside it for the readers of older files
         "objects": [o.name for o in objects],
         "rows": results,
         "config": base.to_dict(),
@@ -524,7 +521,6 @@ def stored_curve(
     name: str,
     cfg: EvolveConfig,
     objects: list[GraspObject],
-    mode: str = "per-object",
     protocol=None,
     seeds: list[int] | None = None,
 ) -> dict | None:
@@ -539,7 +535,8 @@ def stored_curve(
         data.get("config") == json.loads(json.dumps(cfg.to_dict()))
         and (seeds is None or data.get("seeds", [cfg.seed]) == list(seeds))
         and data.get("objects") == [o.name for o in objects]
-        and data.get("mode", "per-object") == mode
+        # a file written before the mode lived in the config says it only beside it
+        and data.get("mode", "per-object") == cfg.mode
         and data.get("protocol", "v1") == protocol_version(protocol)
     )
     return data if same else None
@@ -551,7 +548,7 @@ def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3, protoco
     run = Path(out) / "round_timing"
     if run.exists():
         shutil.rmtree(run)
-    ev = Evolver(cm, [obj], SimPreference(protocol=protocol), cfg, run, evaluator=None)
+    ev = Evolver(cm, [obj], sim_source(cfg, protocol), cfg, run, evaluator=None)
     recs = [ev.run_round(r) for r in range(1, repeats + 1)]
     keys = ("time_sampling_s", "time_labelling_s", "time_finetuning_s")
     split = {k: float(np.median([r[k] for r in recs])) for k in keys}

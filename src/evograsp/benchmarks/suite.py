@@ -132,6 +132,7 @@ def run(
         labels=evolution_labels,
         top_k=evolution_top_k,
         project=evolution_project,
+        mode=evolution_mode,
     )
     evo_kw = {"seeds": seeds, "object_set": evolution_objects}
     done, timings = {}, {}
@@ -156,7 +157,7 @@ def run(
             done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
         elif name == "evolution":
             done[name] = evolution.evolution_curve(
-                models.cm, evo_objs, out, evo_cfg, workers=workers, mode=evolution_mode, protocol=protocol, **evo_kw
+                models.cm, evo_objs, out, evo_cfg, workers=workers, protocol=protocol, **evo_kw
             )
         elif name == "degraded" and models.cm_degraded:
             done[name] = evolution.evolution_curve(
@@ -166,21 +167,19 @@ def run(
                 evo_cfg,
                 name="degraded",
                 workers=workers,
-                mode=evolution_mode,
                 protocol=protocol,
                 **evo_kw,
             )
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
             base = (
                 done.get("evolution")
-                or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, evolution_mode, protocol, seeds)
+                or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, protocol, seeds)
                 or evolution.evolution_curve(
                     models.cm,
                     evo_objs,
                     out,
                     evo_cfg,
                     workers=workers,
-                    mode=evolution_mode,
                     protocol=protocol,
                     **evo_kw,
                 )
@@ -204,7 +203,6 @@ def run(
                 out,
                 base,
                 workers=workers,
-                mode=evolution_mode,
                 protocol=protocol,
             )
         elif name == "round_timing":
