@@ -6,6 +6,8 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
+import numpy as np
+
 from evograsp.paths import atomic_write_text
 from evograsp.plotting import figure_data_uri, pyplot
 
@@ -23,7 +25,6 @@ img.plot{max-width:100%;border:1px solid #eee}
 
 
 def _evolution_plot(rounds: list[dict], n: int) -> str:
-    import numpy as np
 
     fig, ax = pyplot().subplots(1, 2, figsize=(9, 3.3))
     r = [x["round"] for x in rounds if x.get("eval_suc6") is not None]
@@ -57,9 +58,15 @@ def _table(columns: list[str], rows: list[list]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+def best_and_worst(ev, k: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the k best (successful, least penetrating) and k worst grasps."""
+    score = np.where(ev.suc6, 0.0, 1000.0) + np.asarray(ev.pen_mm) - 10.0 * np.asarray(ev.suc1)
+    order = np.argsort(score, kind="stable")
+    return order[:k], order[::-1][:k]
+
+
 def write_report(out: Path, summary: dict, views: list) -> Path:
     """Write ``out/index.html`` and ``out/views/<object>.html``; returns the index path."""
-    from evograsp.demo.run import best_and_worst
     from evograsp.view import grasp_scene, write_html
 
     out = Path(out)

@@ -6,11 +6,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from evograsp.console import progress, write_json
 from evograsp.demo.objects import demo_objects
-from evograsp.demo.report import write_report
+from evograsp.demo.report import best_and_worst, write_report
 from evograsp.models import GraspModel
 from evograsp.models.shipped import shipped_model_path
 from evograsp.sampling import DEFAULT_OVERSAMPLE, DEFAULT_PROJECT_STEPS, GraspSampler
@@ -113,13 +111,6 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     }
     write_json(out / "summary.json", summary)
     return write_report(out, summary, views)
-
-
-def best_and_worst(ev, k: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the k best (successful, least penetrating) and k worst grasps."""
-    score = np.where(ev.suc6, 0.0, 1000.0) + np.asarray(ev.pen_mm) - 10.0 * np.asarray(ev.suc1)
-    order = np.argsort(score, kind="stable")
-    return order[:k], order[::-1][:k]
 
 
 __all__ = ["DemoConfig", "best_and_worst", "run_demo"]

@@ -125,7 +125,7 @@ def _shadow_xml() -> str:
 
 
 def _shadow() -> HandDescription:
-    from evograsp.hand import model as m
+    from evograsp.hand import shadow as m
 
     return HandDescription(
         name="shadow",
