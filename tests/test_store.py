@@ -14,6 +14,7 @@ from types import SimpleNamespace
 import pytest
 import torch
 
+from evograsp.hpo.human import training_batch
 from evograsp.sampling import SampleResult
 from evograsp.store import BatchClosedError, NewerSchemaError, Store, StoreError, UnknownGraspError, schema
 
@@ -65,13 +66,13 @@ def test_batch_round_trip_is_exact_and_feeds_hpo(store):
     )
     store.set_label(store.grasps(bid)[1].id, 1, "ann")
     store.set_label(store.grasps(bid)[4].id, -1, "ann")
-    got, labels = store.training_batch(bid, object_index=2)
+    got, labels = training_batch(store, bid, object_index=2)
     assert torch.equal(got.poses, res.poses) and torch.equal(got.trajectory, res.trajectory)
     assert torch.equal(got.noises, res.noises) and got.timesteps == res.timesteps and got.guided
     assert torch.equal(got.obj_index, torch.full((6,), 2))
     assert labels.labels.tolist() == [0, 1, 0, 0, -1, 0] and labels.success is None
     store.set_verdicts(bid, [True, False, True, False, False, True], [0.5, 1, 2, 3, 4, 5])
-    _, labels = store.training_batch(bid)
+    _, labels = training_batch(store, bid)
     assert labels.success.tolist() == [True, False, True, False, False, True] and labels.info["pen_mm"][1] == 1.0
     assert store.grasps(bid)[0].sim_suc6 is True
 
@@ -283,7 +284,7 @@ def _labelled_batch(store: Store, run, evolver, run_dir) -> int:
 
 def test_learn_batch_records_a_round_and_recover_settles_a_crash(tiny_run, tmp_path):
     from evograsp.hpo import EvolveConfig, Evolver
-    from evograsp.store.preference import StoredPreference, learn_batch, recover
+    from evograsp.hpo.human import StoredPreference, learn_batch, recover
 
     store = Store(tmp_path / "s.sqlite")
     run_dir = (tmp_path / "run").resolve()
@@ -311,7 +312,7 @@ def test_learn_batch_records_a_round_and_recover_settles_a_crash(tiny_run, tmp_p
     # a crash after the evolver saved round 2 but before the store recorded it
     bid2 = _labelled_batch(store, tiny_run, ev, run_dir)
     store.close_batch(bid2, run_dir)
-    res, labels = store.training_batch(bid2)
+    res, labels = training_batch(store, bid2)
     ev.learn(2, res, labels, {"store_batch": bid2})
     bid3 = _labelled_batch(store, tiny_run, ev, run_dir)
     store.close_batch(bid3, run_dir)  # … and one closed whose round never ran

@@ -29,7 +29,7 @@ from evograsp.hpo.plots import plot_run_log
 from evograsp.hpo.preferences import Labels
 from evograsp.hpo.run_folder import RunFolder, read_log
 from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
-from evograsp.hpo.sources import BatchSource, PreferenceSource, label_sample
+from evograsp.hpo.sources import BatchSource, LabelledBatch, PreferenceSource, label_sample
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
@@ -50,7 +50,7 @@ class Evolver:
     """Evolves one adapter on a list of objects (one object = per-object mode).
 
     ``source`` labels each round's sample (a :class:`~evograsp.hpo.sources.PreferenceSource`), or is the
-    label store that brings labelled batches to :meth:`learn` (a
+    label store whose labelled batches :meth:`learn_from` learns (a
     :class:`~evograsp.hpo.sources.BatchSource`), or None when the caller labels (the labelling app).
     ``evaluator`` judges each round's held-out sample (None: no held-out evaluation).
     """
@@ -234,6 +234,21 @@ class Evolver:
         }
         self.folder.save_round(r, self.model, self.opt, record, self.state, batch)
         return record
+
+    def learn_batch(self, batch: LabelledBatch) -> dict:
+        """Learn a batch labelled elsewhere as the next round; tells the batch how it went."""
+        r = self.next_round
+        try:
+            record = self.learn(r, batch.sample, batch.labels, batch.tags)
+        except BaseException:
+            batch.failed()
+            raise
+        batch.learnt(r, record)
+        return record
+
+    def learn_from(self, source: BatchSource, limit: int | None = None) -> list[dict]:
+        """One round per batch ``source`` yields (at most ``limit``); returns the rounds' records."""
+        return [self.learn_batch(b) for b in source.batches(self.objects, self.base_path, self.out, limit)]
 
     def _judged(self, res: SampleResult) -> torch.Tensor:
         """The judged poses of a batch in model space (what the pull can aim at: ``cfg.pull_to``)."""

@@ -1,8 +1,11 @@
 """Human preference labels for HPO, read from the labelling store.
 
 A human labels whole sampled batches (in ``evograsp label``), so the store is a source of labelled
-batches rather than a function of fresh poses: :class:`StoredPreference` lists the labelled batches not
-yet used and :func:`learn_batch` turns one into one HPO round (``Evolver.learn``), recorded in the store.
+batches rather than a function of fresh poses: :class:`StoredPreference` yields the labelled batches not
+yet used (a :class:`~evograsp.hpo.sources.BatchSource`), :func:`training_batch` turns a stored batch
+into what ``Evolver.learn`` takes, and :func:`learn_batch` learns one chosen batch (the labelling app).
+This is the adapter between the store, which holds plain records and knows nothing of learning, and
+the loop.
 
 A round goes open → closed (no more labels) → learnt and saved by the evolver → recorded, batch used.
 If the process dies in between, :func:`recover` finds the batch closed and either records the round the
@@ -12,15 +15,46 @@ evolver had already saved (its record names the batch) or reopens the batch.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+import torch
+
+from evograsp.hpo.labels import Labels
 from evograsp.hpo.lora import weights_digest
+from evograsp.hpo.run_folder import round_path
+from evograsp.hpo.sources import LabelledBatch
+from evograsp.objects import GraspObject
+from evograsp.sampling import SampleResult
 from evograsp.store.db import BatchInfo, Store, StoreError
 
+#: where :class:`~evograsp.hpo.Evolver` saves round ``r`` of the run in ``run_dir``
+round_dir = round_path
 
-def round_dir(run_dir: str | Path, r: int) -> Path:
-    """Where :class:`~evograsp.hpo.Evolver` saves round ``r``."""
-    return Path(run_dir) / "rounds" / f"round_{r:03d}"
+
+def training_batch(
+    store: Store, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)
+) -> tuple[SampleResult, Labels]:
+    """A stored batch as :meth:`Evolver.learn` takes it: (SampleResult, Labels).
+
+    ``object_index`` is the object's position in the evolver's object list. Sim verdicts, when every
+    grasp has one, become the labels' ``success`` and ``pen_mm``.
+    """
+    b = store.stored_batch(batch_id, sources)
+    n = b.info.num
+    res = SampleResult(
+        b.poses,
+        torch.full((n,), object_index, dtype=torch.long),
+        b.trajectory,
+        b.noises,
+        list(b.info.timesteps),
+        0.0,
+        b.info.guided,
+        {"store_batch": batch_id},
+    )
+    if b.sim_suc6 is None:
+        return res, Labels(b.labels)
+    return res, Labels(b.labels, b.sim_suc6, {"pen_mm": b.sim_pen_mm})
 
 
 class StoredPreference:
@@ -48,31 +82,42 @@ class StoredPreference:
                 out.append((b, ids[b.object_id]))
         return out
 
-    def evolve(self, evolver, limit: int | None = None) -> list[dict]:
-        """One round per pending batch (at most ``limit``), oldest first; returns the rounds' records."""
-        recover(self.store, evolver.out)
-        evolver.out.mkdir(parents=True, exist_ok=True)
-        pending = self.pending(evolver.objects, evolver.base_path)[:limit]
-        return [learn_batch(self.store, evolver, b.id, k, self.sources) for b, k in pending]
+    def batches(
+        self, objects: Sequence[GraspObject], base_path: str | Path, run_dir: str | Path, limit: int | None = None
+    ) -> Iterator[LabelledBatch]:
+        """Each pending batch (at most ``limit``), oldest first, closed as it is handed out."""
+        recover(self.store, run_dir)
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        for b, k in self.pending(objects, base_path)[:limit]:
+            yield closed_batch(self.store, run_dir, b.id, k, self.sources)
+
+
+def closed_batch(
+    store: Store, run_dir: str | Path, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)
+) -> LabelledBatch:
+    """Close a labelled batch for a round of the run in ``run_dir``: once learnt, the round is recorded in
+    the store and the batch used; if the round fails, the batch is reopened."""
+    run_dir = Path(run_dir).resolve()
+    store.close_batch(batch_id, run_dir)
+    try:
+        res, labels = training_batch(store, batch_id, object_index, sources)
+        if not labels.labels.any():
+            raise StoreError(f"batch {batch_id} has no preferred / not preferred labels yet: label some grasps first")
+    except BaseException:
+        store.reopen_batch(batch_id)
+        raise
+
+    def learnt(r: int, record: dict) -> None:
+        store.record_round(batch_id, r, run_dir, round_dir(run_dir, r) / "adapter", record)
+
+    return LabelledBatch(res, labels, {"store_batch": batch_id}, learnt, lambda: store.reopen_batch(batch_id))
 
 
 def learn_batch(
     store: Store, evolver, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)
 ) -> dict:
-    """Close a labelled batch, run ``evolver.learn`` on it as the evolver's next round, record the round."""
-    run_dir = Path(evolver.out).resolve()
-    store.close_batch(batch_id, run_dir)
-    try:
-        res, labels = store.training_batch(batch_id, object_index, sources)
-        if not labels.labels.any():
-            raise StoreError(f"batch {batch_id} has no preferred / not preferred labels yet: label some grasps first")
-        r = evolver.next_round
-        record = evolver.learn(r, res, labels, {"store_batch": batch_id})
-    except BaseException:
-        store.reopen_batch(batch_id)
-        raise
-    store.record_round(batch_id, r, run_dir, round_dir(run_dir, r) / "adapter", record)
-    return record
+    """Learn batch ``batch_id`` as the evolver's next round and record the round in the store."""
+    return evolver.learn_batch(closed_batch(store, evolver.out, batch_id, object_index, sources))
 
 
 def recover(store: Store, run_dir: str | Path) -> None:

@@ -6,7 +6,8 @@
 * :class:`RegionPreference` — a geometric wish (no hand contact within a region of the object, the
   paper's camera-lens example) on top of a base source: grasps touching the region are never preferred.
 * :class:`CallablePreference` — any user function ``(obj, poses) -> labels``.
-* Human labels come from the labelling store (:mod:`evograsp.store`) through :class:`StoredPreference`.
+* Human labels come from the labelling store (:mod:`evograsp.store`) through
+  :class:`~evograsp.hpo.human.StoredPreference`.
 
 :func:`parse_preference` turns the command line's ``--preference`` into one of them.
 """
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,32 +25,9 @@ import torch
 from evograsp.errors import InputError
 from evograsp.hand import load_hand
 from evograsp.hpo.config import LABEL_RULES
+from evograsp.hpo.labels import NOT_PREFERRED, PREFERRED, UNLABELLED, Labels
 from evograsp.objects import GraspObject
 from evograsp.physics.terms import CONTACT_TOLERANCE
-
-PREFERRED, NOT_PREFERRED, UNLABELLED = 1, -1, 0
-
-
-@dataclass
-class Labels:
-    """labels (N,) int64 in {+1, −1, 0}; ``success`` (N,) bool where the source knows it;
-    ``info`` per-grasp arrays / scalars (e.g. penetration) for logging; ``goal`` (N,) bool: whether a
-    grasp is what the source asks for, where that is more than success (the adaptive learning rate
-    follows it)."""
-
-    labels: torch.Tensor
-    success: torch.Tensor | None = None
-    info: dict = field(default_factory=dict)
-    goal: torch.Tensor | None = None
-
-    @property
-    def success_rate(self) -> float | None:
-        return None if self.success is None else float(self.success.float().mean())
-
-    @property
-    def goal_rate(self) -> float | None:
-        """Share of grasps that meet the source's goal (its success rate when it sets no goal)."""
-        return self.success_rate if self.goal is None else float(self.goal.float().mean())
 
 
 def top_k_preferred(
@@ -319,7 +297,7 @@ def parse_preference(
     if spec == "human":
         if store is None:
             raise InputError("--preference human reads labels from a labelling store: pass --store DB")
-        from evograsp.store.preference import StoredPreference
+        from evograsp.hpo.human import StoredPreference
 
         return StoredPreference(store)
     raise InputError(f"unknown preference '{spec}' ({PREFERENCE_SPECS})")

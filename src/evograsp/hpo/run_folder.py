@@ -29,6 +29,11 @@ def read_log(path: str | Path) -> list[dict]:
     return read_jsonl(path)
 
 
+def round_path(run_dir: str | Path, r: int) -> Path:
+    """The folder of round ``r`` of the run in ``run_dir``."""
+    return Path(run_dir) / "rounds" / f"round_{r:03d}"
+
+
 class RunFolder:
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -68,7 +73,7 @@ class RunFolder:
                 logged.add(record.get("round"))
 
     def round_dir(self, r: int) -> Path:
-        return self.path / "rounds" / f"round_{r:03d}"
+        return round_path(self.path, r)
 
     def last_round(self) -> Path | None:
         """The folder of the last finished round, if any."""

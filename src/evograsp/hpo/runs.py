@@ -77,7 +77,7 @@ def evolve_runs(
         source = source_for(plan)
         evolver = Evolver(base, list(plan.objects), source, cfg, plan.folder, evaluator_for(plan))
         if isinstance(source, BatchSource):
-            records = source.evolve(evolver, limit=cfg.rounds)
+            records = evolver.learn_from(source, limit=cfg.rounds)
             if records:
                 evolver.plot()
         else:

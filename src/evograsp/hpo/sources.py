@@ -1,23 +1,41 @@
 """What an evolution run learns from, as types: a preference source labels fresh samples; a batch
-source (the labelling store) brings batches labelled elsewhere and runs one round per batch.
+source (the labelling store) brings batches labelled elsewhere, one :class:`LabelledBatch` per round.
 
 The concrete sources are in :mod:`evograsp.hpo.preferences` (sim, region, any function) and
-:mod:`evograsp.store.preference` (human labels); these protocols are what the loop relies on.
+:mod:`evograsp.hpo.human` (human labels from the store); these protocols are what the loop
+(:class:`~evograsp.hpo.evolve.Evolver`) relies on. A source never drives the loop: the loop asks it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import torch
 
-from evograsp.hpo.preferences import Labels
+from evograsp.hpo.labels import Labels
 from evograsp.objects import GraspObject
 from evograsp.sampling import SampleResult
 
-if TYPE_CHECKING:
-    from evograsp.hpo.evolve import Evolver
+
+def _nothing(*args) -> None:
+    return None
+
+
+@dataclass
+class LabelledBatch:
+    """One round's worth of labels from a batch source: the ``sample`` and its ``labels`` as
+    :meth:`~evograsp.hpo.evolve.Evolver.learn` takes them, ``tags`` for the round's record (where the batch
+    came from), and what the source is told afterwards: ``learnt(round, record)`` once the round is saved,
+    ``failed()`` if it was not."""
+
+    sample: SampleResult
+    labels: Labels
+    tags: dict = field(default_factory=dict)
+    learnt: Callable[[int, dict], None] = _nothing
+    failed: Callable[[], None] = _nothing
 
 
 class PreferenceSource(Protocol):
@@ -31,12 +49,15 @@ class PreferenceSource(Protocol):
 
 @runtime_checkable
 class BatchSource(Protocol):
-    """Batches labelled outside the loop (a human in the labelling app): ``evolve`` runs one round of
-    ``evolver`` per labelled, unused batch (at most ``limit``) and returns those rounds' records."""
+    """Batches labelled outside the loop (a human in the labelling app): ``batches`` yields the labelled,
+    unused batches of ``objects`` sampled from the model at ``base_path`` (at most ``limit``), one at a time:
+    the next one only once the loop has learnt (or failed on) the last."""
 
     name: str
 
-    def evolve(self, evolver: Evolver, limit: int | None = None) -> list[dict]: ...
+    def batches(
+        self, objects: Sequence[GraspObject], base_path: str | Path, run_dir: str | Path, limit: int | None = None
+    ) -> Iterator[LabelledBatch]: ...
 
 
 def label_sample(source: PreferenceSource, objects: Sequence[GraspObject], res: SampleResult) -> Labels:

@@ -9,6 +9,7 @@ from evograsp.store.db import (
     NewerSchemaError,
     ObjectInfo,
     Store,
+    StoredBatch,
     StoreError,
     UnknownGraspError,
 )
@@ -23,5 +24,6 @@ __all__ = [
     "ObjectInfo",
     "Store",
     "StoreError",
+    "StoredBatch",
     "UnknownGraspError",
 ]

@@ -83,6 +83,21 @@ class BatchInfo:
 
 
 @dataclass(frozen=True)
+class StoredBatch:
+    """A batch as the store holds it: ``poses`` (N, 33), ``trajectory`` (K+1, N, 33), ``noises`` (K, N, 33),
+    the resolved ``labels`` (N,) in {+1, −1, 0}, and the sim verdicts ``sim_suc6`` (N,) bool and
+    ``sim_pen_mm`` (N,) — None unless every grasp has one."""
+
+    info: BatchInfo
+    poses: torch.Tensor
+    trajectory: torch.Tensor
+    noises: torch.Tensor
+    labels: torch.Tensor
+    sim_suc6: torch.Tensor | None
+    sim_pen_mm: torch.Tensor | None
+
+
+@dataclass(frozen=True)
 class GraspInfo:
     id: int
     idx: int
@@ -517,16 +532,11 @@ class Store:
             for r in rows
         ]
 
-    # ---- back to HPO ----------------------------------------------------------------------------
-    def training_batch(self, batch_id: int, object_index: int = 0, sources: tuple[str, ...] = ("human",)):
-        """A stored batch as :meth:`Evolver.learn` takes it: (SampleResult, Labels).
-
-        ``object_index`` is the object's position in the evolver's object list. Sim verdicts, when every
-        grasp has one, become the labels' ``success`` and ``pen_mm``.
-        """
-        from evograsp.hpo.preferences import Labels
-        from evograsp.sampling import SampleResult
-
+    # ---- a batch as stored -----------------------------------------------------------------------
+    def stored_batch(self, batch_id: int, sources: tuple[str, ...] = ("human",)) -> StoredBatch:
+        """Everything the store holds of batch ``batch_id``: its sample, its resolved labels and, when every
+        grasp has one, its sim verdicts (:func:`evograsp.hpo.human.training_batch` turns it into what
+        ``Evolver.learn`` takes)."""
         info = self.batch(batch_id)
         n, k = info.num, info.steps
         with self.reading() as con:
@@ -537,26 +547,16 @@ class Store:
             ).fetchall()
         if [r[0] for r in rows] != list(range(n)):
             raise StoreError(f"batch {batch_id} is incomplete in the store ({len(rows)} of {n} grasps)")
-        poses = torch.stack([_from_f32(r[1], (POSE_DIM,), "pose") for r in rows])
-        traj = torch.stack([_from_f32(r[2], (k + 1, POSE_DIM), "trajectory") for r in rows], 1)
-        noises = torch.stack([_from_f32(r[3], (k, POSE_DIM), "noise") for r in rows], 1)
-        res = SampleResult(
-            poses,
-            torch.full((n,), object_index, dtype=torch.long),
-            traj,
-            noises,
-            list(info.timesteps),
-            0.0,
-            info.guided,
-            {"store_batch": batch_id},
+        judged = all(r[4] is not None for r in rows)
+        return StoredBatch(
+            info,
+            torch.stack([_from_f32(r[1], (POSE_DIM,), "pose") for r in rows]),
+            torch.stack([_from_f32(r[2], (k + 1, POSE_DIM), "trajectory") for r in rows], 1),
+            torch.stack([_from_f32(r[3], (k, POSE_DIM), "noise") for r in rows], 1),
+            self.resolved_labels(batch_id, sources),
+            torch.tensor([bool(r[4]) for r in rows]) if judged else None,
+            torch.tensor([float(r[5]) for r in rows]) if judged else None,
         )
-        labels = self.resolved_labels(batch_id, sources)
-        if all(r[4] is not None for r in rows):
-            success = torch.tensor([bool(r[4]) for r in rows])
-            lab = Labels(labels, success, {"pen_mm": torch.tensor([float(r[5]) for r in rows])})
-        else:
-            lab = Labels(labels)
-        return res, lab
 
     # ---- health ---------------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
