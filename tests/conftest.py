@@ -1,4 +1,6 @@
-"""Shared fixtures. Tests that need the real data in ../shared skip only when it is absent."""
+"""Shared fixtures. Tests that need the real data carry the ``shared`` marker (declared in pyproject.toml)
+and reach it only through the fixtures below; they skip, saying why, where it is absent. A test that asks
+for one of those fixtures without the marker is an error at collection, so none skips unannounced."""
 
 from __future__ import annotations
 
@@ -10,7 +12,12 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+#: the real data: $EVOGRASP_SHARED, else (a fallback for a checkout beside it) the folder ``shared``
+#: next to the repository
 SHARED = Path(os.environ.get("EVOGRASP_SHARED", REPO.parent / "shared"))
+#: the fixtures that reach the real data: a test using any of them (directly or through another
+#: fixture) must carry ``@pytest.mark.shared``
+SHARED_FIXTURES = frozenset({"shared", "multidex_root", "dexgraspnet_root", "urdf_path"})
 
 
 def pytest_configure(config):
@@ -20,10 +27,25 @@ def pytest_configure(config):
     os.environ.setdefault("EVOGRASP_NO_PROGRESS", "1")
 
 
+def unmarked_shared_tests(items) -> list[str]:
+    """The ids of the collected tests that reach the real data without the ``shared`` marker."""
+    return [
+        item.nodeid
+        for item in items
+        if SHARED_FIXTURES & set(getattr(item, "fixturenames", ())) and item.get_closest_marker("shared") is None
+    ]
+
+
+def pytest_collection_modifyitems(config, items):
+    unmarked = unmarked_shared_tests(items)
+    if unmarked:
+        raise pytest.UsageError("tests that need the real data without @pytest.mark.shared: " + ", ".join(unmarked))
+
+
 @pytest.fixture(scope="session")
 def shared() -> Path:
     if not (SHARED / "data").is_dir():
-        pytest.skip("../shared is absent")
+        pytest.skip(f"the real data is absent: no {SHARED / 'data'} (set EVOGRASP_SHARED)")
     return SHARED
 
 

@@ -207,3 +207,20 @@ def test_simulation_workers_never_load_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "[]"
 
+
+def test_a_test_that_needs_the_real_data_without_its_marker_is_refused():
+    from types import SimpleNamespace
+
+    from conftest import unmarked_shared_tests
+
+    def item(nodeid, fixtures, marked):
+        return SimpleNamespace(
+            nodeid=nodeid, fixturenames=fixtures, get_closest_marker=lambda name: object() if marked else None
+        )
+
+    items = [
+        item("a", ["tmp_path", "multidex_root", "shared"], marked=False),
+        item("b", ["urdf_path", "shared"], marked=True),
+        item("c", ["tmp_path"], marked=False),
+    ]
+    assert unmarked_shared_tests(items) == ["a"]

@@ -129,6 +129,7 @@ def test_data_convert_writes_a_canonical_file(tmp_path, capsys):
     assert len(g) == 3 and [o.name for o in g.objects] == ["bar"] and g.objects[0].scale == pytest.approx(0.1)
 
 
+@pytest.mark.shared
 @pytest.mark.slow
 def test_data_check_on_real_multidex(multidex_root, tmp_path, capsys):
     out_json = tmp_path / "multidex.json"

@@ -86,6 +86,7 @@ def _mj_model():
     return mujoco.MjModel.from_xml_string(canonical_hand_xml(visual_meshes=False))
 
 
+@pytest.mark.shared
 def test_urdf_matches_canonical_on_random_configurations(chain, hand64):
     lo, hi = canonical_limits_in_both(chain, hand64)
     rng = np.random.default_rng(0)
@@ -104,6 +105,7 @@ def test_urdf_matches_canonical_on_random_configurations(chain, hand64):
     assert max(worst[k] for k in exact) < 1e-6, worst
 
 
+@pytest.mark.shared
 def test_a_wrong_sign_or_offset_is_caught(chain, hand64):
     """The comparison can fail: no sign flip on THJ2, or no root offset, moves links by centimetres."""
     lo, hi = canonical_limits_in_both(chain, hand64)
@@ -129,6 +131,7 @@ def multidex_raw(root: Path, names) -> dict[str, list]:
     return rows
 
 
+@pytest.mark.shared
 def test_urdf_matches_canonical_on_real_multidex_grasps(multidex_root, chain, hand64):
     """Each real grasp's URDF links (in the object frame) against the loader's canonical pose."""
     grasps = load_dataset("multidex", multidex_root, split="test")
@@ -153,6 +156,7 @@ def test_urdf_matches_canonical_on_real_multidex_grasps(multidex_root, chain, ha
 # --- MultiDex ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.shared
 def test_multidex_test_split(multidex_root, hand64):
     g = load_dataset("multidex", multidex_root, split="test")
     assert len(g) == 1377 and [o.name for o in g.objects] == sorted(MULTIDEX_TEST)
@@ -166,6 +170,7 @@ def test_multidex_test_split(multidex_root, hand64):
     assert g.info["source"] == "multidex" and g.info["split"] == "test"
 
 
+@pytest.mark.shared
 def test_multidex_train_and_all_splits(multidex_root):
     counts = load_pt(multidex_root / "shadowhand" / "testnewfilter_shadowhand_downsample.pt")["info"]["num_per_object"]
     no_mesh = {"contactdb+banana", "contactdb+stanford_bunny"}  # meshes not carried in ../shared
@@ -193,6 +198,7 @@ def test_multidex_refuses_malformed_tuples(tmp_path):
 # --- DexGraspNet, raw layout -------------------------------------------------------------------------
 
 
+@pytest.mark.shared
 def test_dexgraspnet_sample(dexgraspnet_root, hand64):
     """The canonical palm frame is the DexGraspNet root: WRJT translation and static-xyz Euler WRJR."""
     g = load_dataset("dexgraspnet", dexgraspnet_root)
@@ -371,6 +377,7 @@ def write_dga(
     return truth
 
 
+@pytest.mark.shared
 def test_dga_round_trip_to_the_same_canonical_pose(tmp_path, hand64, chain):
     truth = write_dga(tmp_path, hand64, chain)
     g = load_dataset("dga", tmp_path)
@@ -387,6 +394,7 @@ def test_dga_round_trip_to_the_same_canonical_pose(tmp_path, hand64, chain):
     assert g.extras["limit_violation"].max() < 1e-6
 
 
+@pytest.mark.shared
 def test_dga_splits(tmp_path, hand64, chain):
     write_dga(tmp_path, hand64, chain, per_object=2)
     test = load_dataset("dga", tmp_path, split="test")
@@ -398,6 +406,7 @@ def test_dga_splits(tmp_path, hand64, chain):
     assert len(load_dataset("dga", tmp_path, split="all", limit=1)) == 3
 
 
+@pytest.mark.shared
 def test_dga_refuses_a_grasp_array_of_the_wrong_shape(tmp_path, hand64, chain):
     bad = {
         "translations": torch.zeros(3),
@@ -554,6 +563,7 @@ def multidex_test_check(multidex_root):
     return grasps, check_grasps(grasps)
 
 
+@pytest.mark.shared
 def test_acceptance_multidex(multidex_test_check):
     grasps, res = multidex_test_check
     assert res["num_grasps"] == 1377 and res["num_objects"] == 10
@@ -563,6 +573,7 @@ def test_acceptance_multidex(multidex_test_check):
     assert res["limit_violations"] == int((grasps.extras["limit_violation"] > 1e-6).sum())
 
 
+@pytest.mark.shared
 def test_acceptance_fails_for_grasps_moved_away(multidex_test_check):
     """The same statistics on grasps moved 10 cm away from the object (radially) fail: the check can fail."""
     grasps, _ = multidex_test_check
@@ -576,6 +587,7 @@ def test_acceptance_fails_for_grasps_moved_away(multidex_test_check):
     assert res["contact_ratio"] < 0.2 and res["penetration_mm_median"] == 0.0
 
 
+@pytest.mark.shared
 @pytest.mark.slow
 def test_acceptance_dexgraspnet(dexgraspnet_root):
     """Two of the sample's five scales (their SDF grids take most of the time; all five: docs/FORMAT.md)."""

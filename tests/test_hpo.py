@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -422,7 +424,12 @@ def test_seeds_never_collide_and_the_held_out_ones_ignore_the_run_seed():
     # the arithmetic this replaced gave run seed 1's round 1 the seed of run seed 0's round 8
     drawn = [seed_for(s, d, r) for s in range(4) for d in Draw for r in range(12)]
     assert len(set(drawn)) == len(drawn) and all(0 <= x < 2**63 for x in drawn)
-    assert seed_for(3, Draw.PROPOSAL, 2) == seed_for(3, Draw.PROPOSAL, 2)  # a function of (seed, draw, round) alone
+    # a function of (seed, draw, round) alone: the same in a fresh process, and pinned, since every
+    # recorded run's grasps follow from these values
+    code = "from evograsp.hpo.seeds import Draw, seed_for; print(seed_for(3, Draw.PROPOSAL, 2))"
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert int(fresh) == seed_for(3, Draw.PROPOSAL, 2) == 6976576523560874081
+    assert seed_for(0, Draw.ADAPTER) == 5769891174451087230
     assert HELD_OUT_SEED not in drawn
     assert held_out_seed(0) == held_out_seed(5) == HELD_OUT_SEED  # fixed: the same every round and every run
     reseeded = [held_out_seed(r, reseed=True) for r in range(12)]

@@ -38,11 +38,18 @@ def test_teacher_samples_with_ddpm_and_ddim():
     assert not torch.equal(r.poses, r2.poses)
 
 
-def test_several_objects_in_one_call():
+def test_several_objects_in_one_call_each_conditioned_on_its_own():
     s = GraspSampler(tiny_model("consistency"))
-    objs = [_obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]
-    r = s.sample(objs, 4, steps=2, guided=True, seed=0)
+    box, ball = _obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")
+    r = s.sample([box, ball], 4, steps=2, guided=True, seed=0)
     assert r.obj_index.tolist() == [0] * 4 + [1] * 4
+    # unguided, the same seed draws the same noise: in model space (the trajectory, before the centroids)
+    # only the network's conditioning tells the blocks apart, so a sampler that conditioned every grasp
+    # on one object would give the ball the box's samples
+    mixed = s.sample([box, ball], 4, steps=2, guided=False, seed=0).trajectory[-1]
+    boxes = s.sample([box, box], 4, steps=2, guided=False, seed=0).trajectory[-1]
+    assert torch.equal(mixed[:4], boxes[:4])
+    assert not torch.allclose(mixed[4:], boxes[4:], atol=1e-4)
 
 
 def test_guided_noise_keeps_the_norm_and_descends_the_energy():

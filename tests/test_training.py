@@ -62,12 +62,24 @@ def test_teacher_trains_and_writes_a_loadable_model(teacher):
     assert not torch.equal(m.normalizer.std, torch.ones(33))  # statistics fitted and stored
 
 
-def test_distillation_makes_a_consistency_model(data, teacher, tmp_path):
-    student = Trainer(_cfg(data, tmp_path, stage="distill", teacher=str(teacher), steps=4)).train()
+def test_distillation_makes_a_consistency_model_that_lowers_its_loss_on_batches_it_never_saw(data, teacher, tmp_path):
+    trainer = Trainer(_cfg(data, tmp_path, stage="distill", teacher=str(teacher), steps=4))
+
+    def held_out_loss() -> float:
+        # batches of seeds the training (seed 0, one generator) never draws, the same before and after
+        with torch.no_grad():
+            return sum(float(trainer._loss(torch.Generator().manual_seed(1000 + k))[0]) for k in range(4)) / 4
+
+    before = held_out_loss()
+    student = trainer.train()
+    after = held_out_loss()
     m = GraspModel.from_pretrained(student)
     assert m.config.kind == "consistency"
+    assert after < before  # it learnt: the student starts as the teacher, and its objective fell
     recs = read_jsonl(tmp_path / "metrics.jsonl")
     assert "loss_consistency" in recs[-1]
+    teacher_weights = GraspModel.from_pretrained(teacher).state_dict()
+    assert any(not torch.equal(v, teacher_weights[k]) for k, v in m.state_dict().items() if k in teacher_weights)
 
 
 RUN = textwrap.dedent(
