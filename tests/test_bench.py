@@ -53,7 +53,7 @@ def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
 
 @pytest.mark.slow
 def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_path, monkeypatch):
-    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), str(models / "plain"))
     suite.run(m, tmp_path, quick=True, only=("table2",), workers=1)
     suite.run(m, tmp_path, quick=True, only=("steps",), workers=1)
@@ -119,7 +119,7 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
 
 @pytest.mark.slow
 def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, objects, tmp_path, monkeypatch):
-    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), cm_degraded=str(models / "plain"))
     suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_seed=3, evolution_objects="multidex")
     evo = json.loads((tmp_path / "evolution.json").read_text())
@@ -136,7 +136,7 @@ def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, object
 @pytest.mark.slow
 def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_path, monkeypatch):
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:2]]
-    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objs)
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
     suite.run(
         m,
@@ -174,7 +174,7 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
 @pytest.mark.slow
 def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_path, monkeypatch):
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:1]]
-    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objs)
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
     suite.run(
         m,
@@ -243,7 +243,7 @@ def test_the_suite_hands_the_evolution_mode_and_label_options_to_the_benchmarks_
     from evograsp.benchmarks import evolution
 
     got = {}
-    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objects)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
     monkeypatch.setattr(evolution, "hyperparameter_table", lambda cm, objs, out, base, **kw: got.update(base=base))
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
     suite.run(

@@ -208,7 +208,7 @@ def test_bench_runs_several_seeds_in_one_invocation_and_reports_each(tmp_path, m
 
     tiny_model("consistency", seed=1).save_pretrained(tmp_path / "cm")
     objs = [load_object(p) for p in write_meshes(tmp_path / "meshes")[:1]]
-    monkeypatch.setattr(suite, "test_objects", lambda root, limit: objs)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objs)
     m = suite.Models(str(tmp_path / "cm"), str(tmp_path / "cm"))
     suite.run(
         m,

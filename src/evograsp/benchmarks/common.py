@@ -25,7 +25,7 @@ def multidex_root(root: str | Path | None = None) -> Path:
     return found
 
 
-def test_objects(root: str | Path | None = None, limit: int | None = None) -> list[GraspObject]:
+def multidex_test_objects(root: str | Path | None = None, limit: int | None = None) -> list[GraspObject]:
     """The MultiDex test objects (the official 10), loaded."""
     refs = load_dataset("multidex", multidex_root(root), split="test", limit=1).objects
     return [load_object(r.mesh, r.scale, name=r.name) for r in refs[:limit]]

@@ -64,7 +64,7 @@ def evolution_objects(
     """The objects of an evolution object set: ``evaluation`` (:data:`EVALUATION_SET`), ``tuning``
     (:data:`TUNING_SET`, refused if it ever held an evaluation object) or ``multidex`` (the first six
     MultiDex test objects, the benchmark's set before 2026-12-16); the first ``limit`` of them."""
-    from evograsp.benchmarks.common import multidex_root, test_objects
+    from evograsp.benchmarks.common import multidex_root, multidex_test_objects
     from evograsp.errors import InputError
     from evograsp.objects import load_object, object_from_mesh
     from evograsp.objects.procedural import procedural_mesh
@@ -72,7 +72,7 @@ def evolution_objects(
     if which not in OBJECT_SETS:
         raise InputError(f"evolution objects must be one of {', '.join(OBJECT_SETS)}, got {which!r}")
     if which == "multidex":
-        return test_objects(root, 6)[:limit]
+        return multidex_test_objects(root, 6)[:limit]
     spec = (EVALUATION_SET if which == "evaluation" else TUNING_SET)[:limit]
     datasets: dict = {}
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from evograsp.benchmarks import evolution, generalization, generation
-from evograsp.benchmarks.common import machine, portable, protocol_version, test_objects
+from evograsp.benchmarks.common import machine, multidex_test_objects, portable, protocol_version
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
 from evograsp.jsonio import dumps
@@ -101,7 +101,7 @@ def run(
     sz = Sizes.of(quick)
     if rounds is not None:
         sz = replace(sz, rounds=rounds)
-    objs = test_objects(root, sz.objects)
+    objs = multidex_test_objects(root, sz.objects)
     if evolution_objects == "multidex":  # the benchmarks' set before 2026-12-16: the first MultiDex test objects
         evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
     elif not set(only) & {"evolution", "degraded", "region"}:

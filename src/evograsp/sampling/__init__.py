@@ -4,7 +4,6 @@ from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.sampler import (
     DEFAULT_OVERSAMPLE,
     DEFAULT_PROJECT_STEPS,
-    DEFAULT_REFINE_STEPS,
     SOLVERS,
     GraspSampler,
     SampleResult,
@@ -15,7 +14,6 @@ from evograsp.sampling.sampler import (
 __all__ = [
     "DEFAULT_OVERSAMPLE",
     "DEFAULT_PROJECT_STEPS",
-    "DEFAULT_REFINE_STEPS",
     "SOLVERS",
     "GraspSampler",
     "PhysicsGuidance",

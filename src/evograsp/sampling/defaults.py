@@ -1,8 +1,5 @@
 """Sampling defaults that commands show in their ``--help`` (torch-free, so the CLI imports nothing heavy)."""
 
-#: physics descent steps after guided sampling (``evograsp grasp --refine``): v1's default was 10; under
-#: protocol v2 they sink the hand deeper (bench/results/guidance.json), so the command's default is 0
-DEFAULT_REFINE_STEPS = 10
 #: projection steps out of the object (sampling.projection) in ``evograsp grasp``, the demo and the data
 #: engine: 30 chosen under protocol v2 on 10 MultiDex *training* objects (bench/bench_guidance.py), then,
 #: with the finger reach and over-sampling, 20 (with 3× over-sampling: more grasps that hold in less time

@@ -17,7 +17,6 @@ from evograsp.pose import JOINTS
 from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     DEFAULT_OVERSAMPLE,
     DEFAULT_PROJECT_STEPS,
-    DEFAULT_REFINE_STEPS,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.projection import project_out, rank_key
