@@ -94,9 +94,9 @@ def test_plots_redraw_from_the_result_json(tmp_path):
 
 
 def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reused(tmp_path):
-    from evograsp.sim import get_protocol
     from evograsp.benchmarks.evolution import compare_degraded, stored_curve
     from evograsp.hpo import EvolveConfig
+    from evograsp.sim import get_protocol
 
     cfg = EvolveConfig(rounds=2)
     original = {
