@@ -3,6 +3,7 @@
     python bench/bench_dexgraspbench.py --dgb-root PATH [--dgb-python PATH]
         (--grasps FILE.safetensors [FILE ...] | --dgb-grasps DIR) [--label NAME]
         [--protocols dexgraspbench v2] [--workers 2] [--run-dir DIR] [--out FILE]
+    python bench/bench_dexgraspbench.py --report bench/results/dexgraspbench_*.json   # markdown tables
 
 ``--dgb-root``: a DexGraspBench checkout you provide (github JYChen18/DexGraspBench; it is not
 pip-installable and has no licence file, so evograsp never copies it). Its ``third_party/mujoco_menagerie``
@@ -92,7 +93,46 @@ def dgb_verdicts(grasp_dir: Path, eval_dir: Path, files: list[str]) -> tuple[np.
     return ok, pen
 
 
+def report(paths: list[Path]) -> str:
+    """Markdown tables of stored results (docs/RESULTS.md): one row per run and judge, then per object."""
+    lines = [
+        "| grasps | n | judge | its success | DexGraspBench's success | agreement | κ | Pen. (SDF, mm) | contact Pen. (mm) | DexGraspBench Pen. (mm) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    per_object = []
+    for p in paths:
+        d = json.loads(Path(p).read_text())
+        a = d["table"]["ALL"]
+        for name in d["protocols"]:
+            j = a[name]
+            lines.append(
+                f"| {d['label']} | {a['n']} | {name} | {j['success']:.3f} | {a['dgb_success']:.3f} | "
+                f"{j['agreement']:.3f} | {_fmt(j['kappa'])} | {_fmt(j['pen_mm'])} | {_fmt(j['contact_pen_mm'])} | "
+                f"{a['dgb_pen_mm']:.2f} |"
+            )
+        names = list(d["protocols"])
+        if names:
+            per_object.append(f"\n{d['label']}, per object (success / agreement / κ):\n")
+            per_object.append("| object | n | DexGraspBench | " + " | ".join(names) + " |")
+            per_object.append("|---|---|---|" + "---|" * len(names))
+            for obj, row in d["table"].items():
+                if obj == "ALL":
+                    continue
+                cells = [f"{row[n]['success']:.2f} / {row[n]['agreement']:.2f} / {_fmt(row[n]['kappa'])}" for n in names]
+                per_object.append(f"| {obj} | {row['n']} | {row['dgb_success']:.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines + per_object)
+
+
+def _fmt(x) -> str:
+    return "–" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.2f}"
+
+
 def main(argv: list[str] | None = None) -> None:
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["--report"]:
+        print(report([Path(p) for p in argv[1:]]))
+        return
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dgb-root", type=Path, required=True)
     ap.add_argument("--dgb-python", default=None)
@@ -215,7 +255,8 @@ def main(argv: list[str] | None = None) -> None:
         ],
     }
     out.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(_strict(result), indent=1, allow_nan=False).replace(str(dgb_root), "<dgb-root>")
+    text = json.dumps(_strict(result), indent=1, allow_nan=False)
+    text = text.replace(str(run.parent), "<run-dir>").replace(str(dgb_root), "<dgb-root>")  # no machine paths
     out.write_text(text + "\n")
     print(f"wrote {out}")
 
