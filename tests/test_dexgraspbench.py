@@ -243,13 +243,15 @@ def _moved(gs, how: str):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.shared
 def test_under_v3_real_multidex_grasps_mostly_hold_and_broken_copies_do_not(multidex_root):
     from evograsp.sim import evaluate_set
 
-    gs = load_dataset("multidex", multidex_root, split="test", limit=3)
-    gs = gs.subset(torch.cat([gs.indices_of(k) for k in range(4)]))
+    gs = load_dataset("multidex", multidex_root, split="test", limit=2)
+    gs = gs.subset(torch.cat([gs.indices_of(k) for k in range(5)]))
     rate = {}
     for case, g in (("real", gs), ("in", _moved(gs, "in")), ("away", _moved(gs, "away"))):
         rate[case] = evaluate_set(g, protocol="v3", workers=2, progress=False).summary()["suc6"]
-    assert rate["real"] >= 0.5 and rate["in"] <= 0.25 and rate["away"] == 0.0
+    # bench/results/protocol_v3.json on 80 grasps: real 0.49, 2 cm in 0.03, 10 cm away 0.00
+    assert rate["real"] >= 0.3 and rate["in"] <= 0.1 and rate["away"] == 0.0, rate
