@@ -326,6 +326,15 @@ def test_data_synth_refuses_zero_workers_before_writing_its_config_or_meshes(wor
     assert "--workers must be at least 1" in line
 
 
+def test_data_synth_refuses_a_folder_of_other_settings_before_writing_its_procedural_meshes(work, capsys, monkeypatch):
+    from evograsp.synth.engine import CONFIG_FILE, SynthConfig
+
+    (work / "run").mkdir()
+    SynthConfig(num=8).save(work / "run" / CONFIG_FILE)
+    line = refused(capsys, monkeypatch, work, "data", "synth", "--procedural", "1", "--out", "run", "--num", "16")
+    assert "other settings (num" in line and not (work / "run" / "meshes").exists()
+
+
 @pytest.mark.parametrize("model", ["foreign", "nan-weights", "truncated"])
 def test_label_refuses_a_foreign_model_before_creating_its_store(work, models, capsys, monkeypatch, model):
     refused(capsys, monkeypatch, work, "label", "--mesh", "box.stl", "--port", "0", "--model", models / model)

@@ -105,14 +105,14 @@ def synth(
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
     fresh: bool = typer.Option(False, "--fresh", help="discard what --out holds and start over"),
 ) -> None:
-    """Make grasps for any meshes and procedural objects: propose, refine, judge (v2), keep the successes."""
+    """Make grasps for any meshes and procedural objects: propose, refine, judge (default protocol), keep the successes."""
     from evograsp.bounds import check_number, check_scale
     from evograsp.console import print_table
     from evograsp.errors import InputError
     from evograsp.paths import check_writable
     from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
     from evograsp.sim import get_protocol
-    from evograsp.synth.engine import SynthConfig, synthesize
+    from evograsp.synth.engine import SynthConfig, check_resumable, synthesize
     from evograsp.synth.sources import mesh_objects, procedural_objects
 
     if meshes is None and procedural == 0:
@@ -139,6 +139,7 @@ def synth(
         if excluded:
             print(f"left out {len(excluded)} evaluation objects: {', '.join(excluded)}")
         objects += found
+    check_resumable(out, cfg, fresh)  # before the procedural meshes are written into --out
     objects += procedural_objects("train", procedural, out / "meshes", procedural_start)
     res = synthesize(objects, out, cfg, workers=workers, backend=backend, fresh=fresh)
     s = res.summary

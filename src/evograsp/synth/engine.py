@@ -2,7 +2,7 @@
 
 For every object and proposer, ``num`` grasps are proposed (the current model's guided few-step
 samples, or the optimizer from random starts), refined by the projection out of the object, and
-judged with the default protocol (v2). Every proposal is kept in the object's shard with its
+judged with the default protocol (v3). Every proposal is kept in the object's shard with its
 provenance (proposer, energies, verdicts); the successes (Suc.6: admissible and held in all six
 directions) are merged into ``grasps.safetensors``, the canonical format that ``data check``,
 ``eval``, ``view`` and ``train --format grasps`` read.
@@ -149,7 +149,10 @@ class _Proposers:
         return poses, energies
 
 
-def _check_config(out: Path, cfg: SynthConfig, fresh: bool) -> None:
+def check_resumable(out: str | Path, cfg: SynthConfig, fresh: bool = False) -> None:
+    """Refuse a run folder that holds a synthesis with other settings (unless ``fresh``); writes nothing,
+    so a command can call it before it writes anything into the folder (its procedural meshes)."""
+    out = Path(out)
     path = out / CONFIG_FILE
     if path.exists() and not fresh:
         old = SynthConfig.from_dict(read_json(path))
@@ -159,6 +162,11 @@ def _check_config(out: Path, cfg: SynthConfig, fresh: bool) -> None:
                 f"{out} holds a synthesis with other settings ({', '.join(diff)}): resume with the same ones, "
                 "pass --fresh to start over, or choose another --out"
             )
+
+
+def _check_config(out: Path, cfg: SynthConfig, fresh: bool) -> None:
+    path = out / CONFIG_FILE
+    check_resumable(out, cfg, fresh)
     if fresh:
         for p in (out / "objects").glob("*.safetensors"):
             p.unlink()
