@@ -105,7 +105,7 @@ def synth(
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
     fresh: bool = typer.Option(False, "--fresh", help="discard what --out holds and start over"),
 ) -> None:
-    """Make grasps for any meshes and procedural objects: propose, refine, judge (default protocol), keep the successes."""
+    """Make grasps for any meshes and procedural objects: propose, refine, judge, keep the successes."""
     from evograsp.bounds import check_number, check_scale
     from evograsp.console import print_table
     from evograsp.errors import InputError
