@@ -573,6 +573,9 @@ def test_json_everywhere_is_strict_with_nan_and_infinities_as_null(tmp_path):
     raw = gs.save(tmp_path / "g.safetensors").read_bytes()
     header = json.loads(raw[8 : 8 + int.from_bytes(raw[:8], "little")])
     assert _strict(header["__metadata__"]["evograsp"])["info"] == {"seconds": None}
+    from evograsp.view.page import _script_json
+
+    assert _strict(_script_json({"pen": float("nan"), "tag": "</script>"})) == {"pen": None, "tag": "</script>"}
 
 
 def test_an_evolve_log_is_strict_json(one_round):

@@ -12,8 +12,9 @@ here into every page.
 from __future__ import annotations
 
 import html
-import json
 from importlib import resources
+
+from evograsp import jsonio
 
 MODES = ("static", "serve", "app")
 
@@ -56,8 +57,9 @@ PAGE_JS = _static("page.js")  # the page's controller: viewer, labelling app
 
 
 def _script_json(data) -> str:
-    # "</" would end the script element early
-    return json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
+    # strict JSON (NaN and infinities as null: a browser's JSON.parse refuses them); "</" would end the
+    # script element early
+    return jsonio.dumps(data, separators=(",", ":")).replace("</", "<\\/")
 
 
 def render_page(mode: str, title: str, payload: dict | None = None) -> str:
