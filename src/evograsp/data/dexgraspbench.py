@@ -23,15 +23,15 @@ from __future__ import annotations
 
 import io
 import json
-import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from evograsp.data.safe_npy import load_object_npy
 from evograsp.errors import InputError
-from evograsp.pose import JOINT_NAMES, matrix_to_quat, quat_to_matrix, rot6d_to_matrix
+from evograsp.pose import JOINT_NAMES, matrix_to_quat, quat_to_matrix
 
 #: DexGraspBench's (Menagerie's) ShadowHand joints, in its qpos order; ``DGB_JOINT_NAMES[i]`` is canonical
 #: ``JOINT_NAMES[i + 2]`` (the canonical hand's first two joints are its wrist).
@@ -44,36 +44,14 @@ PALM_BODY = "robot0:palm"
 QPOS_KEYS = ("pregrasp_qpos", "grasp_qpos", "squeeze_qpos")
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
-_ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("builtins", "dict"),
-    ("builtins", "float"),
-    ("builtins", "str"),
-}
-
-
-class _NumpyOnlyUnpickler(pickle.Unpickler):
-    def find_class(self, module, name):
-        if (module, name) in _ALLOWED:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refused to unpickle {module}.{name}")
-
-
 # --- the hand map ---------------------------------------------------------------------------------
 
 
-def _palm_frames(poses: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _hand():
     from evograsp.hand import load_hand
 
     hand = load_hand(dtype=torch.float64)
-    rot, pos = hand.link_frames(poses.to(torch.float64))
-    k = hand.body_names.index(PALM_BODY)
-    return rot[:, k], pos[:, k]
+    return hand, hand.body_names.index(PALM_BODY)
 
 
 def canonical_to_qpos(poses: torch.Tensor) -> np.ndarray:
@@ -81,7 +59,9 @@ def canonical_to_qpos(poses: torch.Tensor) -> np.ndarray:
     poses = torch.as_tensor(poses, dtype=torch.float64)
     if poses.ndim != 2 or poses.shape[1] != 9 + len(JOINT_NAMES):
         raise InputError(f"ShadowHand poses must have shape (N, {9 + len(JOINT_NAMES)}), got {tuple(poses.shape)}")
-    rot, pos = _palm_frames(poses)
+    hand, palm = _hand()
+    frames = hand.link_frames(poses)
+    rot, pos = frames[0][:, palm], frames[1][:, palm]
     root = pos + (rot @ torch.as_tensor(ROOT_IN_PALM)[:, None])[..., 0]
     quat = matrix_to_quat(rot)
     q = poses[:, 11:].numpy() * DGB_JOINT_SIGN
@@ -100,11 +80,8 @@ def qpos_to_canonical(qpos: np.ndarray) -> torch.Tensor:
     rot = quat_to_matrix(quat / norm)
     palm = torch.as_tensor(qpos[:, :3]) - (rot @ torch.as_tensor(ROOT_IN_PALM)[:, None])[..., 0]
     # the palm's pose in the canonical root frame with the wrist at 0, measured by FK (not assumed)
-    zero = torch.zeros(1, 9 + len(JOINT_NAMES), dtype=torch.float64)
-    zero[0, 3], zero[0, 7] = 1.0, 1.0
-    r0, p0 = _palm_frames(zero)
-    root_rot = rot @ r0[0].T
-    root_pos = palm - (root_rot @ p0[0][:, None])[..., 0]
+    hand, k = _hand()
+    root_rot, root_pos = hand.root_placing(k, rot, palm)
     q = torch.as_tensor(qpos[:, 7:] * DGB_JOINT_SIGN)
     wrist = torch.zeros(len(qpos), 2, dtype=torch.float64)
     return torch.cat([root_pos, root_rot[..., 0], root_rot[..., 1], wrist, q], 1)
@@ -127,19 +104,7 @@ def read_npy_dict(path: str | Path) -> dict:
     """One dict saved by ``np.save`` (DexGraspBench's grasp and evaluation files), unpickled with only numpy's
     reconstruction helpers, builtin scalars, strings and dicts allowed."""
     path = Path(path)
-    try:
-        f = io.BytesIO(path.read_bytes())
-        version = np.lib.format.read_magic(f)
-        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, _, dtype = read_header(f)
-        if dtype != np.dtype(object):
-            raise InputError(f"{path}: expected a dict saved by numpy, got an array of {dtype}")
-        item = _NumpyOnlyUnpickler(f).load()
-    except InputError:
-        raise
-    except Exception as e:
-        raise InputError(f"{path}: not a readable DexGraspBench file: {e}") from None
-    item = np.asarray(item, dtype=object).reshape(shape)
+    item = load_object_npy(path, "DexGraspBench file", "a dict saved by numpy", {("builtins", "str")})
     if item.shape != ():
         raise InputError(f"{path}: expected one dict, got an array of shape {item.shape}")
     d = item.item()
@@ -231,11 +196,6 @@ def save_grasp_dict(path: Path, d: dict) -> None:
     path.write_bytes(buf.getvalue())
 
 
-def pose_rotation(poses: torch.Tensor) -> torch.Tensor:
-    """(N, 3, 3) root rotations of canonical poses (for tests and checks)."""
-    return rot6d_to_matrix(torch.as_tensor(poses)[:, 3:9])
-
-
 # --- a grasp folder ↔ a grasp set ------------------------------------------------------------------
 
 
@@ -297,10 +257,3 @@ def load_dexgraspbench(root: str | Path, split: str = "all", limit: int | None =
     # files: each grasp's file (relative to root), in grasp order
     info = {"source": "dexgraspbench", "root": str(root.resolve()), "skipped_objects": skipped, "files": kept}
     return GraspSet(poses["grasp_qpos"], torch.tensor(index), refs, extras, info)
-
-
-def trimesh_volume(v: np.ndarray, f: np.ndarray) -> float:
-    """Volume of a closed triangle mesh (a convex piece) by the divergence theorem."""
-    v = np.asarray(v, dtype=np.float64)
-    tri = v[np.asarray(f, dtype=np.int64)]
-    return float(abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0)

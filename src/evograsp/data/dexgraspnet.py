@@ -12,8 +12,6 @@ times ``scale``: the same code at two scales is two objects.
 
 from __future__ import annotations
 
-import io
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -23,52 +21,16 @@ from scipy.spatial.transform import Rotation
 from evograsp.data.collect import GraspCollector
 from evograsp.data.conventions import palm_to_canonical
 from evograsp.data.format import GraspSet, ObjectRef
+from evograsp.data.safe_npy import load_object_npy
 from evograsp.errors import InputError
 from evograsp.hand import MJCF_JOINT_NAMES
 
 FINGER_JOINTS = MJCF_JOINT_NAMES[2:]  # no wrist in DexGraspNet
-_ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("builtins", "dict"),
-    ("builtins", "float"),
-}
-
-
-class _NumpyOnlyUnpickler(pickle.Unpickler):
-    def find_class(self, module, name):
-        if (module, name) in _ALLOWED:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refused to unpickle {module}.{name}")
 
 
 def read_npy(path: Path) -> np.ndarray:
     """A DexGraspNet object array, unpickled with only numpy's own helpers allowed."""
-    raw = path.read_bytes()
-    f = io.BytesIO(raw)
-    try:
-        fmt = np.lib.format
-        version = fmt.read_magic(f)
-        read_header = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
-        shape, _, dtype = read_header(f)
-        if dtype != np.dtype(object):
-            raise InputError(f"{path}: expected a DexGraspNet object array, got dtype {dtype}")
-        arr = _NumpyOnlyUnpickler(f).load()
-    except InputError:
-        raise
-    except Exception as e:
-        raise InputError(f"{path}: not a readable DexGraspNet grasp file: {e}") from None
-    arr = np.asarray(arr, dtype=object)
-    if arr.size != int(np.prod(shape)):
-        raise InputError(
-            f"{path}: the .npy header says shape {tuple(shape)} but the file holds {arr.size} entries "
-            "(a damaged or hand-edited file): re-download or re-export it"
-        )
-    return arr.reshape(shape)
+    return load_object_npy(path, "DexGraspNet grasp file", "a DexGraspNet object array")
 
 
 def _grasp_values(path: Path, i: int, item) -> tuple[np.ndarray, float]:

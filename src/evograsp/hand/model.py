@@ -148,6 +148,15 @@ class HandModel:
         t, r, q = split_pose(pose, self.num_joints)
         return forward_kinematics(self.tree, r, t, q)
 
+    def root_placing(self, body: int, rot: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The root pose (rot (B, 3, 3), pos (B, 3)) that puts body ``body`` (a tree index) at ``rot``, ``pos``
+        when every joint between the root and that body is at 0 (e.g. a palm pose with the wrist straight)."""
+        zero = torch.zeros(1, self.pose_dim, dtype=rot.dtype, device=rot.device)
+        zero[0, 3] = zero[0, 7] = 1.0  # identity rot6d
+        r0, p0 = self.link_frames(zero)
+        root_rot = rot @ r0[0, body].T
+        return root_rot, pos - (root_rot @ p0[0, body][:, None])[..., 0]
+
     def transform(self, pose: torch.Tensor, points: HandPoints, frames=None) -> torch.Tensor:
         """Object-frame positions of link-fixed ``points``: (B, pose_dim) → (B, N, 3)."""
         rot, pos = self.link_frames(pose) if frames is None else frames

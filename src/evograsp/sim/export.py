@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 
 import torch
+import trimesh
 
 from evograsp.data.dexgraspbench import (
     canonical_to_qpos,
@@ -18,7 +19,6 @@ from evograsp.data.dexgraspbench import (
     processed_folder_of,
     save_grasp_dict,
     scale_folder,
-    trimesh_volume,
     write_object_folder,
 )
 from evograsp.errors import InputError
@@ -62,7 +62,7 @@ def export_dexgraspbench(grasps, out: str | Path, protocol=None, progress: bool 
                 g = load_object(ref.mesh, ref.scale, name=ref.name)
                 name = "".join(c if c.isalnum() or c in "-_." else "_" for c in ref.name)
                 folder = out / "_objects" / name
-                volume = float(sum(trimesh_volume(v, f) for v, f in g.convex_parts))
+                volume = float(sum(abs(trimesh.Trimesh(v, f, process=False).volume) for v, f in g.convex_parts))
                 write_object_folder(folder, g.convex_parts, volume)
                 obj_path, scale = str(folder.resolve()), 1.0
             if own:

@@ -45,12 +45,7 @@ def fold_wrist(hand: HandModel, poses: torch.Tensor) -> torch.Tensor:
         return poses
     body = hand.tree.joint.index(w - 1)  # the body the last wrist joint moves: the palm
     rot, pos = hand.link_frames(poses)
-    palm_r, palm_p = rot[:, body], pos[:, body]
-    zero = torch.zeros(1, poses.shape[1], dtype=poses.dtype)
-    zero[0, 3] = zero[0, 7] = 1.0
-    r0, p0 = hand.link_frames(zero)
-    root_r = palm_r @ r0[0, body].T
-    root_p = palm_p - (root_r @ p0[0, body][:, None])[..., 0]
+    root_r, root_p = hand.root_placing(body, rot[:, body], pos[:, body])
     out = poses.clone()
     out[:, :3], out[:, 3:6], out[:, 6:9] = root_p, root_r[..., 0], root_r[..., 1]
     out[:, 9 : 9 + w] = 0.0

@@ -148,9 +148,7 @@ def shake(
     approach = p.execution == "approach"
     if approach and (pre_pos is None or q_pre is None):
         raise ValueError("execution 'approach' needs the pre-grasp (pre_pos, q_pre)")
-    n_ramp, n_hold, n_push = p.steps(p.squeeze_ramp), p.steps(p.squeeze_hold), p.steps(p.push_duration)
-    n_check = p.steps(p.push_check_interval) if p.push_check_interval else n_push
-    force = p.acceleration * scene.mass
+    n_ramp, n_hold = p.steps(p.squeeze_ramp), p.steps(p.squeeze_hold)
     state = np.empty(mujoco.mj_stateSize(m, _STATE))
     ramp = np.arange(1, n_ramp + 1, dtype=np.float64) / n_ramp
     if approach:
@@ -185,36 +183,55 @@ def shake(
             d.ctrl[:] = base + s * delta
             mujoco.mj_step(m, d)
         mujoco.mj_step(m, d, nstep=n_hold)
-        if _unstable(d):
-            out.unstable[i] = True
-            continue
-        end = _origin(scene)
-        out.approach_drift[i] = float(np.linalg.norm(closed - start))
-        out.squeeze_drift[i] = float(np.linalg.norm(end - closed))
-        out.contacts[i] = _touching_links(scene)
-        out.held[i] = p.max_squeeze_drift is None or float(np.linalg.norm(end - start)) < p.max_squeeze_drift
-        if not out.held[i]:
-            continue
-        if p.reset_per_direction:
-            mujoco.mj_getState(m, d, state, _STATE)
-        for j, direction in enumerate(DIRECTIONS):
-            if p.reset_per_direction and j:
-                mujoco.mj_setState(m, d, state, _STATE)  # also clears the previous push force
-            d.xfrc_applied[scene.obj_body, :3] = force * np.asarray(direction)
-            disp, rot, bad = _push(scene, n_push, n_check)
-            if bad:
-                break
-            out.displacement[i, j], out.rotation[i, j] = disp, rot
-        else:
-            ok = out.displacement[i] < p.max_displacement
-            if p.max_rotation is not None:
-                ok &= out.rotation[i] < p.max_rotation
-            out.passed[i] = ok
-            continue
-        out.unstable[i] = True
-        out.displacement[i] = np.nan
-        out.rotation[i] = np.nan
+        _hold_and_push(scene, out, i, start, closed, state, p.reset_per_direction)
     return out
+
+
+def _hold_and_push(
+    scene: Scene,
+    out: ShakeBatch,
+    i: int,
+    start: np.ndarray,
+    closed: np.ndarray,
+    state: np.ndarray,
+    reset: bool,
+    ref: tuple | None = None,
+) -> None:
+    """After grasp ``i``'s execution: record its drifts and contacts, apply the execution gate, then push
+    along each direction (from the same post-execution state when ``reset``; motion measured from ``ref``
+    or from each push's start) and write the verdicts into ``out``. ``start``/``closed``: the object's
+    origin before the execution and when the hand had closed."""
+    m, d, p = scene.model, scene.data, scene.protocol
+    if _unstable(d):
+        out.unstable[i] = True
+        return
+    end = _origin(scene)
+    out.approach_drift[i] = float(np.linalg.norm(closed - start))
+    out.squeeze_drift[i] = float(np.linalg.norm(end - closed))
+    out.contacts[i] = _touching_links(scene)
+    out.held[i] = p.max_squeeze_drift is None or float(np.linalg.norm(end - start)) < p.max_squeeze_drift
+    if not out.held[i]:
+        return
+    n_push = p.steps(p.push_duration)
+    n_check = p.steps(p.push_check_interval) if p.push_check_interval else n_push
+    force = p.acceleration * scene.mass
+    if reset:
+        mujoco.mj_getState(m, d, state, _STATE)
+    for j, direction in enumerate(DIRECTIONS):
+        if reset and j:
+            mujoco.mj_setState(m, d, state, _STATE)  # also clears the previous push force
+        d.xfrc_applied[scene.obj_body, :3] = force * np.asarray(direction)
+        disp, rot, bad = _push(scene, n_push, n_check, ref)
+        if bad:
+            out.unstable[i] = True
+            out.displacement[i] = np.nan
+            out.rotation[i] = np.nan
+            return
+        out.displacement[i, j], out.rotation[i, j] = disp, rot
+    ok = out.displacement[i] < p.max_displacement
+    if p.max_rotation is not None:
+        ok &= out.rotation[i] < p.max_rotation
+    out.passed[i] = ok
 
 
 def _set_ctrl(scene: Scene, q: np.ndarray) -> None:
@@ -269,13 +286,10 @@ def shake_staged(scene: Scene, pre: tuple, grasp: tuple, squeeze: tuple) -> Shak
     the pre-grasp (which must not overlap the object deeper than ``max_pregrasp_contact_depth``), is driven
     to the grasp, then to the squeeze, in two linear stages; then each direction's push runs from the same
     post-squeeze state (the execution is deterministic, so this equals re-executing it per direction)."""
-    m, d, p = scene.model, scene.data, scene.protocol
+    m, p = scene.model, scene.protocol
     k = len(grasp[2])
     out = ShakeBatch.empty(k)
     steps = p.steps(p.stage_time / p.stage_substeps)
-    n_push = p.steps(p.push_duration)
-    n_check = p.steps(p.push_check_interval) if p.push_check_interval else n_push
-    force = p.acceleration * scene.mass
     state = np.empty(mujoco.mj_stateSize(m, _STATE))
     for i in range(k):
         w_pre = (pre[0][i], pre[1][i], pre[2][i])
@@ -292,34 +306,6 @@ def shake_staged(scene: Scene, pre: tuple, grasp: tuple, squeeze: tuple) -> Shak
         _stage(scene, w_pre, w_grasp, p.stage_substeps, steps)
         closed = _origin(scene)
         _stage(scene, w_grasp, w_sq, p.stage_substeps, steps)
-        if _unstable(d):
-            out.unstable[i] = True
-            continue
-        end = _origin(scene)
-        out.approach_drift[i] = float(np.linalg.norm(closed - start_pos))
-        out.squeeze_drift[i] = float(np.linalg.norm(end - closed))
-        out.contacts[i] = _touching_links(scene)
-        out.held[i] = p.max_squeeze_drift is None or float(np.linalg.norm(end - start_pos)) < p.max_squeeze_drift
-        if not out.held[i]:
-            continue
-        mujoco.mj_getState(m, d, state, _STATE)
         ref = (start_pos, start_quat) if p.motion_from_start else None
-        bad = False
-        for j, direction in enumerate(DIRECTIONS):
-            if j:
-                mujoco.mj_setState(m, d, state, _STATE)  # also clears the previous push force
-            d.xfrc_applied[scene.obj_body, :3] = force * np.asarray(direction)
-            disp, rot, bad = _push(scene, n_push, n_check, ref)
-            if bad:
-                break
-            out.displacement[i, j], out.rotation[i, j] = disp, rot
-        if bad:
-            out.unstable[i] = True
-            out.displacement[i] = np.nan
-            out.rotation[i] = np.nan
-            continue
-        ok = out.displacement[i] < p.max_displacement
-        if p.max_rotation is not None:
-            ok &= out.rotation[i] < p.max_rotation
-        out.passed[i] = ok
+        _hold_and_push(scene, out, i, start_pos, closed, state, True, ref)
     return out
