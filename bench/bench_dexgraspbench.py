@@ -152,6 +152,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
 
+    from evograsp import jsonio
     from evograsp.console import print_table
     from evograsp.data.dexgraspbench import load_dexgraspbench
     from evograsp.data.format import GraspSet
@@ -255,25 +256,10 @@ def main(argv: list[str] | None = None) -> None:
         ],
     }
     out.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(_strict(result), indent=1, allow_nan=False)
+    text = jsonio.dumps(result, indent=1, default=lambda x: x.item())  # numpy scalars as numbers
     text = text.replace(str(run.parent), "<run-dir>").replace(str(dgb_root), "<dgb-root>")  # no machine paths
     out.write_text(text + "\n")
     print(f"wrote {out}")
-
-
-def _strict(x):
-    """JSON without NaN: numbers that are not finite become null."""
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 def _commit(root: Path) -> str | None:
