@@ -1,4 +1,4 @@
-"""Choosing the evolution defaults on tuning objects only (``evograsp.benchmarks.evolution.TUNING_SET``:
+"""Choosing the evolution defaults on tuning objects only (``evograsp.benchmarks.evolution_objects.TUNING_SET``:
 MultiDex training objects and procedural training objects, never an evaluation object).
 
     python bench/bench_evolution_tuning.py --out /tmp/tuning --objects 4 --rounds 6 --seeds 0,1 \\
@@ -9,7 +9,7 @@ rest are the defaults); every configuration runs the evolution curve on the same
 seeds and one line per configuration is printed and written to ``<out>/tuning.jsonl``: held-out Suc.6
 gain (mean ± SE over seeds, each seed's), Pen. change, the training batches' success, collapses.
 ``--benchmark region`` runs the region preference instead (a forbidden sphere where the starting
-model touches the object most, :func:`~evograsp.benchmarks.evolution.region_benchmark`) and reports the
+model touches the object most, :func:`~evograsp.benchmarks.region.region_benchmark`) and reports the
 touching share's relative drop and the Suc.6 change; ``--model bench/checkpoints/cm_degraded`` evolves
 the degraded model (room to improve where the shipped model already holds most grasps);
 ``--eval-every 10`` judges the held-out sample at rounds 0 and 10 only.
@@ -19,32 +19,23 @@ Sized for a shared 2-core machine: one torch thread, one simulation worker.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
 
 
 def parse_config(text: str) -> tuple[str, dict]:
+    """``NAME=key=value,...``: the configuration's name and its :class:`~evograsp.hpo.config.EvolveConfig`
+    overrides (:func:`evograsp.overrides.parse_overrides`)."""
+    from evograsp.errors import InputError
     from evograsp.hpo.config import EvolveConfig
+    from evograsp.overrides import parse_overrides
 
     name, _, body = text.partition("=")
-    fields = {f.name: f for f in dataclasses.fields(EvolveConfig)}
-    over = {}
-    for item in filter(None, body.split(",")):
-        key, _, val = item.partition("=")
-        default = getattr(EvolveConfig(), key) if key in fields else None
-        if key not in fields:
-            raise SystemExit(f"unknown EvolveConfig field {key!r}")
-        if isinstance(default, bool):
-            over[key] = val.lower() in ("1", "true", "yes")
-        elif isinstance(default, int):
-            over[key] = int(val)
-        elif isinstance(default, float) or default is None:
-            over[key] = None if val == "none" else float(val)
-        else:
-            over[key] = val
-    return name, over
+    try:
+        return name, parse_overrides(body, EvolveConfig())
+    except InputError as e:
+        raise SystemExit(str(e)) from None
 
 
 def main() -> None:
@@ -69,7 +60,9 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    from evograsp.benchmarks.evolution import evolution_curve, evolution_objects, region_benchmark
+    from evograsp.benchmarks.evolution_curve import evolution_curve
+    from evograsp.benchmarks.evolution_objects import evolution_objects
+    from evograsp.benchmarks.region import region_benchmark
     from evograsp.hpo.config import EvolveConfig
     from evograsp.models.shipped import shipped_model_path
 

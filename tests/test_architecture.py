@@ -14,7 +14,21 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "evograsp"
 
 #: the layers of docs/ARCHITECTURE.md, lowest first: a package may import its own layer and those below
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("__init__", "errors", "bounds", "paths", "pose", "lazy", "jsonio", "triangles", "console", "plotting"),
+    (
+        "__init__",
+        "errors",
+        "bounds",
+        "paths",
+        "pose",
+        "lazy",
+        "jsonio",
+        "resumable",
+        "seeds",
+        "overrides",
+        "triangles",
+        "console",
+        "plotting",
+    ),
     ("hand", "objects", "physics", "data"),
     ("models", "schedulers", "sampling"),
     ("training", "sim"),

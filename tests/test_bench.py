@@ -94,7 +94,8 @@ def test_plots_redraw_from_the_result_json(tmp_path):
 
 
 def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reused(tmp_path):
-    from evograsp.benchmarks.evolution import compare_degraded, stored_curve
+    from evograsp.benchmarks.degraded import compare_degraded
+    from evograsp.benchmarks.evolution_curve import stored_curve
     from evograsp.hpo import EvolveConfig
     from evograsp.sim import get_protocol
 
@@ -204,7 +205,7 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
 
 
 def test_hyperparameter_rows_record_the_settings_they_share(models, objects, tmp_path):
-    from evograsp.benchmarks.evolution import hyperparameter_table
+    from evograsp.benchmarks.hyper import hyperparameter_table
     from evograsp.hpo import EvolveConfig
 
     base = EvolveConfig(rounds=1, num=4, eval_num=4, pull=0.0, kl=0.5)
@@ -224,7 +225,7 @@ def test_the_hyper_benchmark_labels_by_its_configuration_and_records_the_mode_in
     models, objects, tmp_path, monkeypatch
 ):
     import evograsp.sim
-    from evograsp.benchmarks.evolution import hyperparameter_table
+    from evograsp.benchmarks.hyper import hyperparameter_table
     from evograsp.hpo import EvolveConfig
 
     # a judge under which every grasp holds: a batch's preferred count is then exactly the source's top k
@@ -241,11 +242,11 @@ def test_the_hyper_benchmark_labels_by_its_configuration_and_records_the_mode_in
 def test_the_suite_hands_the_evolution_mode_and_label_options_to_the_benchmarks_in_the_configuration(
     models, objects, tmp_path, monkeypatch
 ):
-    from evograsp.benchmarks import evolution
+    from evograsp.benchmarks import hyper
 
     got = {}
     monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
-    monkeypatch.setattr(evolution, "hyperparameter_table", lambda cm, objs, out, base, **kw: got.update(base=base))
+    monkeypatch.setattr(hyper, "hyperparameter_table", lambda cm, objs, out, base, **kw: got.update(base=base))
     m = suite.Models(str(models / "teacher"), str(models / "cm"))
     suite.run(
         m,

@@ -158,13 +158,13 @@ def test_no_collapse_without_a_real_drop_or_with_the_check_off(base, obj, tmp_pa
 
 
 def test_seed_summary_reports_mean_standard_error_and_each_seeds_gain():
-    from evograsp.benchmarks.evolution import _seed_summary, seed_stats
+    from evograsp.benchmarks.evolution import seed_stats, seed_summary
 
     def logs(curve):
         return {"a": [{"round": r, "eval_suc6": v} for r, v in enumerate(curve)]}
 
     runs = [(0, logs([0.5, 0.6])), (1, logs([0.5, 0.7])), (2, logs([0.5, 0.8]))]
-    out = _seed_summary(runs, {"suc6": "eval_suc6"})
+    out = seed_summary(runs, {"suc6": "eval_suc6"})
     assert out["seeds"] == [0, 1, 2] and out["suc6"] == pytest.approx([0.5, 0.7])
     assert out["suc6_change_per_seed"] == pytest.approx([0.1, 0.2, 0.3])
     assert out["suc6_change_mean"] == pytest.approx(0.2) and out["suc6_change_se"] == pytest.approx(0.1 / 3**0.5)
@@ -184,7 +184,7 @@ def test_bench_seeds_option():
 
 
 def test_tuning_objects_are_never_evaluation_objects():
-    from evograsp.benchmarks.evolution import EVALUATION_SET, TUNING_SET
+    from evograsp.benchmarks.evolution_objects import EVALUATION_SET, TUNING_SET
     from evograsp.objects.procedural import procedural_spec
     from evograsp.synth.sources import evaluation_object
 

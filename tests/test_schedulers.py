@@ -70,6 +70,27 @@ def test_timesteps_run_evenly_down_from_the_noisiest_and_the_walk_ends_clean(kin
             sch.set_timesteps(bad)
 
 
+@pytest.mark.parametrize("kind", SCHEDULERS)
+def test_given_timesteps_are_walked_as_given_and_anything_but_descending_training_timesteps_is_refused(kind):
+    # diffusers' custom timesteps: how a recorded trajectory's steps are replayed (hpo.scoring)
+    sch = SCHEDULERS[kind]()
+    for given in ([99, 74, 49, 24], torch.tensor([90, 30, 5]), [0]):
+        sch.set_timesteps(timesteps=given)
+        ts = torch.as_tensor(given).tolist()
+        assert sch.timesteps.dtype == torch.long and sch.timesteps.tolist() == ts
+        assert [sch.previous(t) for t in ts] == ts[1:] + [-1]
+    x, eps = torch.randn(4, 33), torch.randn(4, 33)
+    sch.set_timesteps(timesteps=[99, 49])
+    stepped = sch.step(eps, 99, x, noise=torch.zeros(4, 33)).prev_sample
+    sch.set_timesteps(timesteps=[99, 49, 24])  # the step goes to the next given timestep, whatever the count
+    assert torch.equal(stepped, sch.step(eps, 99, x, noise=torch.zeros(4, 33)).prev_sample)
+    for bad in ([], [24, 49], [49, 49], [T, 10], [10, -1], [9.0, 3.0], [[9, 3]]):
+        with pytest.raises(ValueError):
+            sch.set_timesteps(timesteps=bad)
+    with pytest.raises(ValueError, match="not both"):
+        sch.set_timesteps(4, timesteps=[99, 49])
+
+
 @pytest.mark.parametrize("steps", [T, 10, 4])
 def test_a_ddpm_step_takes_data_noised_to_t_to_data_noised_to_the_next_timestep(steps):
     # With x0 known, the step must sample the posterior q(x_s | x_t, x0): a draw of q(x_t | x0) then comes

@@ -63,6 +63,35 @@ def plot_hyper(data: dict, path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def plot_seed_curve(data: dict, path: Path) -> Path:
+    """Held-out Suc.6 per round: the mean over seeds with its standard error as error bars, each seed thin."""
+    fig, ax = _plt().subplots(figsize=(5.5, 3.6))
+    for v in data.get("per_seed", {}).values():
+        ax.plot(range(len(v["suc6"])), v["suc6"], color="0.75", lw=0.8)
+    suc = data["suc6"]
+    ax.errorbar(range(len(suc)), suc, yerr=data.get("suc6_se"), fmt="o-", capsize=3, lw=2, label="mean ± SE")
+    ax.set_xlabel("round")
+    ax.set_ylabel("held-out Suc.6")
+    gains = ", ".join(f"{g:+.3f}" for g in data.get("suc6_gain_per_seed", []))
+    ax.set_title(f"{data['benchmark']}: {len(data.get('seeds', [0]))} seed(s), gains {gains}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
+
+
+def plot_curves(curves: dict[str, list[float]], ylabel: str, path: Path) -> Path:
+    """Curves per round on one axis; a flat one (a line to compare against) dashed."""
+    fig, ax = _plt().subplots(figsize=(5.5, 3.6))
+    for label, ys in curves.items():
+        flat = len(set(ys)) == 1 and len(ys) > 1
+        ax.plot(range(len(ys)), ys, "--" if flat else "o-", label=label)
+    ax.set_xlabel("round")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
+
+
 #: region.png is drawn by the benchmark itself (two curves on one axis)
 PLOTTERS = {
     "table1": plot_methods,

@@ -11,7 +11,16 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from evograsp.benchmarks import evolution, generalization, generation
+from evograsp.benchmarks import (
+    degraded,
+    evolution_curve,
+    generalization,
+    generation,
+    hyper,
+    region,
+    round_timing,
+)
+from evograsp.benchmarks import evolution_objects as object_sets  # run() has an option of that name
 from evograsp.benchmarks.common import machine, multidex_test_objects, portable, protocol_version
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
@@ -95,7 +104,7 @@ def run(
 ) -> dict:
     """``evolution_seeds``: the seeds of the evolution, degraded and region benchmarks (None: the one
     ``evolution_seed``); ``evolution_objects``: their object set
-    (:data:`~evograsp.benchmarks.evolution.OBJECT_SETS`; ``evaluation`` by default, ``tuning`` for
+    (:data:`~evograsp.benchmarks.evolution_objects.OBJECT_SETS`; ``evaluation`` by default, ``tuning`` for
     choosing settings, ``multidex`` the six MultiDex test objects of the benchmarks before 2026-12-16)."""
     out = Path(out)
     sz = Sizes.of(quick)
@@ -107,7 +116,7 @@ def run(
     elif not set(only) & {"evolution", "degraded", "region"}:
         evo_objs = []  # loaded only for the benchmarks that evolve on them
     else:
-        evo_objs = evolution.evolution_objects(
+        evo_objs = object_sets.evolution_objects(
             evolution_objects, root, dexgraspnet_root, limit=min(EVOLUTION_OBJECTS, sz.objects or EVOLUTION_OBJECTS)
         )
     seeds = list(evolution_seeds) if evolution_seeds else None
@@ -156,11 +165,11 @@ def run(
         elif name == "steps":
             done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
         elif name == "evolution":
-            done[name] = evolution.evolution_curve(
+            done[name] = evolution_curve.evolution_curve(
                 models.cm, evo_objs, out, evo_cfg, workers=workers, protocol=protocol, **evo_kw
             )
         elif name == "degraded" and models.cm_degraded:
-            done[name] = evolution.evolution_curve(
+            done[name] = evolution_curve.evolution_curve(
                 models.cm_degraded,
                 evo_objs,
                 out,
@@ -173,8 +182,8 @@ def run(
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
             base = (
                 done.get("evolution")
-                or evolution.stored_curve(out, "evolution", evo_cfg, evo_objs, protocol, seeds)
-                or evolution.evolution_curve(
+                or evolution_curve.stored_curve(out, "evolution", evo_cfg, evo_objs, protocol, seeds)
+                or evolution_curve.evolution_curve(
                     models.cm,
                     evo_objs,
                     out,
@@ -184,9 +193,9 @@ def run(
                     **evo_kw,
                 )
             )
-            done[name] = evolution.compare_degraded(done[name], base, out)
+            done[name] = degraded.compare_degraded(done[name], base, out)
         elif name == "region":
-            done[name] = evolution.region_benchmark(
+            done[name] = region.region_benchmark(
                 models.cm,
                 evo_objs[:2] if not quick else evo_objs[:1],
                 out,
@@ -197,7 +206,7 @@ def run(
             )
         elif name == "hyper":
             base = replace(evo_cfg, rounds=sz.hyper_rounds)
-            done[name] = evolution.hyperparameter_table(
+            done[name] = hyper.hyperparameter_table(
                 models.cm,
                 hyper_objects(objs, sz.hyper_objects, done, out),
                 out,
@@ -206,7 +215,7 @@ def run(
                 protocol=protocol,
             )
         elif name == "round_timing":
-            done[name] = evolution.round_timing(models.cm, objs[0], out, protocol=protocol)
+            done[name] = round_timing.round_timing(models.cm, objs[0], out, protocol=protocol)
         elif name == "cross_dataset" and dexgraspnet_root:
             done[name] = generation.cross_dataset(
                 models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol

@@ -169,7 +169,7 @@ def bench(
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {', '.join(suite.BENCHMARKS)}")
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
     check_writable(out, "--out", folder=True)
-    from evograsp.benchmarks.evolution import OBJECT_SETS
+    from evograsp.benchmarks.evolution_objects import OBJECT_SETS
 
     seeds = _seeds(evolution_seeds, evolution_seed, quick)
     if evolution_objects not in OBJECT_SETS:

@@ -1,6 +1,6 @@
-"""The files of one evolution run, and the rule that a run resumes only with its own settings.
+"""The files of one evolution run, a folder that resumes only with its own settings (:mod:`evograsp.resumable`).
 
-``<out>/evolve_config.json`` — the settings the run was started with;
+``<out>/evolve_config.json`` — the settings the run was started with (more rounds may be asked for);
 ``<out>/evolve.jsonl`` — one record per round (round 0: the starting model's held-out evaluation);
 ``<out>/rounds/round_XXX/`` — per finished round: the adapter (peft format), the optimiser state, the
 labelled batch (``batch.safetensors``, replayed by later rounds), the round's record and the loop state
@@ -9,7 +9,6 @@ labelled batch (``batch.safetensors``, replayed by later rounds), the round's re
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -18,7 +17,8 @@ import torch
 from evograsp.errors import InputError
 from evograsp.hpo.batch import Batch
 from evograsp.jsonio import append_jsonl, dumps, read_json, read_jsonl
-from evograsp.paths import FolderLock, atomic_write_text
+from evograsp.paths import atomic_write_text
+from evograsp.resumable import ResumableFolder
 
 SETTINGS = "evolve_config.json"
 LOG = "evolve.jsonl"
@@ -34,19 +34,13 @@ def round_path(run_dir: str | Path, r: int) -> Path:
     return Path(run_dir) / "rounds" / f"round_{r:03d}"
 
 
-class RunFolder:
+class RunFolder(ResumableFolder):
+    """An evolution run's folder: resumed only with the settings it was started with (more rounds
+    allowed), otherwise the rounds already here would silently mix into a run of another configuration."""
+
     def __init__(self, path: str | Path):
-        self.path = Path(path)
+        super().__init__(path, SETTINGS, holds="a run", ignore=("rounds",))
         self.log = self.path / LOG
-        self._lock = FolderLock(self.path)
-
-    def lock(self) -> None:
-        """Hold the folder's lock for this object's life (see :class:`~evograsp.paths.FolderLock`):
-        two processes never run rounds into one folder."""
-        self._lock.acquire()
-
-    def unlock(self) -> None:
-        self._lock.release()
 
     def damaged(self, where: Path, e: Exception) -> InputError:
         """The one-line error for resume state that cannot be read."""
@@ -84,29 +78,6 @@ class RunFolder:
     def started(self) -> bool:
         """Whether a run is here: a finished round, or only round 0's evaluation in the log."""
         return self.last_round() is not None or self.log.is_file()
-
-    def check_settings(self, settings: dict) -> None:
-        """A run resumes only with the settings it was started with (more rounds allowed): otherwise the
-        rounds already here would silently mix into a run of another configuration."""
-        path = self.path / SETTINGS
-        if not path.is_file():
-            return
-        stored, now = read_json(path), json.loads(dumps(settings))  # as it would read back
-        if not isinstance(stored, dict):
-            raise InputError(f"{path}: not a settings record; start over with another --out")
-        # a setting the stored record lacks (a run older than that setting) cannot be compared
-        differ = [k for k in sorted(stored) if k != "rounds" and k in now and stored[k] != now[k]]
-        if differ:
-            shown = ", ".join(f"{k} {stored[k]!r} → {now[k]!r}" for k in differ[:3])
-            raise InputError(
-                f"{self.path} holds a run with other settings ({shown}{', …' if len(differ) > 3 else ''}): "
-                "resume it with the same options or choose another --out"
-            )
-
-    def write_settings(self, settings: dict) -> None:
-        self.path.mkdir(parents=True, exist_ok=True)
-        self.lock()
-        atomic_write_text(self.path / SETTINGS, dumps(settings, indent=2))
 
     def replayed(self, r: int, replay: int, steps: int) -> list[Batch]:
         """The labelled batches of the ``replay`` rounds before r saved here (same K only)."""

@@ -41,7 +41,7 @@ def _consistency_estimate(
     consistency estimate of the final grasp; the step's mean is √ᾱ_s f."""
     cfg = model.model.config
     sch = ConsistencyScheduler(cfg.schedule, cfg.consistency)
-    sch.timesteps = torch.tensor(timesteps)
+    sch.set_timesteps(timesteps=timesteps)
     t, s = timesteps[step], timesteps[step + 1]
     x_t = trajectory[step]
     tt = torch.full((len(x_t),), t, dtype=torch.long)

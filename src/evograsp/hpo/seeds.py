@@ -1,9 +1,9 @@
 """Every seed of an evolution run, from one place.
 
-A seed is numpy's ``SeedSequence`` hash of (root, draw, round): each kind of draw (:class:`Draw`) and
-each round gets a stream of its own, so no two draws of a run, nor of two runs with different seeds,
-share a seed. (The arithmetic this replaces, ``seed * 7 + r`` and the like, gave run seed 1's round 1
-the seed of run seed 0's round 8.)
+A seed is numpy's ``SeedSequence`` hash of (root, draw, round) (:func:`evograsp.seeds.stream_seed`): each
+kind of draw (:class:`Draw`) and each round gets a stream of its own, so no two draws of a run, nor of two
+runs with different seeds, share a seed. (The arithmetic this replaces, ``seed * 7 + r`` and the like, gave
+run seed 1's round 1 the seed of run seed 0's round 8.)
 
 The held-out sample's root is :data:`HELD_OUT_SEED`, never the run's seed: every run, whatever its
 ``--seed``, is judged on the same held-out grasps; with ``EvolveConfig.eval_reseed`` each round on
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-import numpy as np
+from evograsp.seeds import stream_seed
 
 #: the held-out sample's seed: the same for every run and (unless ``eval_reseed``) every round. Its value
 #: is the one the held-out sample has always had, so the starting models' round-0 numbers stay comparable.
@@ -36,8 +36,7 @@ def seed_for(root: int, draw: Draw, round_: int = 0) -> int:
     fits a torch generator and a SQLite integer (the labelling store records proposal seeds)."""
     if root < 0 or round_ < 0:
         raise ValueError(f"seeds derive from non-negative roots and rounds, got {root} and {round_}")
-    state = np.random.SeedSequence(entropy=root, spawn_key=(int(draw), round_)).generate_state(1, np.uint64)
-    return int(state[0]) >> 1
+    return stream_seed(root, int(draw), round_)
 
 
 def held_out_seed(r: int, reseed: bool = False) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -45,6 +46,40 @@ class NoiseSchedule:
         self.alphas_cumprod = torch.cumprod(1 - self.betas, 0)
         self.num_train_timesteps = cfg.num_train_timesteps
         self.timesteps = torch.arange(cfg.num_train_timesteps - 1, -1, -1)
+
+    def set_timesteps(
+        self, num_inference_steps: int | None = None, *, timesteps: Sequence[int] | torch.Tensor | None = None
+    ) -> None:
+        """The sampling timesteps, as diffusers sets them: ``num_inference_steps`` spaced as this scheduler
+        spaces them, or the given ``timesteps`` (diffusers' custom timesteps: strictly descending training
+        timesteps, e.g. those a recorded trajectory was sampled at)."""
+        T = self.num_train_timesteps
+        if timesteps is not None:
+            if num_inference_steps is not None:
+                raise ValueError("pass num_inference_steps or timesteps, not both")
+            ts = torch.as_tensor(timesteps)
+            if ts.ndim != 1 or len(ts) == 0 or ts.is_floating_point() or ts.dtype == torch.bool:
+                raise ValueError(f"timesteps must be a non-empty sequence of integers, got {timesteps!r}")
+            ts = ts.long()
+            if bool((ts[1:] >= ts[:-1]).any()) or int(ts[-1]) < 0 or int(ts[0]) >= T:
+                raise ValueError(f"timesteps must be strictly descending, within 0..{T - 1}, got {ts.tolist()}")
+            self.timesteps = ts
+            return
+        n = self._default_inference_steps() if num_inference_steps is None else num_inference_steps
+        if n is None:
+            raise ValueError("pass num_inference_steps or timesteps")
+        if not 1 <= n <= T:
+            raise ValueError(f"num_inference_steps must be in 1..{T}")
+        self.timesteps = self._spaced_timesteps(n)
+
+    def _default_inference_steps(self) -> int | None:
+        """The steps when :meth:`set_timesteps` is given neither a number nor timesteps (None: one is needed)."""
+        return None
+
+    def _spaced_timesteps(self, n: int) -> torch.Tensor:
+        """``n`` timesteps evenly strided from the noisiest down to 0, descending."""
+        T = self.num_train_timesteps
+        return torch.linspace(T - 1, 0, n).round().long().unique_consecutive()
 
     def alpha_bar(self, t: torch.Tensor | int, like: torch.Tensor) -> torch.Tensor:
         """ᾱ_t broadcastable against ``like`` (B, D); t = -1 means the clean sample (ᾱ = 1)."""

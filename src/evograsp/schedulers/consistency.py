@@ -29,15 +29,14 @@ class ConsistencyScheduler(NoiseSchedule):
         self.timestep_scaling = consistency.timestep_scaling
         self.set_timesteps(4)
 
-    def set_timesteps(self, num_inference_steps: int) -> None:
+    def _spaced_timesteps(self, n: int) -> torch.Tensor:
+        """The anchors' timesteps where they have ``n`` steps, else strided by T // n from the noisiest."""
         T = self.num_train_timesteps
-        if T == 100 and num_inference_steps in ANCHOR_TIMESTEPS:
-            ts = ANCHOR_TIMESTEPS[num_inference_steps]
+        if T == 100 and n in ANCHOR_TIMESTEPS:
+            ts = ANCHOR_TIMESTEPS[n]
         else:
-            if not 1 <= num_inference_steps <= T:
-                raise ValueError(f"num_inference_steps must be in 1..{T}")
-            ts = [int(T - 1 - i * (T // num_inference_steps)) for i in range(num_inference_steps)]
-        self.timesteps = torch.tensor(ts, dtype=torch.long)
+            ts = [int(T - 1 - i * (T // n)) for i in range(n)]
+        return torch.tensor(ts, dtype=torch.long)
 
     def boundary_scalings(self, t, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         t = torch.as_tensor(t, dtype=like.dtype)

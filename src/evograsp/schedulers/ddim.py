@@ -12,12 +12,6 @@ class DDIMScheduler(NoiseSchedule):
         super().__init__(cfg)
         self.eta = eta
 
-    def set_timesteps(self, num_inference_steps: int) -> None:
-        T = self.num_train_timesteps
-        if not 1 <= num_inference_steps <= T:
-            raise ValueError(f"num_inference_steps must be in 1..{T}")
-        self.timesteps = torch.linspace(T - 1, 0, num_inference_steps).round().long().unique_consecutive()
-
     def step_to(
         self, model_output: torch.Tensor, t, s, x_t: torch.Tensor, noise: torch.Tensor | None = None
     ) -> StepOutput:

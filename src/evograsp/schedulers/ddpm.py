@@ -8,13 +8,8 @@ from evograsp.schedulers.base import NoiseSchedule, StepOutput
 
 
 class DDPMScheduler(NoiseSchedule):
-    def set_timesteps(self, num_inference_steps: int | None = None) -> None:
-        """Evenly strided timesteps, descending (default: all training timesteps)."""
-        T = self.num_train_timesteps
-        n = T if num_inference_steps is None else num_inference_steps
-        if not 1 <= n <= T:
-            raise ValueError(f"num_inference_steps must be in 1..{T}")
-        self.timesteps = torch.linspace(T - 1, 0, n).round().long().unique_consecutive()
+    def _default_inference_steps(self) -> int:
+        return self.num_train_timesteps  # every training timestep: the full ancestral chain
 
     def step(
         self,

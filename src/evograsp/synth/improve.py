@@ -17,20 +17,21 @@ trainings from their checkpoints, a finished evaluation is read back, not rerun.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from evograsp.errors import InputError
 from evograsp.jsonio import JsonConfig, read_json, write_json
-from evograsp.paths import FolderLock
+from evograsp.resumable import ResumableFolder
 from evograsp.sim.protocol import DEFAULT_PROTOCOL
 from evograsp.synth.engine import GRASPS_FILE, SynthConfig, synthesize
 from evograsp.synth.sources import SynthObject, procedural_objects
 
 #: an evaluation: (consistency model folder, teacher model folder, output folder) → result dict
 Evaluate = Callable[[str, str, Path], dict]
+#: the settings of a run folder's rounds
+CONFIG_FILE = "improve_config.json"
 
 
 @dataclass(frozen=True)
@@ -113,17 +114,26 @@ def self_improve(
     synth_model = cm or ""  # the engine's name for the shipped model
     teacher = str(teacher or shipped_model_path("teacher"))
     cm = str(cm or shipped_model_path("consistency"))
-    out = Path(out)
-    path = out / "improve_config.json"
     # more (or fewer) rounds continue the same run; any other setting would mix two runs
-    if path.exists() and dataclasses.replace(ImproveConfig.from_dict(read_json(path)), rounds=cfg.rounds) != cfg:
-        raise InputError(f"{out} holds self-improvement rounds with other settings: use another --out")
-    with FolderLock(out, "self-improvement folder"):  # two processes never run rounds into one folder
-        return _rounds(out, cfg, teacher, cm, synth_model, meshes, evaluate, workers, backend, path)
+    folder = ResumableFolder(
+        out,
+        CONFIG_FILE,
+        holds="self-improvement rounds",
+        hint="use another --out",
+        ignore=("rounds",),
+        read=lambda stored: ImproveConfig.from_dict(stored).to_dict(),
+        lock_what="self-improvement folder",
+    )
+    folder.check_settings(cfg.to_dict())
+    with folder:  # two processes never run rounds into one folder
+        return _rounds(folder, cfg, teacher, cm, synth_model, meshes, evaluate, workers, backend)
 
 
-def _rounds(out: Path, cfg, teacher: str, cm: str, synth_model: str, meshes, evaluate, workers, backend, path) -> dict:
-    cfg.save(path)
+def _rounds(
+    folder: ResumableFolder, cfg, teacher: str, cm: str, synth_model: str, meshes, evaluate, workers, backend
+) -> dict:
+    out = folder.path
+    folder.write_settings(cfg.to_dict())
     curve = [_evaluated(evaluate, cm, teacher, out / "round0" / "eval", 0)]
     kept_files: list[str] = []
     for r in range(1, cfg.rounds + 1):
