@@ -8,7 +8,9 @@ import typer
 
 from evograsp.errors import InputError
 
-EXPORT_FORMATS = ("dexgraspbench",)
+#: dexgraspbench writes a folder; json and npz (robot trajectories, sim/trajectory.py) write one file
+EXPORT_FORMATS = ("dexgraspbench", "json", "npz")
+FILE_FORMATS = ("json", "npz")
 
 
 def register(app: typer.Typer) -> None:
@@ -21,13 +23,25 @@ def export(
         "dexgraspbench",
         "--format",
         help="dexgraspbench: DexGraspBench's grasp folder (<object>/scaleXXX_pose000/<i>.npy) with its pre-grasp "
-        "and squeeze, for its task=eval",
+        "and squeeze, for its task=eval; json: one object's grasps as robot trajectories (pre-grasp, grasp, "
+        "squeeze with their times, shaped like ROS JointTrajectory; docs/FORMAT.md); npz: the same as arrays",
     ),
-    out: Path = typer.Option(..., "--out", help="folder to write (new or empty)", show_default=False),
+    out: Path = typer.Option(
+        ...,
+        "--out",
+        help="folder to write (new or empty) for dexgraspbench; new file for json, npz",
+        show_default=False,
+    ),
     protocol: str | None = typer.Option(
         None,
         "--protocol",
         help="the protocol whose pre-grasp and squeeze a grasp without its own gets (default: the current one)",
+        show_default=False,
+    ),
+    object_name: str | None = typer.Option(
+        None,
+        "--object",
+        help="json, npz: the object whose grasps to write (needed when the file holds several)",
         show_default=False,
     ),
 ) -> None:
@@ -35,14 +49,32 @@ def export(
     from evograsp.data import GraspSet
     from evograsp.paths import check_writable
     from evograsp.sim import get_protocol
-    from evograsp.sim.export import export_dexgraspbench
 
     if format not in EXPORT_FORMATS:
         raise InputError(f"unknown export format '{format}' (use one of {', '.join(EXPORT_FORMATS)})")
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise InputError(f"{out} exists and is not an empty folder: export into a new one")
-    check_writable(out, "--out", folder=True)
+    if format in FILE_FORMATS:
+        if out.exists():
+            raise InputError(f"{out} exists: export --format {format} writes a new file")
+        check_writable(out, "--out")
+    else:
+        if object_name is not None:
+            formats = " or ".join(FILE_FORMATS)
+            raise InputError(f"--object is for --format {formats}; dexgraspbench writes every object")
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):
+            raise InputError(f"{out} exists and is not an empty folder: export into a new one")
+        check_writable(out, "--out", folder=True)
     proto = get_protocol(protocol)
     data = GraspSet.load(grasps)
+    if format in FILE_FORMATS:
+        from evograsp.sim.trajectory import export_trajectories
+
+        traj = export_trajectories(data, out, format, proto, object_name)
+        print(
+            f"wrote {len(traj)} trajectories of {traj.object_name} ({', '.join(traj.point_names)} at "
+            f"{', '.join(f'{t:g}' for t in traj.time_from_start)} s; {traj.waypoints}) to {out}"
+        )
+        return
+    from evograsp.sim.export import export_dexgraspbench
+
     index = export_dexgraspbench(data, out, proto)
     print(f"wrote {len(index['grasps'])} grasps to {out} ({index['waypoints']}); index: {out / 'index.json'}")

@@ -246,7 +246,7 @@ class _Prepared:
     volume: float = float("nan")
 
 
-def _valid_poses(poses: torch.Tensor) -> torch.Tensor:
+def valid_poses(poses: torch.Tensor) -> torch.Tensor:
     finite = torch.isfinite(poses).all(1)
     a1, a2 = poses[:, 3:6], poses[:, 6:9]
     ok = (a1.norm(dim=1) > MIN_ROT6D) & (a2.norm(dim=1) > MIN_ROT6D)
@@ -273,7 +273,7 @@ def _object_name(obj) -> str:
 
 
 @contextlib.contextmanager
-def _one_thread():
+def one_thread():
     """Torch on one thread while preparing: the batches are small, so threads buy nothing, and a
     fixed thread count keeps the reductions (squeeze gradients, penetration) bit-identical on any
     machine."""
@@ -303,7 +303,7 @@ def _prepare(
         raise InputError(f"grasp poses must have shape (N, {hand.pose_dim}), got {tuple(poses.shape)}")
     poses = poses.detach().to(torch.float64).cpu()
     n = len(poses)
-    valid = _valid_poses(poses)
+    valid = valid_poses(poses)
     good = poses[valid].clone()
     q = good[:, 9:].clone()
     qc = hand.clamp_joints(q)
@@ -323,7 +323,7 @@ def _prepare(
     prep.pen[prep.valid] = _penetration(hand, good, g.sdf)
     staged = protocol.execution == "staged"
     if staged:
-        pre, sq = _staged(hand, good, g.sdf, protocol, given, valid)
+        pre, sq = executed_waypoints(hand, good, g.sdf, protocol, given, valid)
         if protocol.rigid_wrist:
             good, pre, sq = fold_wrist(hand, good), fold_wrist(hand, pre), fold_wrist(hand, sq)
         prep.waypoints = (pre, good, sq)
@@ -382,7 +382,7 @@ def _prepare(
     return prep
 
 
-def _staged(hand, good: torch.Tensor, sdf, protocol: Protocol, given: tuple | None, valid: torch.Tensor):
+def executed_waypoints(hand, good: torch.Tensor, sdf, protocol: Protocol, given: tuple | None, valid: torch.Tensor):
     """The pre-grasp and squeeze poses of the valid grasps: the grasp's own (``given``, all N) or the rule's.
 
     A given pre-grasp is a state, clamped to the joint limits like the grasp; a given squeeze is a servo
@@ -450,7 +450,7 @@ def _run(
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
     t0 = time.perf_counter()
-    with _one_thread():
+    with one_thread():
         preps = [_prepare(k, it[0], it[1], protocol, desc, *it[2:]) for k, it in enumerate(items)]
     batches = [ShakeBatch.empty(p.n) for p in preps]
     seconds = [0.0] * len(preps)
