@@ -27,7 +27,10 @@ two), not by ``evograsp.sim``. What it does, and where it differs from the judge
   what the closing moved it and what the lift let slip both count. The judge instead pushes the weightless
   object with 1 N along ±x, ±y, ±z for 2 s each from the same closed hand and needs all six, measured from
   where it stood before the execution; the lift is its −z push alone (a 100 g object weighs 0.98 N), plus
-  the lift's acceleration. The judge's admissibility gate (the grasp's hand ≤ 5 mm inside the object on the
+  the lift's acceleration. On a table (the file's ``table``, written by ``evograsp export`` from a grasp file
+  made with ``--table``): a static plane at its height (normal +z) under the object, which has its weight from
+  the start and rests on the plane, as the judge's tabletop protocol (v3-table) has it, and the trajectory's
+  own ``lift`` point is played. The judge's admissibility gate (the grasp's hand ≤ 5 mm inside the object on the
   SDF) is not repeated: the agreement is also reported without the grasps only that gate failed.
 
 ``--protocol`` (default: each trajectory's own) gives the physical constants shared with the judge:
@@ -157,6 +160,15 @@ class Replay:
             g = body.add_geom(name=f"replay_part{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name)
             g.friction, g.condim, g.contype, g.conaffinity = friction, 4, 1, 1
             g.density = p.density
+        self.table = None
+        if doc.get("table") is not None:
+            # never above the convex pieces' lowest vertex (they may reach a fraction of a mm under the mesh):
+            # the object starts resting on the plane, not sunk into it
+            lowest = min(float(np.asarray(v)[:, 2].min()) for v, _ in obj.convex_parts)
+            self.table = min(float(doc["table"]["height"]), lowest)
+            plane = spec.worldbody.add_geom(name="replay_table", type=mujoco.mjtGeom.mjGEOM_PLANE)
+            plane.pos, plane.size = [0.0, 0.0, self.table], [0.0, 0.0, 0.01]
+            plane.friction, plane.condim, plane.contype, plane.conaffinity = friction, 4, 1, 1
         self.model = model = spec.compile()
         self.data = mujoco.MjData(model)
         self.obj = model.body("replay_object").id
@@ -267,11 +279,12 @@ class Replay:
         rec = {"index": int(grasp["index"]), "start_depth_mm": 1e3 * self._depth()}
         if rec["start_depth_mm"] > START_DEPTH * 1e3:
             return dict(rec, held=False, reason=f"starts inside the object ({rec['start_depth_mm']:.1f} mm)")
-        m.body_gravcomp[self.obj] = 1.0  # weightless while the hand takes it, as the judge's object is
+        # weightless while the hand takes it, as the judge's free-floating object is; on a table it rests there
+        m.body_gravcomp[self.obj] = 1.0 if self.table is None else 0.0
         t_exec = execution[-1]["time_from_start"]
         ok = self._play(execution, execution[0]["time_from_start"], t_exec)
         closed = self._in_hand()
-        ok = ok and self._weigh()
+        ok = ok and (self.table is not None or self._weigh())
         t_lift = lifting[-1]["time_from_start"]
         ok = ok and self._play(lifting, t_exec, t_lift, smooth=True)
         ok = ok and self._play(lifting[-1:], t_lift, t_lift + HOLD_TIME)

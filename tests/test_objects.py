@@ -15,7 +15,7 @@ from evograsp.objects import load_object, object_from_mesh
 from evograsp.objects import object as object_module
 from evograsp.objects.mesh import load_mesh
 from evograsp.objects.sampling import farthest_point_sampling, surface_point_cloud
-from evograsp.objects.sdf import SDFGrid, exact_sdf, grid_sdf
+from evograsp.objects.sdf import COLLISION_BAND, SDFGrid, exact_sdf, grid_sdf, pieces_distance
 
 
 @pytest.fixture()
@@ -302,3 +302,39 @@ def test_convex_parts_of_a_convex_and_a_concave_object(private_cache, monkeypatc
     )
     again = object_from_mesh(l_prism(), "L")
     assert [len(v) for v, _ in again.convex_parts] == [len(v) for v, _ in parts]
+
+
+# --- the object as the simulator collides it ----------------------------------------------------------
+
+
+def test_pieces_distance_is_exact_inside_and_a_lower_bound_outside():
+    piece = trimesh.creation.box((0.02, 0.04, 0.06))
+    inverted = (piece.vertices, piece.faces[:, ::-1].copy())  # any winding: planes are oriented outward
+    pts = np.random.default_rng(0).uniform(-0.05, 0.05, (400, 3))
+    truth = exact_sdf(piece, pts)
+    for v, f in [(piece.vertices, piece.faces), inverted]:
+        d = pieces_distance([(v, f)], torch.tensor(pts)).numpy()
+        assert np.allclose(d[truth < 0], truth[truth < 0], atol=1e-9)
+        assert (d[truth >= 0] <= truth[truth >= 0] + 1e-9).all()
+    # two pieces: the union's distance, the lesser of the two
+    other = trimesh.creation.box((0.02, 0.02, 0.02))
+    other.apply_translation((0.03, 0, 0))
+    both = pieces_distance([(piece.vertices, piece.faces), (other.vertices, other.faces)], torch.tensor([[0.03, 0, 0]]))
+    assert both.item() == pytest.approx(-0.01)
+
+
+def test_collision_sdf_adds_the_convex_pieces_to_the_mesh(private_cache):
+    # an L whose convex pieces are replaced by its hull, which bridges the notch: a point in the notch
+    # is outside the mesh but inside what the simulator would collide
+    obj = object_from_mesh(l_prism(), "L")
+    hull = obj.mesh.convex_hull
+    obj._parts = [(np.asarray(hull.vertices), np.asarray(hull.faces))]
+    notch = torch.as_tensor(obj.mesh.bounds[0] + [0.035, 0.035, 0.01], dtype=torch.float32)[None]
+    assert obj.collision_sdf(notch).item() < 0 < obj.sdf(notch).item()
+    assert (obj.collision_sdf.values <= obj.sdf.values).all()  # never farther than the mesh
+    far = obj.sdf.values >= COLLISION_BAND
+    assert torch.equal(obj.collision_sdf.values[far], obj.sdf.values[far])
+    # built once: read back from the cache, same values
+    again = object_from_mesh(l_prism(), "L")
+    again._parts = obj._parts
+    assert torch.equal(again.collision_sdf.values, obj.collision_sdf.values)

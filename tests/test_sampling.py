@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 import trimesh
@@ -107,3 +108,23 @@ def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
         assert torch.equal(best.trajectory[:, 3 * k : 3 * k + 3], every.trajectory[:, keep])
     with pytest.raises(InputError, match="oversample"):
         GraspSampler(model, oversample=0)
+
+
+def test_projection_and_ranking_push_out_of_the_object_as_the_simulator_collides_it():
+    from evograsp.objects.sdf import SDFBank
+    from evograsp.sampling.projection import project_out, rank_key
+
+    obj = _obj()
+    # convex pieces 5 mm proud of the mesh on every side: the simulator would collide this larger box
+    big = trimesh.creation.box(obj.mesh.extents + 0.01)
+    big.apply_translation(obj.mesh.bounding_box.centroid)
+    obj._parts = [(np.asarray(big.vertices), np.asarray(big.faces))]
+    model = tiny_model("consistency")
+    raw = GraspSampler(model).sample(obj, 4, steps=2, seed=3)
+    out = GraspSampler(model, project_steps=5, oversample=2).sample(obj, 2, steps=2, seed=3)
+    drawn = GraspSampler(model, project_steps=5).sample(obj, 4, steps=2, seed=3)
+    collision = SDFBank([obj.collision_sdf]).bind(raw.obj_index)
+    assert torch.equal(drawn.poses, project_out(load_hand(), raw.poses, collision, 5))
+    assert (obj.collision_sdf.values < obj.sdf.values - 0.004).any()  # the pieces' box, not the mesh
+    keep = torch.argsort(rank_key(load_hand(), drawn.poses, collision), stable=True)[:2]
+    assert torch.equal(out.poses, drawn.poses[keep])

@@ -31,10 +31,24 @@ def eval_grasps(
         None, "--protocol", help="protocol version (default: the current one; see docs/EVAL.md)", show_default=False
     ),
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
+    table: bool | None = typer.Option(
+        None,
+        "--table/--no-table",
+        help="judge on a table under each object: the protocol's tabletop variant (v3 → v3-table: the object rests "
+        "on it, the hand executes and lifts 10 cm), or free-floating; default: as the grasp file records",
+        show_default=False,
+    ),
+    table_height: float | None = typer.Option(
+        None,
+        "--table-height",
+        help="with --table: its height in the object frame, m (default: each mesh's lowest vertex)",
+        show_default=False,
+    ),
 ) -> None:
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""
     from evograsp.console import print_table, write_json
     from evograsp.data import load_dataset
+    from evograsp.data.table import resolve_table
     from evograsp.paths import check_writable
     from evograsp.sim import evaluate_set, get_protocol
 
@@ -44,6 +58,8 @@ def eval_grasps(
         raise InputError("--format needs --root (the dataset folder)")
     if limit is not None and limit < 1:
         raise InputError(f"--limit must be at least 1, got {limit}")
+    if table_height is not None and not table:
+        raise InputError("--table-height needs --table")
     proto = get_protocol(protocol)
     if json_out is not None:
         check_writable(json_out, "--json")
@@ -53,7 +69,11 @@ def eval_grasps(
     else:
         data = load_dataset(format, root, split=split, limit=limit)
         source = f"{format}:{root} ({split})"
-    res = evaluate_set(data, protocol=proto, workers=workers, backend=backend)
+    tab = resolve_table(data.info, table, table_height)
+    if tab is None:
+        data.info.pop("table", None)  # --no-table: free-floating, whatever the file records
+    res = evaluate_set(data, protocol=proto, workers=workers, backend=backend, table=tab)
+    proto = res.protocol  # with a table: the tabletop variant
     summary = res.summary()
 
     cols = ["object", "grasps", "Suc.6", "Suc.1", "Pen. mm", "Pen. ok mm", "diversity", "contacts", "drift mm", "note"]
@@ -66,7 +86,12 @@ def eval_grasps(
     rows.append(row("ALL", summary))
     print_table(cols, rows, title=f"shake test {proto.version}: {summary['num_grasps']} grasps of {source}")
     dirs = summary["directions"]
-    print("per direction: " + "  ".join(f"{k} {v:.3f}" for k, v in dirs.items()))
+    if proto.tabletop:
+        heights = ", ".join(f"{n} z = {r.table:.4f} m" for n, r in res.objects.items() if r.table is not None)
+        lift = f"lifted {proto.lift_distance * 100:g} cm"
+        print(f"on a table ({heights}): {lift}; hand under it: {summary['under_table']:.3f}")
+    else:
+        print("per direction: " + "  ".join(f"{k} {v:.3f}" for k, v in dirs.items()))
     print(
         f"{summary['grasps_per_s']:.2f} grasps/s on {summary['workers']} workers "
         f"({summary['grasps_per_s_per_worker']:.2f} per worker), {summary['seconds']:.1f} s"

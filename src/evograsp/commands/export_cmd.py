@@ -44,14 +44,32 @@ def export(
         help="json, npz: the object whose grasps to write (needed when the file holds several)",
         show_default=False,
     ),
+    table: bool | None = typer.Option(
+        None,
+        "--table/--no-table",
+        help="json, npz: a table under the object (its height and a lift point after the squeeze; the protocol's "
+        "tabletop variant), or none; default: as the grasp file records",
+        show_default=False,
+    ),
+    table_height: float | None = typer.Option(
+        None,
+        "--table-height",
+        help="with --table: its height in the object frame, m (default: the mesh's lowest vertex)",
+        show_default=False,
+    ),
 ) -> None:
     """Write grasps in another tool's format (the waypoints are the ones the judge executes)."""
     from evograsp.data import GraspSet
+    from evograsp.data.table import resolve_table
     from evograsp.paths import check_writable
     from evograsp.sim import get_protocol
 
     if format not in EXPORT_FORMATS:
         raise InputError(f"unknown export format '{format}' (use one of {', '.join(EXPORT_FORMATS)})")
+    if table_height is not None and not table:
+        raise InputError("--table-height needs --table")
+    if table is not None and format not in FILE_FORMATS:
+        raise InputError(f"--table is for --format {' or '.join(FILE_FORMATS)}; dexgraspbench's folder has no table")
     if format in FILE_FORMATS:
         if out.exists():
             raise InputError(f"{out} exists: export --format {format} writes a new file")
@@ -68,7 +86,10 @@ def export(
     if format in FILE_FORMATS:
         from evograsp.sim.trajectory import export_trajectories
 
-        traj = export_trajectories(data, out, format, proto, object_name)
+        tab = resolve_table(data.info, table, table_height)
+        if tab is None:
+            data.info.pop("table", None)  # --no-table: free-floating, whatever the file records
+        traj = export_trajectories(data, out, format, proto, object_name, tab)
         print(
             f"wrote {len(traj)} trajectories of {traj.object_name} ({', '.join(traj.point_names)} at "
             f"{', '.join(f'{t:g}' for t in traj.time_from_start)} s; {traj.waypoints}) to {out}"

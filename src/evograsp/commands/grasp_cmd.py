@@ -45,28 +45,57 @@ def grasp(
         help="draw this many grasps per grasp written and keep those whose fingers touch the object best "
         "(1: every grasp drawn)",
     ),
+    table: bool = typer.Option(
+        False,
+        "--table",
+        help="a table under the object (normal +z of its frame): the hand stays above it at the pre-grasp, grasp and "
+        "squeeze, grasps that do not are dropped, and the file records it for eval, export and view",
+    ),
+    table_height: float | None = typer.Option(
+        None,
+        "--table-height",
+        help="with --table: its height in the object frame, m (default: the mesh's lowest vertex)",
+        show_default=False,
+    ),
 ) -> None:
+    import torch
+
     from evograsp.bounds import check_draws
     from evograsp.data import GraspSet, ObjectRef
+    from evograsp.data.table import resolve_table
     from evograsp.models.shipped import load_model
     from evograsp.objects import load_object
     from evograsp.paths import check_writable
     from evograsp.sampling import GraspSampler, check_sampling
 
     check_draws(num, oversample)
+    tab = resolve_table({}, table, table_height)
     check_writable(out, "--out")
     refine_steps = 0 if no_guidance else refine  # refinement polishes guided samples only
     net = load_model(model)
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
+    height = tab.height_for(obj) if tab is not None else None
     res = GraspSampler(net, refine_steps=refine_steps, project_steps=project, oversample=oversample).sample(
-        obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver
+        obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver, table=None if tab is None else [height]
     )
+    poses, obj_index, trajectory = res.poses, res.obj_index, res.trajectory.transpose(0, 1).contiguous()
+    extra_info, dropped = {}, 0
+    if tab is not None:
+        import numpy as np
+
+        from evograsp.sim.evaluate import waypoint_table_depth
+
+        # the final check: the hand above the table at every waypoint the judge (and a robot) executes
+        keep = torch.from_numpy(~(np.nan_to_num(waypoint_table_depth(obj, poses, height), nan=np.inf) > 0))
+        dropped = int((~keep).sum())
+        poses, obj_index, trajectory = poses[keep], obj_index[keep], trajectory[keep]
+        extra_info = {"table": tab.to_info(height), "table_dropped": dropped}
     gs = GraspSet(
-        res.poses,
-        res.obj_index,
+        poses,
+        obj_index,
         [ObjectRef(obj.name, str(mesh.resolve()), scale)],
-        {"trajectory": res.trajectory.transpose(0, 1).contiguous()},
+        {"trajectory": trajectory},
         {
             "model": str(model) if model else "shipped:consistency",
             "kind": net.config.kind,
@@ -78,11 +107,17 @@ def grasp(
             "seed": seed,
             "timesteps": res.timesteps,
             "seconds": res.seconds,
+            **extra_info,
         },
     )
     gs.save(out)
     print(
-        f"wrote {num} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
+        f"wrote {len(poses)} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
         f"({net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'}, project {project}"
         + (f", best {num} of {num * oversample})" if oversample > 1 else ")")
     )
+    if tab is not None:
+        print(
+            f"table at z = {height:.4f} m: dropped {dropped} of {num} grasps whose hand went under it "
+            "(at the pre-grasp, grasp or squeeze)"
+        )

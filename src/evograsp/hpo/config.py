@@ -112,7 +112,7 @@ class EvolveConfig:
     #: mean only along the offset that step took, and pushes non-preferred grasps away from where they
     #: went without saying where to go instead; the pull gives them a direction: the nearest success.
     #: 0.2 until 2026-12-18 (the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds
-    #: with it, +3.0 with the paper's loss alone, docs/RESULTS.md); 0.5 since, with the depth tether
+    #: with it, +3.0 with the paper's loss alone, docs/journal/results-v1-v2.md); 0.5 since, with the depth tether
     #: (tuning objects only: docs/EVOLUTION.md "Tuning, 2026-12-18")
     pull: float = 0.5
     #: the pull's targets (:data:`PULL_TARGETS`): the preferred trajectories' final samples, or the poses

@@ -25,6 +25,7 @@ from evograsp.paths import atomic_write_bytes, cache_dir
 
 NUM_POINTS = 2048
 CACHE_VERSION = 2  # 2: exact SDF magnitudes (see objects/sdf.py)
+COLLISION_VERSION = 1  # of collision_sdf's rule (SDFGrid.with_pieces and its band)
 
 
 @dataclass
@@ -41,6 +42,7 @@ class GraspObject:
     source: str = ""
     scale: float = 1.0
     _parts: list | None = field(default=None, repr=False)
+    _collision: SDFGrid | None = field(default=None, repr=False)
 
     @property
     def convex_parts(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -58,6 +60,23 @@ class GraspObject:
                     arrays[f"v{i}"], arrays[f"f{i}"] = v, f
                 _save_npz(path, arrays)
         return self._parts
+
+    @property
+    def collision_sdf(self) -> SDFGrid:
+        """The signed distance to the object as the simulator collides it — the mesh and its convex
+        pieces together (:meth:`SDFGrid.with_pieces`) — on the same grid as :attr:`sdf`, built once and
+        cached on disk. The projection and the ranking of sampled grasps push the hand out of this: a hand
+        clear of the exact mesh can still sit millimetres inside a piece that bridges a concavity, and
+        every judge (ours and DexGraspBench's) collides the pieces."""
+        if self._collision is None:
+            path = cache_dir("objects") / f"{self.key}.collision-{COLLISION_VERSION}.npz"
+            if path.is_file():
+                with np.load(path, allow_pickle=False) as z:
+                    self._collision = SDFGrid(torch.from_numpy(z["sdf"]), self.sdf.lo, self.sdf.hi)
+            else:
+                self._collision = self.sdf.with_pieces(self.convex_parts)
+                _save_npz(path, dict(sdf=self._collision.values.numpy()))
+        return self._collision
 
     def point_cloud(self, with_normals: bool = True) -> torch.Tensor:
         """(N, 6) points and normals (or (N, 3) points), the generator's conditioning input."""

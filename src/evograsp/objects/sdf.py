@@ -25,6 +25,8 @@ from scipy import ndimage
 DEFAULT_VOXEL = 0.002
 DEFAULT_MARGIN = 0.04
 MAX_CELLS = 160
+#: m: nodes this close to the object (or inside) get the convex pieces' distance (SDFGrid.with_pieces)
+COLLISION_BAND = 0.015
 
 
 def exact_sdf(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
@@ -73,6 +75,32 @@ def grid_sdf(mesh: trimesh.Trimesh, axes: list[np.ndarray]) -> np.ndarray:
     return (sign * dist).reshape(shape)
 
 
+def pieces_distance(
+    parts: list[tuple[np.ndarray, np.ndarray]], points: torch.Tensor, chunk: int = 200_000
+) -> torch.Tensor:
+    """Signed distance (N,) from points (N, 3) to the union of convex pieces (vertices, faces): each piece's
+    farthest face plane, the least over pieces. Exact inside a piece (the depth to its nearest face); outside,
+    a lower bound that is exact wherever the nearest feature is a face (off a piece's edges and corners
+    it reads closer than the truth, so a push against it errs on the side of clearance)."""
+    out = torch.full((len(points),), float("inf"), dtype=points.dtype)
+    for v, f in parts:
+        tri = torch.as_tensor(np.asarray(v)[np.asarray(f)], dtype=points.dtype)
+        n = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        length = torch.linalg.vector_norm(n, dim=-1)
+        keep = length > 1e-12  # degenerate faces have no plane
+        n = n[keep] / length[keep, None]
+        if len(n) == 0:
+            continue
+        b = (n * tri[keep, 0]).sum(-1)
+        # orient every plane outward, whatever the winding: the piece's centre lies on its inner side
+        flip = (n @ torch.as_tensor(np.asarray(v).mean(0), dtype=points.dtype)) > b
+        n, b = torch.where(flip[:, None], -n, n), torch.where(flip, -b, b)
+        for c in range(0, len(points), chunk):
+            sd = torch.addmm(-b, points[c : c + chunk], n.T).amax(-1)
+            out[c : c + chunk] = torch.minimum(out[c : c + chunk], sd)
+    return out
+
+
 @dataclass(frozen=True)
 class SDFGrid:
     """Signed distances on a regular grid: ``values`` (nx, ny, nz), cell corners from ``lo`` to ``hi``."""
@@ -93,6 +121,28 @@ class SDFGrid:
             torch.tensor(lo, dtype=torch.float32),
             torch.tensor(hi, dtype=torch.float32),
         )
+
+    def with_pieces(self, parts: list[tuple[np.ndarray, np.ndarray]], band: float = COLLISION_BAND) -> SDFGrid:
+        """This grid's distance to the union of the object and its convex pieces — the object as the
+        simulator collides it (MuJoCo takes each piece's hull): at each node the lesser of the two, where
+        the object's distance is under ``band`` (farther nodes keep the object's distance: the pieces
+        hug the surface, and there only the grasp-relevant band matters)."""
+        axes = [torch.linspace(float(self.lo[i]), float(self.hi[i]), n) for i, n in enumerate(self.values.shape)]
+        values = self.values.clone()
+        for v, f in parts:
+            # only the nodes within ``band`` of the piece's box: farther ones are farther from it than
+            # ``band`` (and there the planes' lower bound would understate the distance)
+            lo, hi = np.asarray(v).min(0) - band, np.asarray(v).max(0) + band
+            sel = [torch.nonzero((a >= lo[i]) & (a <= hi[i])).squeeze(1) for i, a in enumerate(axes)]
+            if any(len(k) == 0 for k in sel):
+                continue
+            block = values[sel[0][0] : sel[0][-1] + 1, sel[1][0] : sel[1][-1] + 1, sel[2][0] : sel[2][-1] + 1]
+            near = block < band
+            if not bool(near.any()):
+                continue
+            pts = torch.stack(torch.meshgrid(*(a[k] for a, k in zip(axes, sel)), indexing="ij"), -1)[near]
+            block[near] = torch.minimum(block[near], pieces_distance([(v, f)], pts.to(values.dtype)))
+        return SDFGrid(values, self.lo, self.hi)
 
     @property
     def voxel(self) -> torch.Tensor:

@@ -16,6 +16,14 @@ pad a finger), so a grasp that was a few millimetres short of touching ends touc
 push meet at ``margin``, so they never pull against each other. The rotation is kept. Joints stay within
 their limits. Stateless and batched; differentiable terms only, no simulator.
 
+With a table under the object (``table``: each grasp's plane height, normal +z, object frame) the energy also
+has ``TABLE_WEIGHT · Σ_points max(0, h + TABLE_MARGIN − z(p))²``: every surface point, the forearm's too, is
+pushed above the plane (the rotation is kept, so a hand whose forearm dips under it rises as a whole).
+
+``d`` is whatever distance the caller passes; :class:`~evograsp.sampling.GraspSampler` passes the
+object's :attr:`~evograsp.objects.GraspObject.collision_sdf` (mesh and convex pieces together), the
+object as every judge collides it.
+
 :func:`rank_key` ranks the projected grasps when the sampler over-samples (``GraspSampler(oversample=…)``):
 :func:`contact_gap` — each finger's nearest pad's distance to the surface, summed over fingers — with
 the grasps still deeper than :data:`RANK_DEPTH` last. On MultiDex and procedural *training* objects the
@@ -52,6 +60,10 @@ REACH_WEIGHT = 1.0
 #: v2 fails a hand more than 5 mm inside as generated; the output is meant to be one a hand can take)
 RANK_DEPTH = 0.004
 DEEP_RANK = 100.0  # added to such a grasp's key: more than any contact gap (metres summed over fingers)
+TABLE_MARGIN = 0.003  # m above the table: room for the pre-grasp's back-off and the squeeze
+TABLE_WEIGHT = 1.0
+#: added to the rank key of a grasp whose hand is under the table: after every grasp that is not, deep or not
+UNDER_TABLE_RANK = 2 * DEEP_RANK
 LR_TRANSLATION = 5e-4  # m per Adam step (Adam's steps are about lr long)
 LR_JOINTS = 5e-3  # rad per Adam step
 
@@ -88,13 +100,21 @@ def projection_energy(
     reach_weight: float = REACH_WEIGHT,
     groups: list[torch.Tensor] | None = None,
     sparse: bool = True,
+    table: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The projection's energy (B,) at poses (B, 9 + joints) (module docstring). ``sparse``: the surface
     term over the points closer than ``margin`` only, found without gradient (needs a distance with
     ``select_rows`` and ``below``, as :class:`~evograsp.objects.sdf.SDFGrid` and :class:`~evograsp.objects.sdf.BoundSDF`
     have); the dense sum otherwise. Both give the same value and gradient. ``groups``: the hand's
-    :func:`~evograsp.hand.model.finger_groups` (computed when not given)."""
+    :func:`~evograsp.hand.model.finger_groups` (computed when not given); ``table``: (B,) plane heights."""
     frames = hand.link_frames(pose)
+    if table is not None:
+        z = hand.surface_points(pose, frames)[..., 2]
+        under = TABLE_WEIGHT * torch.relu(table[:, None].to(z.dtype) + TABLE_MARGIN - z).pow(2).sum(-1)
+        return (
+            projection_energy(hand, pose, distance, margin, near, contact_weight, reach, reach_weight, groups, sparse)
+            + under
+        )
     contacts = hand.contact_points(pose, frames)
     dc = distance(contacts)
     off = (dc.abs() < near).detach() * torch.relu(dc - margin)
@@ -129,8 +149,10 @@ def project_out(
     contact_weight: float = CONTACT_WEIGHT,
     reach: float = REACH,
     reach_weight: float = REACH_WEIGHT,
+    table: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Poses (B, 9 + the hand's joints) moved out of the object by ``steps`` Adam steps (module docstring)."""
+    """Poses (B, 9 + the hand's joints) moved out of the object by ``steps`` Adam steps (module docstring);
+    ``table``: (B,) heights of a table under the object (None: none)."""
     if steps <= 0 or len(poses) == 0:
         return poses
     dtype = hand.dtype
@@ -145,7 +167,9 @@ def project_out(
     with torch.enable_grad():
         for k in range(steps + 1):
             pose = torch.cat([t, rot, q], 1)
-            energy = projection_energy(hand, pose, distance, margin, near, contact_weight, reach, reach_weight, groups)
+            energy = projection_energy(
+                hand, pose, distance, margin, near, contact_weight, reach, reach_weight, groups, table=table
+            )
             with torch.no_grad():  # each grasp keeps its best iterate: Adam's momentum can overshoot
                 better = energy < best_e
                 best[better] = pose[better].detach()

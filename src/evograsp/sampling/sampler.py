@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import torch
 
 from evograsp.bounds import check_draws
+from evograsp.data.table import table_depth
 from evograsp.errors import InputError
 from evograsp.hand import HandModel, load_hand
 from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
@@ -19,7 +20,7 @@ from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     DEFAULT_PROJECT_STEPS,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.projection import project_out, rank_key
+from evograsp.sampling.projection import UNDER_TABLE_RANK, project_out, rank_key
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
 
@@ -111,11 +112,14 @@ class GraspSampler:
         guided: bool = True,
         seed: int = 0,
         solver: str = "auto",
+        table: list[float] | None = None,
     ) -> SampleResult:
         """``num`` grasps for each object; the same seed gives the same grasps. With ``oversample`` k > 1,
         k × ``num`` are drawn and the ``num`` first by :func:`~evograsp.sampling.projection.rank_key`
         (fingers on the surface, none too deep) kept, best first (trajectories and noises are those of
-        the kept grasps)."""
+        the kept grasps). ``table``: the height of a table under each object (m, object frame, normal +z):
+        the guidance and the projection then keep the hand above it, and the over-sampling ranks a hand under
+        it last."""
         objs = [objs] if isinstance(objs, GraspObject) else list(objs)
         check_draws(num, self.oversample)
         start = time.perf_counter()
@@ -127,6 +131,11 @@ class GraspSampler:
         centroids = batch.centroids[obj_index]
         bank = SDFBank([o.sdf for o in objs])
         distance = bank.bind(obj_index)
+        heights = None
+        if table is not None:
+            if len(table) != len(objs):
+                raise InputError(f"{len(table)} table heights for {len(objs)} objects")
+            heights = torch.as_tensor(table, dtype=torch.float32)[obj_index]
 
         def to_pose(x):
             return self.model.normalizer.denormalize(x, centroids)
@@ -140,22 +149,29 @@ class GraspSampler:
             eps = self.model(x, tt, tokens, obj_index)
             noise = torch.randn(x.shape, generator=gen)
             if guided and i < len(ts) - 1:
-                noise = self.guidance.noise(sch.denoised(eps, t, x), noise, to_pose, distance)
+                noise = self.guidance.noise(sch.denoised(eps, t, x), noise, to_pose, distance, heights)
             out = sch.step(eps, t, x, noise=noise)
             x = out.prev_sample
             traj.append(x)
             noises.append(noise if i < len(ts) - 1 or sch.previous(t) >= 0 else torch.zeros_like(noise))
         if guided and self.refine_steps:
-            x = self.guidance.refine(x, to_pose, distance, self.refine_steps, self.refine_size)
+            x = self.guidance.refine(x, to_pose, distance, self.refine_steps, self.refine_size, heights)
             traj[-1] = x
         poses = to_pose(x)
         poses = torch.cat([poses[:, :9], self.hand.clamp_joints(poses[:, JOINTS])], -1)
+        if self.project_steps or self.oversample > 1:
+            # out of the object as the simulator collides it (mesh and convex pieces), which is what a
+            # judge penetrates; the guidance keeps the mesh's distance, the one the network learnt with
+            collision = SDFBank([o.collision_sdf for o in objs]).bind(obj_index)
         if self.project_steps:
             # on the metric's 2048 points (the guidance's 512 miss the points Pen. finds inside)
-            poses = project_out(load_hand(), poses, distance, self.project_steps)
+            poses = project_out(load_hand(), poses, collision, self.project_steps, table=heights)
         traj, noises = torch.stack(traj), torch.stack(noises)
         if self.oversample > 1:
-            keep = _best_per_object(rank_key(load_hand(), poses, distance), len(objs), num)
+            key = rank_key(load_hand(), poses, collision)
+            if heights is not None:  # a hand under the table cannot be executed: after every one that can
+                key = key + UNDER_TABLE_RANK * (table_depth(load_hand(), poses, heights) > 0)
+            keep = _best_per_object(key, len(objs), num)
             poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
         return SampleResult(poses, obj_index, traj, noises, ts, time.perf_counter() - start, guided)
 

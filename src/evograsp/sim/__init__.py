@@ -16,6 +16,8 @@ _EXPORTS = {
     "PROTOCOL_V2": "evograsp.sim.protocol",
     "PROTOCOL_DEXGRASPBENCH": "evograsp.sim.protocol",
     "PROTOCOL_V3": "evograsp.sim.protocol",
+    "PROTOCOL_V3_TABLE": "evograsp.sim.protocol",
+    "tabletop_protocol": "evograsp.sim.protocol",
     "PROTOCOLS": "evograsp.sim.protocol",
     "DEFAULT_PROTOCOL": "evograsp.sim.protocol",
     "get_protocol": "evograsp.sim.protocol",

@@ -21,6 +21,7 @@ import torch
 
 from evograsp.console import progress as progress_bar
 from evograsp.data.format import GraspSet, ObjectRef
+from evograsp.data.table import Table, table_depth
 from evograsp.errors import EvograspError, InputError
 from evograsp.hand import load_hand
 from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
@@ -30,7 +31,7 @@ from evograsp.pose import matrix_to_quat, rot6d_to_matrix
 from evograsp.sim import worker
 from evograsp.sim.parallel import default_workers, run_chunks
 from evograsp.sim.pregrasp import fold_wrist, pregrasp, staged_waypoints
-from evograsp.sim.protocol import DIRECTION_NAMES, Protocol, get_protocol
+from evograsp.sim.protocol import DIRECTION_NAMES, Protocol, get_protocol, tabletop_protocol
 from evograsp.sim.shake import ShakeBatch
 from evograsp.sim.squeeze import squeeze_targets
 
@@ -71,6 +72,10 @@ class ObjectResult:
     contact_pen_mm: np.ndarray = None
     pregrasp_contact_mm: np.ndarray = None
     blocked: np.ndarray = None  # (N,) bool, the pre-grasp overlapped the object past the protocol's bound
+    #: (N,) mm, how far the hand's lowest surface point went under the table over the pre-grasp, grasp and
+    #: squeeze (tabletop protocols; None otherwise)
+    table_pen_mm: np.ndarray | None = None
+    table: float | None = None  # m, the table's height (tabletop protocols)
     error: str | None = None  # why the object could not be simulated (every grasp then fails)
     #: (N,) each grasp's position in the grasp set it came from (set by :func:`evaluate_set`)
     grasp_index: np.ndarray | None = None
@@ -100,6 +105,9 @@ class ObjectResult:
                 out.append("unstable simulation")
             elif not self.squeeze_held[i]:
                 out.append("object moved away during the execution")
+            elif not self.sim_suc6[i] and p.tabletop:
+                d, r = self.displacement_mm[i, 0], self.rotation_deg[i, 0]
+                out.append(f"dropped in the lift ({d:.0f} mm / {r:.0f}° from its grasped pose in the hand)")
             elif not self.sim_suc6[i]:
                 j = int(np.argmin(self.directions[i]))
                 out.append(f"let go under the {DIRECTION_NAMES[j]} push")
@@ -108,6 +116,8 @@ class ObjectResult:
                     out.append(f"penetration {self.pen_mm[i]:.1f} mm past {p.max_penetration * 1e3:g} mm")
                 elif p.max_contact_depth is not None and not self.contact_pen_mm[i] <= p.max_contact_depth * 1e3:
                     out.append(f"contact depth {self.contact_pen_mm[i]:.1f} mm past {p.max_contact_depth * 1e3:g} mm")
+                elif p.max_table_penetration is not None and not self.table_pen_mm[i] <= p.max_table_penetration * 1e3:
+                    out.append(f"hand {self.table_pen_mm[i]:.1f} mm under the table")
                 else:
                     out.append(f"pre-grasp penetration {self.pregrasp_pen_mm[i]:.1f} mm")
             else:
@@ -132,6 +142,8 @@ class ObjectResult:
         out = _summary(self.protocol, [self])
         out["grasps_per_s"] = len(self) / self.sim_seconds if self.sim_seconds > 0 else float("nan")
         out.update(mass_kg=self.mass_kg, volume_cm3=self.volume_cm3, error=self.error)
+        if self.protocol.tabletop:
+            out["table"] = self.table
         return out
 
 
@@ -223,7 +235,14 @@ def _summary(protocol: Protocol, results: list[ObjectResult]) -> dict:
         # share of grasps whose pre-grasp overlapped the object past the protocol's bound
         "contact_pen_mm": _mean(cat("contact_pen_mm")),
         "pregrasp_blocked": rate(cat("blocked")),
+        **(_table_summary(results, rate) if protocol.tabletop else {}),
     }
+
+
+def _table_summary(results: list[ObjectResult], rate) -> dict:
+    """Tabletop protocols: the share of grasps whose hand went under the table, and their depth."""
+    pen = np.concatenate([r.table_pen_mm for r in results]) if results else np.zeros(0)
+    return {"under_table": rate(np.nan_to_num(pen) > 0), "table_pen_mm": _mean(pen)}
 
 
 # --- preparation (this process) ------------------------------------------------------------------
@@ -239,6 +258,8 @@ class _Prepared:
     joints: np.ndarray
     pre_pen: np.ndarray  # NaN unless the protocol executes from a pre-grasp
     waypoints: tuple | None = None  # execution "staged": the (pre-grasp, grasp, squeeze) poses simulated
+    table_pen: np.ndarray | None = None  # (N,) mm under the table (tabletop protocols)
+    table: float | None = None  # m, the table's height (tabletop protocols)
     spec: worker.SceneSpec | None = None
     chunks: list = field(default_factory=list)
     error: str | None = None
@@ -293,7 +314,13 @@ def _penetration(hand, poses: torch.Tensor, sdf) -> np.ndarray:
 
 
 def _prepare(
-    k: int, obj, poses: torch.Tensor, protocol: Protocol, desc: HandDescription, given: tuple | None = None
+    k: int,
+    obj,
+    poses: torch.Tensor,
+    protocol: Protocol,
+    desc: HandDescription,
+    given: tuple | None = None,
+    table: Table | None = None,
 ) -> _Prepared:
     if desc.name == DEFAULT_HAND:  # the cache entry every other ShadowHand caller of load_hand shares
         hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
@@ -320,10 +347,20 @@ def _prepare(
     except EvograspError as e:
         prep.error = str(e)
         return prep
+    if protocol.tabletop:
+        try:
+            prep.table = (table or Table()).height_for(g)
+        except EvograspError as e:
+            prep.error = str(e)
+            return prep
     prep.pen[prep.valid] = _penetration(hand, good, g.sdf)
     staged = protocol.execution == "staged"
     if staged:
         pre, sq = executed_waypoints(hand, good, g.sdf, protocol, given, valid)
+        if protocol.tabletop:  # the hand as generated (before the wrist folds into the root), forearm included
+            depth = torch.stack([table_depth(hand, w, prep.table) for w in (pre, good, sq)]).amax(0)
+            prep.table_pen = np.full(n, np.nan)
+            prep.table_pen[prep.valid] = depth.numpy() * 1e3
         if protocol.rigid_wrist:
             good, pre, sq = fold_wrist(hand, good), fold_wrist(hand, pre), fold_wrist(hand, sq)
         prep.waypoints = (pre, good, sq)
@@ -338,6 +375,8 @@ def _prepare(
         pre_pos, pre_q = pos.numpy(), q.numpy()
     # the ShadowHand's key is what it was before hands were a parameter; another hand's adds its name
     ident = f"{g.key}:{protocol!r}" if desc.name == DEFAULT_HAND else f"{g.key}:{protocol!r}:{desc.name}"
+    if prep.table is not None:
+        ident += f":table={prep.table!r}"
     key = hashlib.sha256(ident.encode()).hexdigest()[:24]
     spec = worker.SceneSpec(
         key,
@@ -350,6 +389,7 @@ def _prepare(
         desc.wrist_joints,
         desc.arm_bodies,
         desc.coupled_joints,
+        prep.table,
     )
     try:
         scene = worker.scene_for(spec)  # compiled here once: a broken mesh fails here, not in a worker
@@ -405,6 +445,9 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
         admissible &= np.nan_to_num(prep.pre_pen, nan=np.inf) <= protocol.max_pregrasp_penetration * 1e3
     if protocol.max_contact_depth is not None:
         admissible &= np.nan_to_num(batch.grasp_depth, nan=np.inf) <= protocol.max_contact_depth
+    table_pen = prep.table_pen if prep.table_pen is not None else np.full(prep.n, np.nan)
+    if protocol.tabletop and protocol.max_table_penetration is not None:
+        admissible &= np.nan_to_num(table_pen, nan=np.inf) <= protocol.max_table_penetration * 1e3
     return ObjectResult(
         name=prep.name,
         protocol=protocol,
@@ -417,6 +460,8 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
         contact_pen_mm=batch.grasp_depth * 1e3,
         pregrasp_contact_mm=batch.pregrasp_depth * 1e3,
         blocked=batch.blocked,
+        table_pen_mm=table_pen if protocol.tabletop else None,
+        table=prep.table,
         approach_drift_mm=batch.approach_drift * 1e3,
         directions=batch.passed,
         displacement_mm=batch.displacement * 1e3,
@@ -443,15 +488,16 @@ def _run(
     progress: bool,
     backend: str,
     hand: str | HandDescription = DEFAULT_HAND,
+    table: Table | None = None,
 ) -> SetResult:
-    protocol = get_protocol(protocol)
+    protocol = _with_table(protocol, table)
     desc = get_hand(hand)
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
     t0 = time.perf_counter()
     with one_thread():
-        preps = [_prepare(k, it[0], it[1], protocol, desc, *it[2:]) for k, it in enumerate(items)]
+        preps = [_prepare(k, it[0], it[1], protocol, desc, *it[2:], table=table) for k, it in enumerate(items)]
     batches = [ShakeBatch.empty(p.n) for p in preps]
     seconds = [0.0] * len(preps)
     specs = [p.spec for p in preps]
@@ -476,6 +522,14 @@ def _run(
     return SetResult(protocol, merged, time.perf_counter() - t0, workers)
 
 
+def _with_table(protocol: Protocol | str | None, table: Table | None) -> Protocol:
+    """The protocol that judges grasps on ``table``: a staged one's tabletop variant (a tabletop protocol
+    without a table puts one at each object's lowest vertex)."""
+    if table is None:
+        return get_protocol(protocol)
+    return tabletop_protocol(protocol)
+
+
 def evaluate_object(
     obj: GraspObject | ObjectRef | str | Path,
     poses: torch.Tensor,
@@ -485,16 +539,18 @@ def evaluate_object(
     backend: str = "process",
     hand: str | HandDescription = DEFAULT_HAND,
     waypoints: tuple[torch.Tensor, torch.Tensor] | None = None,
+    table: Table | None = None,
 ) -> ObjectResult:
     """Shake-test ``poses`` (N, 9 + J) of one object for the hand named ``hand`` (default: the canonical
     ShadowHand, 33 numbers a pose). ``workers=None``: one per core. ``waypoints``: the grasps' own
     (pre-grasp, squeeze) poses, each (N, 9 + J), for a protocol that executes three waypoints (None: the
-    protocol's rule makes them).
+    protocol's rule makes them). ``table``: a :class:`~evograsp.data.table.Table` under the object, judged
+    with the protocol's tabletop variant (``v3`` → ``v3-table``: rest on the table, execute, lift 10 cm).
 
     A missing or undecomposable mesh raises :class:`~evograsp.errors.InputError` here (a set
     evaluation reports it per object instead)."""
-    item = (obj, torch.as_tensor(poses)) if waypoints is None else (obj, torch.as_tensor(poses), waypoints)
-    res = _run([item], protocol, workers, progress, backend, hand)
+    item = (obj, torch.as_tensor(poses), waypoints)
+    res = _run([item], protocol, workers, progress, backend, hand, table)
     (out,) = res.objects.values()
     if out.error:
         raise InputError(out.error)
@@ -508,11 +564,13 @@ def evaluate_set(
     progress: bool = True,
     backend: str = "process",
     hand: str | HandDescription | None = None,
+    table: Table | None = None,
 ) -> SetResult:
     """Shake-test every grasp of a :class:`GraspSet`, all objects sharing one pool of workers.
 
     ``hand``: the set's own (``grasps.hand``, the ShadowHand unless the set says otherwise) when None;
-    naming another is an error."""
+    naming another is an error. ``table``: the table under every object (None: the one the set's
+    ``info["table"]`` records, if any), judged with the protocol's tabletop variant."""
     if hand is None:
         hand = grasps.hand
     if get_hand(hand).name != grasps.hand:
@@ -526,8 +584,32 @@ def evaluate_set(
         used.append(k)
         given = tuple(grasps.extras[e][idx] for e in WAYPOINT_EXTRAS) if own else None
         items.append((ref, grasps.poses[idx], given))
-    res = _run(items, protocol, workers, progress, backend, hand)
+    if table is None:
+        table = Table.from_info(grasps.info)
+    res = _run(items, protocol, workers, progress, backend, hand, table)
     for r, k in zip(res.objects.values(), used):
         r.grasp_index = grasps.indices_of(k).numpy()
     res.skipped_objects = list(grasps.info.get("skipped_objects", []))
     return res
+
+
+def waypoint_table_depth(
+    obj: GraspObject, poses: torch.Tensor, height: float, protocol: Protocol | str | None = None
+) -> np.ndarray:
+    """(N,) mm: how far each grasp's hand (its surface points, forearm included) goes under a table at
+    ``height`` over the waypoints ``protocol`` (staged; default the current one) executes — the pre-grasp,
+    the grasp and the squeeze of its rule, as :func:`_prepare` makes them; NaN for an invalid pose."""
+    protocol = get_protocol(protocol)
+    if protocol.execution != "staged":
+        raise InputError(f"protocol {protocol.version} has no staged waypoints to keep above a table")
+    hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
+    poses = torch.as_tensor(poses).detach().to(torch.float64).cpu()
+    valid = valid_poses(poses)
+    good = poses[valid].clone()
+    good[:, 9:] = hand.clamp_joints(good[:, 9:])
+    out = np.full(len(poses), np.nan)
+    with one_thread():
+        pre, sq = staged_waypoints(hand, good, obj.sdf, protocol)
+        depth = torch.stack([table_depth(hand, w, height) for w in (pre, good, sq)]).amax(0)
+    out[valid.numpy()] = depth.numpy() * 1e3
+    return out

@@ -134,6 +134,22 @@ class Protocol:
     #: m; the same bound on MuJoCo's deepest hand-object contact with the hand placed at the grasp
     #: (DexGraspBench's penetration measure; execution "staged"). None: not tested
     max_contact_depth: float | None = None
+    # --- tabletop (execution "staged" on a table; docs/EVAL.md, "Tabletop") ---------------------------
+    #: True: the object rests on a table (a static plane under it, normal +z of the object frame, its height
+    #: given per object), gravity pulls along −z, the hand root follows its waypoints welded to an arm's target,
+    #: and after the squeeze the hand lifts ``lift_distance`` along +z instead of the pushes: the grasp holds if
+    #: the object then lies within ``max_displacement`` / ``max_rotation`` of where the grasp held it in the hand
+    tabletop: bool = False
+    gravity: float = 9.81  # m/s², tabletop only (the free-floating tests have no weight but their pushes)
+    lift_distance: float = 0.10  # m
+    lift_time: float = 1.0  # s, in ``stage_substeps`` equal jumps
+    lift_hold: float = 0.5  # s, held up before the verdict
+    #: m; a grasp whose hand (its surface points, forearm included) goes deeper than this under the table at
+    #: the pre-grasp, the grasp or the squeeze fails whatever the simulation says (a robot's hand cannot).
+    #: None: not tested
+    max_table_penetration: float | None = None
+    #: how stiffly the welded hand root follows its target (MuJoCo weld solref time constant, s)
+    root_weld_timeconst: float = 0.01
 
     def __post_init__(self):
         if not self.version:
@@ -149,6 +165,12 @@ class Protocol:
             raise InputError(f"protocol {self.version}: integrator must be one of {', '.join(INTEGRATORS)}")
         if not self.stage_time > 0 or self.stage_substeps < 1:
             raise InputError(f"protocol {self.version}: stage_time must be positive and stage_substeps ≥ 1")
+        if self.tabletop:
+            if self.execution != "staged":
+                raise InputError(f"protocol {self.version}: a tabletop test executes 'staged', not '{self.execution}'")
+            for f in ("gravity", "lift_distance", "lift_time", "lift_hold", "root_weld_timeconst"):
+                if not getattr(self, f) > 0:
+                    raise InputError(f"protocol {self.version}: {f} must be positive, got {getattr(self, f)}")
         for f in (
             "squeeze_torque",
             "push_check_interval",
@@ -157,6 +179,7 @@ class Protocol:
             "max_pregrasp_penetration",
             "max_pregrasp_contact_depth",
             "max_contact_depth",
+            "max_table_penetration",
         ):
             v = getattr(self, f)
             if v is not None and not v > 0:
@@ -283,7 +306,15 @@ PROTOCOL_DEXGRASPBENCH = Protocol(
 #: so that depth never buys a label (docs/EVAL.md, "Protocol v3").
 PROTOCOL_V3 = dataclasses.replace(PROTOCOL_DEXGRASPBENCH, version="v3", max_penetration=0.005)
 
-PROTOCOLS = {p.version: p for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2, PROTOCOL_DEXGRASPBENCH, PROTOCOL_V3)}
+#: Protocol v3 on a table (DexGraspBench's tabletop idea: the object on a floor, lift the hand, the object must
+#: follow): v3's execution and thresholds, the object resting on a plane under its weight, then a 10 cm lift
+#: instead of the six pushes; a hand under the table (> 1 mm) fails (docs/EVAL.md, "Tabletop").
+PROTOCOL_V3_TABLE = dataclasses.replace(PROTOCOL_V3, version="v3-table", tabletop=True, max_table_penetration=0.001)
+
+PROTOCOLS = {
+    p.version: p
+    for p in (PROTOCOL_V1, PROTOCOL_V1_STRICT, PROTOCOL_V2, PROTOCOL_DEXGRASPBENCH, PROTOCOL_V3, PROTOCOL_V3_TABLE)
+}
 
 #: The protocol every command, label and benchmark uses unless told otherwise.
 DEFAULT_PROTOCOL = PROTOCOL_V3
@@ -298,6 +329,21 @@ def get_protocol(name: str | Protocol | None = None) -> Protocol:
     if name not in PROTOCOLS:
         raise InputError(f"unknown protocol '{name}' (use one of {', '.join(PROTOCOLS)})")
     return PROTOCOLS[name]
+
+
+def tabletop_protocol(protocol: str | Protocol | None = None) -> Protocol:
+    """The tabletop test of a staged protocol: ``v3`` → ``v3-table``; another staged one gets ``<version>-table``
+    with v3-table's tabletop settings; a tabletop protocol is its own."""
+    p = get_protocol(protocol)
+    if p.tabletop:
+        return p
+    if p.execution != "staged":
+        raise InputError(f"a table needs a staged protocol (v3, dexgraspbench), not {p.version} ('{p.execution}')")
+    named = PROTOCOLS.get(f"{p.version}-table")
+    if named is not None:
+        return named
+    t = PROTOCOL_V3_TABLE
+    return p.with_(version=f"{p.version}-table", tabletop=True, max_table_penetration=t.max_table_penetration)
 
 
 def protocol_variant(spec: str | None) -> Protocol:

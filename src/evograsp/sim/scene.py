@@ -12,6 +12,11 @@ by recompiling. This module needs only numpy and mujoco, so worker processes sta
   ``fixed_mass``); the body frame is aligned with the principal axes of inertia (``alignfree``) so that
   the free joint's diagonal damping gives every axis the same decay rate; a site marks the object
   frame's origin, whose motion is what the test measures.
+* Table (protocols with ``tabletop``): a static plane under the object (normal +z of the object frame) at the
+  given height, or at the convex pieces' lowest vertex where that is lower (the pieces may reach a fraction of a
+  millimetre below the mesh: the object then starts resting on the plane, not sunk into it); gravity along −z;
+  the hand root a free body welded to the mocap target (a mocap body moves without a velocity, so friction
+  would not carry an object it lifts), its weight carried as an arm carries it (gravity compensation).
 """
 
 from __future__ import annotations
@@ -49,12 +54,14 @@ class Scene:
     joint_upper: np.ndarray  # (J,)
     #: (nu, J) servo targets from joint angles (ctrl = ctrl_map @ q): the identity unless joints are coupled
     ctrl_map: np.ndarray | None = None
+    table: float | None = None  # m, the plane's height in the object frame (None: no table)
+    root_qadr: int | None = None  # qpos address of the welded hand root's free joint (tabletop), else None
 
 
 def _options(spec: mujoco.MjSpec, p: Protocol) -> None:
     o = spec.option
     o.timestep = p.timestep
-    o.gravity = [0.0, 0.0, 0.0]
+    o.gravity = [0.0, 0.0, -p.gravity if p.tabletop else 0.0]
     # joint and free-body damping are implicit in Euler; implicitfast adds the actuators' velocity terms
     o.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[
         p.integrator
@@ -77,12 +84,16 @@ def build_scene(
     wrist_joints: int = WRIST_JOINTS,
     arm_bodies: tuple[str, ...] = (),
     coupled_joints: tuple[tuple[int, int], ...] = (),
+    table: float | None = None,
 ) -> Scene:
     """Compile the scene. ``parts``: convex pieces (V (n, 3) metres, F (m, 3)) in the object frame;
     ``joint_names``: the MJCF joints in pose order; ``root_body``: the hand's mocap root; the first
     ``wrist_joints`` joints take the protocol's wrist servo; ``arm_bodies`` leave contact when the protocol
-    says so; ``coupled_joints`` (pairs of pose indices) share one servo on their sum when it says so."""
+    says so; ``coupled_joints`` (pairs of pose indices) share one servo on their sum when it says so; ``table``:
+    the table's height (m, object frame), which a tabletop protocol needs and any other refuses."""
     p = protocol
+    if p.tabletop != (table is not None):
+        raise ValueError(f"protocol {p.version} {'needs' if p.tabletop else 'has no'} table height")
     spec = mujoco.MjSpec.from_string(hand_xml)
     _options(spec, p)
     spec.compiler.alignfree = True
@@ -158,6 +169,27 @@ def build_scene(
         g.condim = p.condim
         g.contype, g.conaffinity = 1, 1
 
+    root_free = None
+    if p.tabletop:
+        lowest = min(float(np.asarray(v)[:, 2].min()) for v, _ in parts)
+        table = min(float(table), lowest)
+        plane = spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0.0, 0.0, table])
+        plane.size = [0.0, 0.0, 0.01]  # infinite
+        plane.friction, plane.condim = friction, p.condim
+        plane.contype, plane.conaffinity = 1, 1  # the hand's geoms (contype 1) and the object's both touch it
+        root = spec.body(root_body)
+        root.mocap = False
+        root_free = root.add_freejoint(name="hand_root_free")
+        spec.worldbody.add_body(name="hand_target", mocap=True)
+        weld = spec.add_equality(
+            type=mujoco.mjtEq.mjEQ_WELD, name1="hand_target", name2=root_body, objtype=mujoco.mjtObj.mjOBJ_BODY
+        )
+        # anchor, relative pose (none: the root sits on its target), torque scale
+        weld.data = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        weld.solref = [p.root_weld_timeconst, 1.0]
+        for b in spec.bodies:
+            b.gravcomp = 1.0  # before compiling: MuJoCo compensates gravity only if some body asks for it
+
     model = spec.compile()
     obj = model.body(OBJECT_BODY).id
     mass = float(model.body_mass[obj])
@@ -180,6 +212,8 @@ def build_scene(
         while r not in (0, hand_root):
             r = model.body_parentid[r]
         hand_bodies[b] = r == hand_root
+    if p.tabletop:
+        model.body_gravcomp[~hand_bodies] = 0.0  # the arm carries the hand; the object has its weight
     jids = [model.joint(n).id for n in joint_names]
     return Scene(
         model=model,
@@ -196,4 +230,6 @@ def build_scene(
         joint_lower=model.jnt_range[jids, 0].copy(),
         joint_upper=model.jnt_range[jids, 1].copy(),
         ctrl_map=np.stack(rows) if rows else np.zeros((0, n)),
+        table=table,
+        root_qadr=int(model.jnt_qposadr[model.joint(root_free.name).id]) if root_free is not None else None,
     )

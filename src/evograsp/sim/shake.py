@@ -20,6 +20,13 @@ If the execution (approach, close and squeeze together) moved the object ``max_s
 the grasp did not hold the object
 where it put it (the squeeze dragged or shoved it into some other hold): every direction fails and
 the pushes are skipped.
+Tabletop (``protocol.tabletop``, execution "staged" only): the object starts resting on the table under its
+weight; after the squeeze the hand lifts ``lift_distance`` straight up (+z) in ``stage_substeps`` jumps over
+``lift_time``, holds ``lift_hold``, and the grasp holds if the object then lies within ``max_displacement`` and
+``max_rotation`` of its pose in the hand at the grasp (the object at the frame's origin seen from the grasp's
+root): what the execution moved it and what the lift let slip both count. The lift replaces the pushes; its
+verdict fills all six directions' columns.
+
 A simulation that MuJoCo flags as unstable (it resets the data by itself) fails every direction.
 Everything is a pure function of the inputs and the model: the result of a grasp does not depend on
 the grasps simulated before it.
@@ -253,6 +260,9 @@ def _place(scene: Scene, pos: np.ndarray, quat: np.ndarray, q: np.ndarray) -> No
     m, d = scene.model, scene.data
     mujoco.mj_resetData(m, d)
     d.mocap_pos[0], d.mocap_quat[0] = pos, quat
+    if scene.root_qadr is not None:  # a welded root starts on its target
+        a = scene.root_qadr
+        d.qpos[a : a + 3], d.qpos[a + 3 : a + 7] = pos, quat
     d.qpos[scene.hand_qadr] = q
     _set_ctrl(scene, q)
     mujoco.mj_forward(m, d)
@@ -306,6 +316,49 @@ def shake_staged(scene: Scene, pre: tuple, grasp: tuple, squeeze: tuple) -> Shak
         _stage(scene, w_pre, w_grasp, p.stage_substeps, steps)
         closed = _origin(scene)
         _stage(scene, w_grasp, w_sq, p.stage_substeps, steps)
+        if p.tabletop:
+            _lift(scene, out, i, w_grasp, w_sq, (start_pos, start_quat), closed)
+            continue
         ref = (start_pos, start_quat) if p.motion_from_start else None
         _hold_and_push(scene, out, i, start_pos, closed, state, True, ref)
     return out
+
+
+def _in_hand(pos: np.ndarray, quat: np.ndarray, obj_pos: np.ndarray, obj_quat: np.ndarray) -> tuple:
+    """The object's pose (position, quaternion) in the frame of a hand root at (pos, quat)."""
+    inv = np.empty(4)
+    mujoco.mju_negQuat(inv, quat)
+    p, q = np.empty(3), np.empty(4)
+    mujoco.mju_rotVecQuat(p, obj_pos - pos, inv)
+    mujoco.mju_mulQuat(q, inv, obj_quat)
+    return p, q
+
+
+def _lift(scene: Scene, out: ShakeBatch, i: int, grasp: tuple, squeeze: tuple, start: tuple, closed) -> None:
+    """Tabletop: after grasp ``i``'s execution, lift the hand and judge whether the object came with it.
+    ``start``: the object's origin and body quaternion before the execution (the body frame is the principal
+    axes', not the object frame: only its rotation since the start is compared)."""
+    m, d, p = scene.model, scene.data, scene.protocol
+    if _unstable(d):
+        out.unstable[i] = True
+        return
+    end = _origin(scene)
+    out.approach_drift[i] = float(np.linalg.norm(closed - start[0]))
+    out.squeeze_drift[i] = float(np.linalg.norm(end - closed))
+    out.contacts[i] = _touching_links(scene)
+    out.held[i] = True  # the lift is the test: what the execution moved counts in its verdict
+    up = (squeeze[0] + np.array([0.0, 0.0, p.lift_distance]), squeeze[1], squeeze[2])
+    _stage(scene, squeeze, up, p.stage_substeps, p.steps(p.lift_time / p.stage_substeps))
+    mujoco.mj_step(m, d, nstep=p.steps(p.lift_hold))
+    if _unstable(d):
+        out.unstable[i] = True
+        return
+    # planned: the object at rest at the origin seen from the grasp's root; now: seen from the lifted target
+    plan = _in_hand(grasp[0], grasp[1], *start)
+    now = _in_hand(d.mocap_pos[0].copy(), d.mocap_quat[0].copy(), _origin(scene), _quat(scene))
+    out.displacement[i] = float(np.linalg.norm(now[0] - plan[0]))
+    out.rotation[i] = _angle(plan[1], now[1])
+    ok = out.displacement[i, 0] < p.max_displacement
+    if p.max_rotation is not None:
+        ok = ok and out.rotation[i, 0] < p.max_rotation
+    out.passed[i] = ok

@@ -7,6 +7,10 @@ where it has them, else :func:`evograsp.sim.pregrasp.staged_waypoints`, both thr
 (:mod:`evograsp.sim.evaluate`), so what is written is what was judged. Written as JSON shaped like ROS
 ``trajectory_msgs/JointTrajectory`` (one per grasp, plus the hand root's pose at each point) or as the
 same numbers in an ``.npz``; the JSON Schema ships in ``evograsp/data/schemas/trajectory.schema.json``.
+
+On a table (the grasp file's ``info["table"]``, or ``table=``) the protocol is its tabletop variant (``v3`` →
+``v3-table``), the file's ``table`` is ``{"height": z, "normal": [0, 0, 1]}``, and each grasp ends with a
+``lift`` point: the squeeze's joints with the root ``lift_distance`` higher, ``lift_time`` after the squeeze.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ TRAJECTORY_FORMATS = ("json", "npz")
 #: every name a point may have, in the order they happen; this version writes the middle three
 POINT_NAMES = ("approach", "pregrasp", "grasp", "squeeze", "lift")
 STAGED_POINTS = ("pregrasp", "grasp", "squeeze")
+TABLE_POINTS = (*STAGED_POINTS, "lift")
 UNITS = {"length": "m", "angle": "rad"}
 
 
@@ -55,6 +60,7 @@ class Trajectories:
     positions: np.ndarray  # (G, P, J) rad
     root_position: np.ndarray  # (G, P, 3) m, the root body's origin in the object frame
     root_quaternion: np.ndarray  # (G, P, 4) (w, x, y, z), w ≥ 0
+    table: float | None = None  # m, the height of the table under the object (normal +z); None: none
 
     def __len__(self) -> int:
         return len(self.index)
@@ -99,13 +105,23 @@ class Trajectories:
                 "mesh": self.object_mesh if mesh is None else mesh,
                 "scale": self.object_scale,
             },
-            "table": None,
+            "table": None if self.table is None else {"height": float(self.table), "normal": [0.0, 0.0, 1.0]},
             "grasps": grasps,
         }
 
     def arrays(self, mesh: str | None = None) -> dict[str, np.ndarray]:
-        """The same content as plain arrays (strings as unicode arrays: ``np.load(allow_pickle=False)`` reads them)."""
+        """The same content as plain arrays (strings as unicode arrays: ``np.load(allow_pickle=False)`` reads them);
+        on a table also ``table_height`` (m) and ``table_normal`` (3,)."""
+        table = (
+            {}
+            if self.table is None
+            else {
+                "table_height": np.array(self.table, dtype=np.float64),
+                "table_normal": np.array([0.0, 0.0, 1.0]),
+            }
+        )
         return {
+            **table,
             "format": np.array(TRAJECTORY_FORMAT),
             "hand": np.array(self.hand),
             "root_body": np.array(self.root_body),
@@ -155,7 +171,7 @@ def _object_of(grasps, name: str | None) -> int:
     return used[0]
 
 
-def trajectories(grasps, protocol=None, object_name: str | None = None) -> Trajectories:
+def trajectories(grasps, protocol=None, object_name: str | None = None, table=None) -> Trajectories:
     """The trajectories of a grasp set's grasps of one object (its only one, or ``object_name``) as
     ``protocol`` (default: the current one) executes them: pre-grasp, grasp, squeeze.
 
@@ -164,7 +180,11 @@ def trajectories(grasps, protocol=None, object_name: str | None = None) -> Traje
     docstring), clamped to the limits (the judge's servo would press a squeeze target past a limit
     against the joint's stop; a robot's controller refuses one). With ``rigid_wrist`` the judge holds the
     wrist at 0 and moves the root instead; the grasps' wrist angles are constant along the trajectory, so the
-    poses written here put every body past the wrist where the judge's do."""
+    poses written here put every body past the wrist where the judge's do.
+
+    ``table``: a :class:`~evograsp.data.table.Table` (None: the one the grasp file records, if any; see the
+    module docstring)."""
+    from evograsp.data.table import Table
     from evograsp.hand import load_hand
     from evograsp.hand.registry import DEFAULT_HAND, get_hand
     from evograsp.objects import load_object
@@ -172,9 +192,11 @@ def trajectories(grasps, protocol=None, object_name: str | None = None) -> Traje
 
     # the judge's own preparation: one source of truth for what it executes
     from evograsp.sim.evaluate import WAYPOINT_EXTRAS, executed_waypoints, one_thread, valid_poses
-    from evograsp.sim.protocol import get_protocol
+    from evograsp.sim.protocol import get_protocol, tabletop_protocol
 
-    proto = get_protocol(protocol)
+    if table is None:
+        table = Table.from_info(grasps.info)
+    proto = get_protocol(protocol) if table is None else tabletop_protocol(protocol)
     if proto.execution != "staged":
         raise InputError(
             f"protocol {proto.version} executes '{proto.execution}', not pre-grasp → grasp → squeeze: "
@@ -199,11 +221,19 @@ def trajectories(grasps, protocol=None, object_name: str | None = None) -> Traje
     own = all(e in grasps.extras for e in WAYPOINT_EXTRAS)
     given = tuple(grasps.extras[e][idx] for e in WAYPOINT_EXTRAS) if own else None
     obj = load_object(ref.mesh, ref.scale, name=ref.name)
+    height = table.height_for(obj) if table is not None else None
     with one_thread():  # as the judge prepares: bit-identical squeeze targets on any machine
         pre, sq = executed_waypoints(hand, good, obj.sdf, proto, given, valid)
     sq = sq.clone()
     sq[:, 9:] = hand.clamp_joints(sq[:, 9:])
-    stacked = torch.stack([pre, good, sq], 1)  # (G, 3, 9 + J)
+    points = [pre, good, sq]
+    times = stage_times(proto)
+    if height is not None:  # straight up from the squeeze, the joints held, as the judge lifts
+        lift = sq.clone()
+        lift[:, 2] += proto.lift_distance
+        points.append(lift)
+        times = np.append(times, times[-1] + proto.lift_time)
+    stacked = torch.stack(points, 1)  # (G, P, 9 + J)
     rot = rot6d_to_matrix(stacked[..., 3:9])
     return Trajectories(
         hand=desc.name,
@@ -215,15 +245,18 @@ def trajectories(grasps, protocol=None, object_name: str | None = None) -> Traje
         object_mesh=ref.mesh,
         object_scale=float(ref.scale),
         index=idx.numpy().astype(np.int64),
-        point_names=STAGED_POINTS,
-        time_from_start=stage_times(proto),
+        point_names=STAGED_POINTS if height is None else TABLE_POINTS,
+        time_from_start=times,
         positions=stacked[..., 9:].numpy(),
         root_position=stacked[..., :3].numpy(),
         root_quaternion=matrix_to_quat(rot).numpy(),
+        table=height,
     )
 
 
-def export_trajectories(grasps, out: str | os.PathLike, format: str = "json", protocol=None, object_name=None):
+def export_trajectories(
+    grasps, out: str | os.PathLike, format: str = "json", protocol=None, object_name=None, table=None
+):
     """Write :func:`trajectories` of ``grasps`` to the file ``out`` as ``format`` (json or npz), atomically;
     → the :class:`Trajectories` written. The object's mesh is named relative to ``out``'s folder."""
     from evograsp.jsonio import dumps
@@ -232,7 +265,7 @@ def export_trajectories(grasps, out: str | os.PathLike, format: str = "json", pr
     if format not in TRAJECTORY_FORMATS:
         raise InputError(f"unknown trajectory format '{format}' (use one of {', '.join(TRAJECTORY_FORMATS)})")
     out = Path(out)
-    traj = trajectories(grasps, protocol, object_name)
+    traj = trajectories(grasps, protocol, object_name, table)
     mesh = traj.mesh_relative_to(out.parent)
     if format == "json":
         atomic_write_text(out, dumps(traj.to_json(mesh), indent=1) + "\n")

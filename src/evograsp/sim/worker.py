@@ -38,6 +38,7 @@ class SceneSpec:
     wrist_joints: int = WRIST_JOINTS
     arm_bodies: tuple[str, ...] = ()
     coupled_joints: tuple[tuple[int, int], ...] = ()
+    table: float | None = None  # m, the table's height in the object frame (tabletop protocols)
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,7 @@ def scene_for(spec: SceneSpec) -> Scene:
             spec.wrist_joints,
             spec.arm_bodies,
             spec.coupled_joints,
+            spec.table,
         )
         _scenes[spec.key] = scene
         while len(_scenes) > MAX_SCENES:

@@ -24,8 +24,6 @@ judged a group at a time, the workers sharing one pool (``workers``, ``backend``
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -39,8 +37,9 @@ from evograsp.console import progress
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import InputError
 from evograsp.jsonio import JsonConfig, read_json, write_json
-from evograsp.paths import FolderLock
+from evograsp.resumable import ResumableFolder
 from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
+from evograsp.seeds import named_seed
 from evograsp.synth.sources import SynthObject, evaluation_object
 
 PROPOSERS = ("model", "optimizer")
@@ -94,12 +93,6 @@ class SynthResult:
     skipped: dict[str, str] = field(default_factory=dict)
 
 
-def object_seed(seed: int, name: str, proposer: str) -> int:
-    """A proposal seed that depends on the object and proposer only (not on the order or grouping)."""
-    h = hashlib.sha256(f"{seed}:{proposer}:{name}".encode()).digest()
-    return int.from_bytes(h[:7], "little")
-
-
 def _shard_path(out: Path, name: str) -> Path:
     safe = "".join(c if c.isalnum() or c in "+-_." else "_" for c in name)
     return out / "objects" / f"{safe}.safetensors"
@@ -129,7 +122,8 @@ class _Proposers:
         return self._hand
 
     def propose(self, proposer: str, obj, name: str) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        seed = object_seed(self.cfg.seed, name, proposer)
+        # a seed of the object and proposer alone: the same grasps whatever the order or grouping of the run
+        seed = named_seed(self.cfg.seed, proposer, name)
         if proposer == "model":
             if self._sampler is None:
                 from evograsp.models.shipped import load_model
@@ -145,27 +139,31 @@ class _Proposers:
         hand = self.hand()
         poses, energies = optimize_grasps(hand, obj, self.cfg.num, seed=seed, steps=self.cfg.optimizer_steps)
         if self.cfg.project_steps:
-            poses = project_out(hand, poses, obj.sdf, self.cfg.project_steps)
+            poses = project_out(hand, poses, obj.collision_sdf, self.cfg.project_steps)  # as the judge collides it
         return poses, energies
+
+
+def synth_folder(out: str | Path) -> ResumableFolder:
+    """The run folder ``out``: resumed only with the settings it records (see :mod:`evograsp.resumable`)."""
+    return ResumableFolder(
+        out,
+        CONFIG_FILE,
+        holds="a synthesis",
+        hint="resume with the same ones, pass --fresh to start over, or choose another --out",
+        read=lambda stored: SynthConfig.from_dict(stored).to_dict(),
+        lock_what="synthesis folder",
+    )
 
 
 def check_resumable(out: str | Path, cfg: SynthConfig, fresh: bool = False) -> None:
     """Refuse a run folder that holds a synthesis with other settings (unless ``fresh``); writes nothing,
     so a command can call it before it writes anything into the folder (its procedural meshes)."""
-    out = Path(out)
-    path = out / CONFIG_FILE
-    if path.exists() and not fresh:
-        old = SynthConfig.from_dict(read_json(path))
-        if old != cfg:
-            diff = [f.name for f in dataclasses.fields(cfg) if getattr(old, f.name) != getattr(cfg, f.name)]
-            raise InputError(
-                f"{out} holds a synthesis with other settings ({', '.join(diff)}): resume with the same ones, "
-                "pass --fresh to start over, or choose another --out"
-            )
+    if not fresh:
+        synth_folder(out).check_settings(cfg.to_dict())
 
 
-def _check_config(out: Path, cfg: SynthConfig, fresh: bool) -> None:
-    path = out / CONFIG_FILE
+def _check_config(folder: ResumableFolder, cfg: SynthConfig, fresh: bool) -> None:
+    out = folder.path
     check_resumable(out, cfg, fresh)
     if fresh:
         for p in (out / "objects").glob("*.safetensors"):
@@ -174,7 +172,7 @@ def _check_config(out: Path, cfg: SynthConfig, fresh: bool) -> None:
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     (out / "objects").mkdir(exist_ok=True)
-    cfg.save(path)
+    folder.write_settings(cfg.to_dict())
 
 
 def _judge(cfg: SynthConfig, items: list[tuple], workers, backend) -> dict:
@@ -297,14 +295,17 @@ def synthesize(
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise InputError(f"two objects share a name: {', '.join(dup)}")
-    with FolderLock(out, "synthesis folder"):  # two processes never synthesise into one folder
-        return _synthesize(objects, out, cfg, workers, backend, fresh, show_progress, group)
+    with synth_folder(out) as folder:  # two processes never synthesise into one folder
+        return _synthesize(objects, folder, cfg, workers, backend, fresh, show_progress, group)
 
 
-def _synthesize(objects, out: Path, cfg: SynthConfig, workers, backend, fresh, show_progress, group) -> SynthResult:
+def _synthesize(
+    objects, folder: ResumableFolder, cfg: SynthConfig, workers, backend, fresh, show_progress, group
+) -> SynthResult:
     from evograsp.sim.parallel import default_workers
 
-    _check_config(out, cfg, fresh)
+    out = folder.path
+    _check_config(folder, cfg, fresh)
     skipped_path = out / "skipped.json"
     skipped: dict[str, str] = read_json(skipped_path) if skipped_path.exists() else {}
     todo = [o for o in objects if not _shard_path(out, o.name).exists() and o.name not in skipped]
