@@ -54,7 +54,7 @@ def main() -> None:
     model = GraspModel.from_pretrained(shipped_model_path("consistency"))
     rows = []
     for name, kw, guided in CONFIGS:
-        sampler = GraspSampler(model, **kw)
+        sampler = GraspSampler.raw(model, **kw)
         suc, pen, times, ungated = [], [], [], []
         for k, obj in enumerate(objs):
             sampler.objects([obj])

@@ -70,7 +70,7 @@ def main() -> None:
         if wanted is not None and label not in wanted:
             continue
         # the same draws for every k: judge 3 × 32 once, keep per k what the sampler would keep
-        drawn = GraspSampler(model, project_steps=0)
+        drawn = GraspSampler.raw(model)
         weight = P.REACH_WEIGHT if reach else 0.0
         kept = {k: {"suc6": [], "pen": [], "div": [], "time": []} for k in OVERSAMPLE}
         for i, obj in enumerate(objs):

@@ -52,6 +52,53 @@ def test_table1_rows_metrics_and_speedup(models, objects, tmp_path):
 
 
 @pytest.mark.slow
+def test_pipelines_reports_raw_network_default_and_teacher_side_by_side(models, objects, tmp_path, monkeypatch):
+    from evograsp.benchmarks import pipelines
+    from evograsp.sampling import RAW_SAMPLING, SAMPLING
+
+    # `evograsp bench --only pipelines --quick`'s path, on the tiny models (and a teacher of 3 steps)
+    monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
+    monkeypatch.setattr(suite.Sizes, "of", staticmethod(lambda quick: suite.Sizes(1, 2, 1, 1, 1, 2, 3)))
+    m = suite.Models(str(models / "teacher"), str(models / "cm"))
+    suite.run(m, tmp_path, quick=True, only=("pipelines",), workers=1)
+    data = json.loads((tmp_path / "pipelines.json").read_text())
+    assert data["benchmark"] == "pipelines" and data["objects"] == [objects[0].name] and data["grasps_per_object"] == 2
+    rows = data["rows"]
+    assert [r["name"] for r in rows] == [
+        "CM-4 guided (raw)",
+        "CM-1 (raw)",
+        f"{SAMPLING.label('CM')} (default)",
+        "teacher DDPM-3 guided (raw)",
+    ]
+    assert [r["model"] for r in rows] == ["cm", "cm", "cm", "teacher"] and data["reference_row"] == rows[3]["name"]
+    assert rows[0]["config"] == RAW_SAMPLING.to_dict() and rows[2]["config"] == SAMPLING.to_dict()
+    assert rows[1]["config"]["steps"] == 1 and rows[3]["config"] == RAW_SAMPLING.replace(steps=3).to_dict()
+    for r in rows:
+        assert {"suc6", "suc1", "pen_mm", "diversity", "time_per_object_s", "speed_vs_teacher", "objects"} <= set(r)
+        assert 0.0 <= r["suc6"] <= r["suc1"] <= 1.0 and r["pen_mm"] >= 0.0 and r["time_per_object_s"] > 0.0
+        assert r["speed_vs_teacher"] == pytest.approx(rows[3]["time_per_object_s"] / r["time_per_object_s"])
+    md = (tmp_path / "pipelines.md").read_text()
+    assert all(r["name"] in md for r in rows) and "s / 2 grasps" in md and "× teacher" in md and "1.0×" in md
+    assert "Pipelines" in (tmp_path / "results.md").read_text()
+    # the time reported is the sampler's own, for the very call whose grasps were judged
+    calls = []
+    real = pipelines.GraspSampler.sample
+
+    def spy(self, *a, **kw):
+        res = real(self, *a, **kw)
+        calls.append((self.config, res.seconds))
+        return res
+
+    monkeypatch.setattr(pipelines.GraspSampler, "sample", spy)
+    again = pipelines.pipelines(
+        str(models / "teacher"), str(models / "cm"), objects, tmp_path, num=2, workers=1, teacher_steps=3
+    )
+    timed = calls[len(again["rows"]) :]  # after one warm-up call per pipeline
+    for r in again["rows"]:
+        assert [t for c, t in timed if c.to_dict() == r["config"]] == [r["time_per_object_s"]]
+
+
+@pytest.mark.slow
 def test_only_runs_add_up_and_unknown_names_are_refused(models, objects, tmp_path, monkeypatch):
     monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), str(models / "plain"))
@@ -272,7 +319,7 @@ def test_generalization_judges_each_set_with_both_judges_and_times_the_teacher(m
 
     ref = ObjectRef(objects[0].name, objects[0].source, 1.0)
     gt = GraspSet(
-        generation.GraspSampler(generation.GraspModel.from_pretrained(str(models / "cm")))
+        generation.GraspSampler.raw(generation.GraspModel.from_pretrained(str(models / "cm")))
         .sample(objects[0], 2, steps=1, guided=False)
         .poses,
         torch.zeros(2, dtype=torch.long),

@@ -48,3 +48,41 @@ def test_sampling_refuses_what_the_model_cannot_use():
         check_sampling(teacher, 101)
     with pytest.raises(InputError, match="unknown solver"):
         check_sampling(teacher, 4, "euler")
+
+
+def test_the_sampling_defaults_are_written_once_and_shared_by_library_command_demo_and_evolution(tmp_path):
+    """``GraspSampler(model)``, ``evograsp grasp``, the demo and evolution's held-out evaluation read one
+    set of sampling defaults (sampling.defaults.SAMPLING); evolution fixes only its own projection and
+    no over-sampling (its recorded numbers), and its training rounds never over-sample."""
+    import inspect
+
+    from evograsp.commands.grasp_cmd import grasp
+    from evograsp.demo.run import DemoConfig
+    from evograsp.hpo import EvolveConfig, Evolver
+    from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
+    from tiny import tiny_model
+
+    assert SamplingConfig() == SAMPLING and (SAMPLING.project_steps, SAMPLING.oversample) == (20, 3)
+    assert RAW_SAMPLING == SAMPLING.replace(project_steps=0, oversample=1) == SamplingConfig.raw()
+    # the library
+    model = tiny_model("consistency")
+    assert GraspSampler(model).config is SAMPLING and GraspSampler.raw(model).config == RAW_SAMPLING
+    assert GraspSampler(model, oversample=1).config == SAMPLING.replace(oversample=1)
+    with pytest.raises(TypeError):
+        GraspSampler(model, object())  # the second argument is the config (hand= is keyword-only)
+    # the command line: every sampling option's default is the config's
+    opts = {k: p.default.default for k, p in inspect.signature(grasp).parameters.items()}
+    assert opts["steps"] == SAMPLING.steps and opts["no_guidance"] == (not SAMPLING.guided)
+    assert opts["solver"] == SAMPLING.solver and opts["refine"] == SAMPLING.refine_steps
+    assert opts["project"] == SAMPLING.project_steps and opts["oversample"] == SAMPLING.oversample
+    # the demo: its student's default pipeline is the config, and it is among the pipelines it judges and times
+    cfg = DemoConfig()
+    assert cfg.sampling() == SAMPLING
+    assert (SAMPLING.label("CM"), "cm", SAMPLING) in cfg.pipelines()
+    # evolution: the held-out evaluation's settings are the shared ones but for its projection and k = 1
+    evo = EvolveConfig()
+    assert evo.eval_sampling() == SAMPLING.replace(project_steps=evo.project, oversample=1)
+    assert evo.round_sampling() == evo.eval_sampling() and EvolveConfig(explore=0.5).round_sampling().oversample == 1
+    model.save_pretrained(tmp_path / "base")
+    ev = Evolver(tmp_path / "base", [], None, EvolveConfig(rounds=1, num=2, steps=2, explore=0.5), tmp_path / "run")
+    assert ev.sampler.config == ev.cfg.eval_sampling() and ev.explorer.config == ev.cfg.round_sampling()

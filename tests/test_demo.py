@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import html
 import json
 import re
 from pathlib import Path
@@ -27,16 +28,29 @@ def test_quick_demo_writes_tables_plots_and_views(report):
     summary = json.loads((report / "summary.json").read_text())
     objects = sorted({r["object"] for r in summary["results"]})
     assert objects == ["bottle", "box"]
-    # one row per object and mode, with real numbers in range
-    assert len(summary["results"]) == 4 and {r["mode"] for r in summary["results"]} == {"guided", "real-time"}
+    # one row per object and pipeline (the teacher's on the first object only), with real numbers in range
+    from evograsp.demo.run import DemoConfig
+    from evograsp.sampling import SAMPLING
+
+    names = [name for name, _, _ in DemoConfig.quick().pipelines()]
+    default = SAMPLING.label("CM")
+    assert summary["default"] == default and default in names and "CM-4 guided (raw)" in names
+    assert names[:2] == ["teacher DDPM-10 guided (raw)", "teacher DDPM-10 guided + project 20, best of 3"]
+    by_object = {o: [r["pipeline"] for r in summary["results"] if r["object"] == o] for o in objects}
+    assert by_object == {"box": names, "bottle": [n for n in names if not n.startswith("teacher")]}
     for r in summary["results"]:
         assert 0.0 <= r["suc6"] <= r["suc1"] <= 1.0 and r["pen_mm"] >= 0.0 and r["time_s"] > 0.0
     for r in summary["results"]:
-        assert f"<td>{r['object']}</td><td>{r['mode']}</td>" in tables[0]
-    # the speed table puts the teacher first; the consistency model is the faster one
+        assert f"<td>{r['object']}</td><td>{html.escape(r['pipeline'])}</td>" in tables[0]
+    # the speed table times exactly the quality table's pipelines, with the times of the calls it judged
     speed = {s["method"]: s["time_s"] for s in summary["speed"]}
-    first = next(iter(speed))
-    assert first.startswith("teacher") and speed["CM-4 real-time"] < speed[first]
+    assert list(speed) == names
+    for s in summary["speed"]:
+        assert s["objects"] == ["box"]
+        assert s["time_s"] == next(r["time_s"] for r in summary["results"] if r["pipeline"] == s["method"])
+        assert f"<td>{html.escape(s['method'])}</td>" in tables[1]
+    # the teacher first; the consistency model the faster one
+    assert speed["CM-4 guided (raw)"] < speed[names[0]]
     # the evolution table has a row per round plus the round-0 baseline
     rounds = summary["evolution"]["rounds"]
     assert [r["round"] for r in rounds] == [0, 1] and tables[2].count("<tr>") == 1 + len(rounds)

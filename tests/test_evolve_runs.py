@@ -58,3 +58,61 @@ def test_evolve_runs_runs_every_plan_and_fresh_starts_over(tmp_path):
     stale.write_text("")
     evolve_runs(base, plans[:1], cfg, lambda plan: pref, fresh=True)
     assert not stale.exists() and (plans[0].folder / "rounds" / "round_001").is_dir()
+
+
+def test_evolve_on_a_table_records_it_and_labels_with_the_tabletop_test(tmp_path, monkeypatch, capsys):
+    import evograsp.sim
+    from evograsp.cli import main
+    from evograsp.jsonio import read_json
+    from evograsp.objects import load_object
+    from tiny import write_meshes
+
+    base = tmp_path / "cm"
+    tiny_model("consistency").save_pretrained(base)
+    mesh = write_meshes(tmp_path / "meshes")[0]
+    real, judged = evograsp.sim.evaluate_object, []
+
+    def spy(obj, poses, **kw):
+        res = real(obj, poses, **kw)
+        judged.append((res.protocol.version, res.table))
+        return res
+
+    monkeypatch.setattr(evograsp.sim, "evaluate_object", spy)
+    args = [
+        "evolve",
+        "--mesh",
+        str(mesh),
+        "--model",
+        str(base),
+        "--rounds",
+        "1",
+        "--num",
+        "2",
+        "--steps",
+        "2",
+        "--project",
+        "0",
+    ]
+    assert main([*args, "--no-eval", "--table", "--out", str(tmp_path / "run")]) == 0
+    cfg = read_json(tmp_path / "run" / "evolve_config.json")
+    low = float(load_object(mesh).mesh.vertices[:, 2].min())
+    assert (cfg["table"], cfg["table_height"]) == (True, None)
+    assert judged == [("v3-table", pytest.approx(low))]  # round 1's labels: the object resting on the table
+    # a height the object would stand inside, or a height without a table: one line, nothing written
+    assert main([*args, "--table", "--table-height", "0.5", "--out", str(tmp_path / "in")]) == 2
+    assert "inside the table" in capsys.readouterr().err and not (tmp_path / "in").exists()
+    assert main([*args, "--table-height", "-0.5", "--out", str(tmp_path / "no")]) == 2
+    assert "needs table (--table)" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    # the option defaults of evolve and label are the config's own
+    import inspect
+
+    from evograsp.commands.evolve_cmd import evolve
+    from evograsp.commands.label_cmd import build_session, label
+
+    cfg = EvolveConfig()
+    assert (cfg.table, cfg.table_height) == (False, None)
+    for command in (evolve, label):
+        params = inspect.signature(command).parameters
+        assert [params[k].default.default for k in ("table", "table_height")] == [cfg.table, cfg.table_height]
+    params = inspect.signature(build_session).parameters
+    assert [params[k].default for k in ("table", "table_height")] == [cfg.table, cfg.table_height]

@@ -126,26 +126,26 @@ def test_lora_with_b_zero_equals_base_and_adapter_roundtrip(base, obj, tmp_path)
     plain = GraspModel.from_pretrained(base)
     adapted = AdaptedModel(GraspModel.from_pretrained(base), base, LoraSettings(rank=4, alpha=4, dropout=0.0))
     assert adapted.trainable_parameters()
-    a = GraspSampler(plain).sample(obj, 4, steps=2, guided=False, seed=0)
-    b = GraspSampler(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
+    a = GraspSampler.raw(plain).sample(obj, 4, steps=2, guided=False, seed=0)
+    b = GraspSampler.raw(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
     assert torch.equal(a.poses, b.poses)  # B = 0 at init: exactly the base model
     with torch.no_grad():
         for p in adapted.trainable_parameters():
             p.add_(torch.randn_like(p) * 0.05)
-    c = GraspSampler(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
+    c = GraspSampler.raw(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
     assert not torch.equal(a.poses, c.poses)
     with adapted.reference():
-        d = GraspSampler(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
+        d = GraspSampler.raw(adapted.model).sample(obj, 4, steps=2, guided=False, seed=0)
     assert torch.equal(a.poses, d.poses)  # adapter disabled = the reference policy
     adapted.save(tmp_path / "ad")
     assert (tmp_path / "ad" / "adapter_config.json").is_file() and (
         tmp_path / "ad" / "adapter_model.safetensors"
     ).is_file()
     loaded = load_adapter(base, tmp_path / "ad")
-    e = GraspSampler(loaded.model).sample(obj, 4, steps=2, guided=False, seed=0)
+    e = GraspSampler.raw(loaded.model).sample(obj, 4, steps=2, guided=False, seed=0)
     assert torch.equal(c.poses, e.poses)
     merged = adapted.export_merged(tmp_path / "merged")
-    f = GraspSampler(GraspModel.from_pretrained(merged)).sample(obj, 4, steps=2, guided=False, seed=0)
+    f = GraspSampler.raw(GraspModel.from_pretrained(merged)).sample(obj, 4, steps=2, guided=False, seed=0)
     assert torch.allclose(c.poses, f.poses, atol=1e-4)
 
 
@@ -164,8 +164,8 @@ def test_log_ratio_is_zero_at_the_reference_and_scores_the_next_sample(base, obj
     from evograsp.models import GraspModel
 
     adapted = AdaptedModel(GraspModel.from_pretrained(base), base)
-    res = GraspSampler(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
-    tokens = adapted.model.encode(GraspSampler(adapted.model).objects([obj]))
+    res = GraspSampler.raw(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
+    tokens = adapted.model.encode(GraspSampler.raw(adapted.model).objects([obj]))
     r = transition_terms(adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1).log_ratio
     assert torch.allclose(r, torch.zeros_like(r))
     with torch.no_grad():
@@ -198,8 +198,8 @@ def test_moving_reference_scores_against_the_policy_at_the_rounds_start(base, ob
     with torch.no_grad():
         for p in adapted.trainable_parameters():
             p.add_(torch.randn_like(p) * 0.05)  # an adapter that has already learnt something
-    res = GraspSampler(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
-    tokens = adapted.model.encode(GraspSampler(adapted.model).objects([obj]))
+    res = GraspSampler.raw(adapted.model).sample(obj, 6, steps=4, guided=True, seed=0)
+    tokens = adapted.model.encode(GraspSampler.raw(adapted.model).objects([obj]))
     args = (adapted, tokens, res.obj_index, res.trajectory, res.timesteps, 1)
     base_r, base_kl = transition_terms(*args)[:2]
     assert base_kl.min() > 0 and not torch.allclose(base_r, torch.zeros_like(base_r))
@@ -462,7 +462,7 @@ def test_exploration_changes_only_the_training_rounds_sampling(base, obj, tmp_pa
 
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > 0, 1, -1))
     ev = Evolver(base, [obj], pref, EvolveConfig(rounds=1, num=4, steps=2, explore=0.0), tmp_path / "e")
-    plain = GraspSampler(GraspModel.from_pretrained(base))
+    plain = GraspSampler.raw(GraspModel.from_pretrained(base))
     proposal = ev.propose(1).poses
     seed = ev.proposal_seed(1)
     # λ = 0 keeps all of each step's noise: the unguided sample of the same seed, not the guided one
@@ -630,7 +630,7 @@ def drifted_batch(base, obj):
     """(sample, labelled batch) of 8 unguided 3-step trajectories of a drifted adapter, preferred / not alternating."""
     from evograsp.hpo.batch import Batch
 
-    res = GraspSampler(drifted_adapter(base).model).sample(obj, 8, steps=3, guided=False, seed=0)
+    res = GraspSampler.raw(drifted_adapter(base).model).sample(obj, 8, steps=3, guided=False, seed=0)
     return res, Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
 
 
@@ -641,7 +641,7 @@ def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_
 
     def kl_to_base_after(anchor: float) -> tuple[float, float]:
         m = drifted_adapter(base)
-        tokens = m.model.encode(GraspSampler(m.model).objects([obj]))
+        tokens = m.model.encode(GraspSampler.raw(m.model).objects([obj]))
         args = (m, tokens, res.obj_index, res.trajectory, res.timesteps, 0)
 
         def kl() -> float:
@@ -673,7 +673,7 @@ def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
 
     def excess_after(tether: float) -> tuple[float, float, bool]:
         m = drifted_adapter(base)
-        tokens = m.model.encode(GraspSampler(m.model).objects([obj]))
+        tokens = m.model.encode(GraspSampler.raw(m.model).objects([obj]))
         args = (m, tokens, res.obj_index, res.trajectory, res.timesteps, 0)
 
         def excess() -> float:

@@ -267,3 +267,26 @@ def test_sim_verdicts_show_as_badges(browser, app):
     page.locator("#btn-next").click()
     assert page.locator("#verdict").inner_text().startswith("sim: drops")
     ctx.close()
+
+
+def test_on_a_table_the_app_draws_it_under_the_object(browser, assets, tmp_path):
+    from evograsp.data.table import lowest_point
+
+    cfg = EvolveConfig(steps=2, num=NUM, table=True)
+    session = LabelSession(Store(tmp_path / "labels.sqlite"), assets.obj, assets.model, cfg, tmp_path / "run")
+    assert session.table == pytest.approx(lowest_point(assets.obj))
+    (scene,) = session.scene(session.batch_id)["scenes"]
+    assert scene["table"]["height"] == pytest.approx(session.table) and scene["table"]["normal"] == [0.0, 0.0, 1.0]
+    server = label_server(session).start()
+    try:
+        ctx, page, errors = open_app(browser, server.url, "ann")
+        assert page.evaluate("window.evograsp.viewer.table !== null") and errors == []
+        assert "on a table at z = " in page.locator("#subtitle").inner_text()
+        ctx.close()
+    finally:
+        server.stop()
+    # without one, the scene is as it always was
+    plain = LabelSession(
+        Store(tmp_path / "plain.sqlite"), assets.obj, assets.model, EvolveConfig(steps=2, num=NUM), tmp_path / "p"
+    )
+    assert plain.table is None and "table" not in plain.scene(plain.batch_id)["scenes"][0]

@@ -117,6 +117,6 @@ def test_sampling_encodes_each_object_once_however_many_grasps_and_steps():
         object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box"),
         object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball"),
     ]
-    result = GraspSampler(model).sample(objs, 5, steps=4, guided=True, seed=0)
+    result = GraspSampler.raw(model).sample(objs, 5, steps=4, guided=True, seed=0)
     assert len(result.poses) == 10
     assert sum(encoded) == 2 and denoised == [10] * 4

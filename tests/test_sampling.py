@@ -19,7 +19,7 @@ def _obj():
 
 def test_same_seed_same_grasps_and_limits_respected():
     obj = _obj()
-    s = GraspSampler(tiny_model("consistency"))
+    s = GraspSampler.raw(tiny_model("consistency"))
     a = s.sample(obj, 6, steps=4, guided=True, seed=3)
     b = s.sample(obj, 6, steps=4, guided=True, seed=3)
     c = s.sample(obj, 6, steps=4, guided=True, seed=4)
@@ -32,7 +32,7 @@ def test_same_seed_same_grasps_and_limits_respected():
 
 def test_teacher_samples_with_ddpm_and_ddim():
     obj = _obj()
-    s = GraspSampler(tiny_model("teacher"))
+    s = GraspSampler.raw(tiny_model("teacher"))
     r = s.sample(obj, 3, steps=10, guided=False, seed=0)
     assert len(r.timesteps) == 10 and r.trajectory.shape == (11, 3, 33)
     r2 = s.sample(obj, 3, steps=10, guided=False, seed=0, solver="ddim")
@@ -40,7 +40,7 @@ def test_teacher_samples_with_ddpm_and_ddim():
 
 
 def test_several_objects_in_one_call_each_conditioned_on_its_own():
-    s = GraspSampler(tiny_model("consistency"))
+    s = GraspSampler.raw(tiny_model("consistency"))
     box, ball = _obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")
     r = s.sample([box, ball], 4, steps=2, guided=True, seed=0)
     assert r.obj_index.tolist() == [0] * 4 + [1] * 4
@@ -76,8 +76,8 @@ def test_guided_noise_keeps_the_norm_and_descends_the_energy():
 def test_refinement_lowers_the_energy_and_applies_to_guided_sampling_only():
     obj = _obj()
     model = tiny_model("consistency")
-    plain = GraspSampler(model)
-    polished = GraspSampler(model, refine_steps=10, refine_size=0.01)
+    plain = GraspSampler.raw(model)
+    polished = GraspSampler.raw(model, refine_steps=10, refine_size=0.01)
     a = plain.sample(obj, 8, steps=4, guided=True, seed=2)
     b = polished.sample(obj, 8, steps=4, guided=True, seed=2)
     # same trajectory up to the last sample, which the refinement moved downhill
@@ -96,8 +96,8 @@ def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
 
     objs = [_obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]
     model = tiny_model("consistency")
-    every = GraspSampler(model, project_steps=3).sample(objs, 6, steps=2, seed=5)  # 6 drawn an object
-    best = GraspSampler(model, project_steps=3, oversample=2).sample(objs, 3, steps=2, seed=5)  # the same draws
+    every = GraspSampler.raw(model, project_steps=3).sample(objs, 6, steps=2, seed=5)  # 6 drawn an object
+    best = GraspSampler.raw(model, project_steps=3, oversample=2).sample(objs, 3, steps=2, seed=5)  # the same draws
     assert best.obj_index.tolist() == [0] * 3 + [1] * 3
     assert best.poses.shape == (6, 33) and best.trajectory.shape == (3, 6, 33) and best.noises.shape == (2, 6, 33)
     gap = rank_key(load_hand(), every.poses, SDFBank([o.sdf for o in objs]).bind(every.obj_index))
@@ -107,7 +107,7 @@ def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
         assert torch.equal(best.poses[3 * k : 3 * k + 3], every.poses[keep])
         assert torch.equal(best.trajectory[:, 3 * k : 3 * k + 3], every.trajectory[:, keep])
     with pytest.raises(InputError, match="oversample"):
-        GraspSampler(model, oversample=0)
+        GraspSampler.raw(model, oversample=0)
 
 
 def test_projection_and_ranking_push_out_of_the_object_as_the_simulator_collides_it():
@@ -120,11 +120,27 @@ def test_projection_and_ranking_push_out_of_the_object_as_the_simulator_collides
     big.apply_translation(obj.mesh.bounding_box.centroid)
     obj._parts = [(np.asarray(big.vertices), np.asarray(big.faces))]
     model = tiny_model("consistency")
-    raw = GraspSampler(model).sample(obj, 4, steps=2, seed=3)
-    out = GraspSampler(model, project_steps=5, oversample=2).sample(obj, 2, steps=2, seed=3)
-    drawn = GraspSampler(model, project_steps=5).sample(obj, 4, steps=2, seed=3)
+    raw = GraspSampler.raw(model).sample(obj, 4, steps=2, seed=3)
+    out = GraspSampler.raw(model, project_steps=5, oversample=2).sample(obj, 2, steps=2, seed=3)
+    drawn = GraspSampler.raw(model, project_steps=5).sample(obj, 4, steps=2, seed=3)
     collision = SDFBank([obj.collision_sdf]).bind(raw.obj_index)
     assert torch.equal(drawn.poses, project_out(load_hand(), raw.poses, collision, 5))
     assert (obj.collision_sdf.values < obj.sdf.values - 0.004).any()  # the pieces' box, not the mesh
     keep = torch.argsort(rank_key(load_hand(), drawn.poses, collision), stable=True)[:2]
     assert torch.equal(out.poses, drawn.poses[keep])
+
+
+def test_the_default_sampler_is_the_shared_pipeline_and_raw_is_the_network_alone():
+    from evograsp.sampling import RAW_SAMPLING, SAMPLING
+
+    model, obj = tiny_model("consistency"), _obj()
+    got = GraspSampler(model).sample(obj, 2, seed=4)  # steps, guidance, projection, over-sampling: SAMPLING's
+    explicit = GraspSampler.raw(model, project_steps=SAMPLING.project_steps, oversample=SAMPLING.oversample)
+    assert torch.equal(got.poses, explicit.sample(obj, 2, steps=SAMPLING.steps, guided=SAMPLING.guided, seed=4).poses)
+    assert len(got.timesteps) == SAMPLING.steps and got.guided == SAMPLING.guided
+    raw = GraspSampler.raw(model)
+    assert raw.config == RAW_SAMPLING and raw.config.is_raw and not GraspSampler(model).config.is_raw
+    assert (raw.project_steps, raw.oversample) == (0, 1)
+    assert SAMPLING.label("CM") == "CM-4 guided + project 20, best of 3"
+    assert RAW_SAMPLING.replace(steps=100).label("teacher DDPM") == "teacher DDPM-100 guided (raw)"
+    assert RAW_SAMPLING.replace(steps=1, guided=False).label("CM") == "CM-1 (raw)"

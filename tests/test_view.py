@@ -220,3 +220,82 @@ def test_served_viewer_is_the_same_page(browser, scenes):
         page.close()
     finally:
         server.stop()
+
+
+# ---- a table under the object (`evograsp grasp --table`) -----------------------------------------
+
+
+def _decoded(entry: dict) -> tuple[np.ndarray, np.ndarray]:
+    import base64
+
+    v = np.frombuffer(base64.b64decode(entry["positions"]), "<f4").reshape(-1, 3)
+    return v, np.frombuffer(base64.b64decode(entry["indices"]), "<u4").reshape(-1, 3)
+
+
+def test_a_file_with_a_table_draws_it_at_its_height_and_one_without_draws_none(grasp_file, tmp_path):
+    from evograsp.cli import main
+    from evograsp.commands.view_cmd import load_scenes
+    from evograsp.data.table import Table
+    from evograsp.view import scene_payload
+    from evograsp.view.glb import TABLE_RGBA
+
+    plain = load_scenes(grasp_file)
+    assert all(s.table is None and s.table_mesh() is None for s in plain)
+    assert all("table" not in s for s in scene_payload(plain)["scenes"])  # the payload as it always was
+    assert not any(name.startswith("table") for name in build_glb_scene(plain).geometry)
+    gs = GraspSet.load(grasp_file)
+    gs.info["table"] = Table().to_info(-0.2)
+    tabled = load_scenes(gs.save(tmp_path / "table.safetensors"))
+    payload = scene_payload(tabled)
+    for s, entry in zip(tabled, payload["scenes"], strict=True):
+        t = entry["table"]
+        assert (t["height"], t["normal"]) == (-0.2, [0.0, 0.0, 1.0])
+        v, f = _decoded(t)
+        assert len(f) == 12 and np.isclose(v[:, 2].max(), -0.2) and v[:, 2].min() < -0.2  # its top face at z
+        lo, hi = s.vertices[:, :2].min(0), s.vertices[:, :2].max(0)
+        assert (v[:, :2].min(0) < lo - 0.04).all() and (v[:, :2].max(0) > hi + 0.04).all()  # beyond the footprint
+        assert entry["grasps"] == scene_payload([s])["scenes"][0]["grasps"]
+    json.loads(json.dumps(payload, allow_nan=False))  # strict JSON
+    # no height recorded: at each mesh's lowest vertex, where the judge puts it
+    gs.info["table"] = {"height": None, "normal": [0, 0, 1]}
+    low = load_scenes(gs.save(tmp_path / "low.safetensors"))
+    assert [s.table for s in low] == [pytest.approx(float(s.vertices[:, 2].min())) for s in low]
+    # the GLB: one translucent table per object under every copy of it, its top at the table's height
+    glb = tmp_path / "table.glb"
+    assert main(["view", str(tmp_path / "table.safetensors"), "--glb", str(glb), "--limit", "2"]) == 0
+    loaded = trimesh.load(glb)
+    tables = [n for n in loaded.graph.nodes_geometry if loaded.graph[n][1].startswith("table_")]
+    assert len(tables) == 2 * 2  # grid: one cell per grasp
+    for n in tables:
+        matrix, geom = loaded.graph[n]
+        top = (loaded.geometry[geom].vertices @ matrix[:3, :3].T + matrix[:3, 3])[:, 2].max()
+        assert top == pytest.approx(-0.2, abs=1e-6)
+        material = loaded.geometry[geom].visual.material
+        assert tuple(material.baseColorFactor) == TABLE_RGBA and material.alphaMode == "BLEND"
+    overlay = build_glb_scene(tabled, layout="overlay")
+    assert sum(overlay.graph[n][1].startswith("table_") for n in overlay.graph.nodes_geometry) == 2
+
+
+def test_the_page_draws_the_table_translucent_under_the_object(browser, tmp_path):
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    pose = torch.zeros(1, 33)
+    pose[0, :3] = torch.tensor([0.0, 0.0, 2.0])  # the hand far out of view: only the object and the table
+    pose[0, 3:9] = torch.tensor([1.0, 0, 0, 0, 1, 0])
+    shots = {}
+    for name, table in (("bare", None), ("table", -0.025)):
+        page = browser.new_page(viewport={"width": 600, "height": 400})
+        errors: list[str] = []
+        page.on("pageerror", lambda e, errors=errors: errors.append(str(e)))
+        page.goto(write_html(grasp_scene(box, pose, table=table), tmp_path / f"{name}.html").as_uri())
+        page.wait_for_function("window.evograsp && window.evograsp.viewer.frames > 0", timeout=30_000)
+        page.wait_for_timeout(200)
+        assert errors == [] and page.evaluate("window.evograsp.viewer.table === null") == (table is None)
+        shots[name] = canvas_pixels(page)
+        if table is not None:
+            assert "on a table at z = -0.025 m" in page.locator("#subtitle").inner_text()
+        page.close()
+    changed = np.abs(shots["table"] - shots["bare"]).sum(-1) > 30
+    assert changed.mean() > 0.02  # the table shows around the object
+    background = shots["bare"][0, 0]
+    tinted = shots["table"][changed]
+    assert (tinted.sum(-1) < background.sum()).all()  # a grey, translucent box over the light background

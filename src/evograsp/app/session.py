@@ -39,6 +39,9 @@ class LabelSession:
         self.busy = False
         recover(store, self.run_dir)
         self.evolver = Evolver(self.base_path, [obj], None, cfg, self.run_dir)
+        #: m: the table under the object (``cfg.table``: its batches are sampled above it, drawn on it and
+        #: judged on it with ``sim``); None: none
+        self.table = None if self.evolver.table_heights is None else self.evolver.table_heights[0]
         current = self._open_batches()
         self.batch_id = current[-1].id if current else self._propose()
 
@@ -64,9 +67,11 @@ class LabelSession:
             run_dir=self.run_dir,
         )
         if self.sim:
+            from evograsp.data.table import Table
             from evograsp.sim import evaluate_object
 
-            verdict = evaluate_object(self.obj, res.poses, progress=False)
+            table = None if self.table is None else Table(self.table)
+            verdict = evaluate_object(self.obj, res.poses, progress=False, table=table)
             self.store.set_verdicts(batch_id, verdict.suc6, verdict.pen_mm)
         return batch_id
 
@@ -108,6 +113,7 @@ class LabelSession:
                 ids=[g.id for g in grasps],
                 suc6=[g.sim_suc6 for g in grasps],
                 pen_mm=[g.sim_pen_mm for g in grasps],
+                table=self.table,
             )
             self._scenes = {batch_id: scene_payload(s, f"{self.obj.name}: batch {batch_id}")}
         return self._scenes[batch_id]

@@ -149,7 +149,7 @@ def generalization(
 
 def _teacher_timing(teacher: str, objs, num: int, steps: int, seed: int) -> dict:
     """The teacher's guided sampling time per object (no judging: it is the speed reference)."""
-    sampler = GraspSampler(GraspModel.from_pretrained(teacher))
+    sampler = GraspSampler.raw(GraspModel.from_pretrained(teacher))
     times = []
     for k, obj in enumerate(objs):
         sampler.objects([obj])

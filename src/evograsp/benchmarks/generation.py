@@ -34,7 +34,9 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
     """Sample ``num`` grasps per object (timed, one object at a time), judge them, aggregate."""
     from evograsp.sim import evaluate_object
 
-    sampler = GraspSampler(GraspModel.from_pretrained(row.model), refine_steps=row.refine, project_steps=row.project)
+    # the row's pipeline exactly: the raw network plus only the post-processing the row names
+    model = GraspModel.from_pretrained(row.model)
+    sampler = GraspSampler.raw(model, refine_steps=row.refine, project_steps=row.project)
     sampler.sample(objects[0], 2, steps=min(row.steps, 2), guided=row.guided, seed=seed)  # warm-up
     times, results = [], []
     for k, obj in enumerate(objects):

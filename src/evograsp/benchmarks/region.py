@@ -23,7 +23,7 @@ def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int 
     something to unlearn): the cloud point with the most hand contacts within ``radius``."""
     from evograsp.hand import load_hand
 
-    res = GraspSampler(GraspModel.from_pretrained(cm)).sample(obj, num, steps=4, guided=True, seed=seed)
+    res = GraspSampler.raw(GraspModel.from_pretrained(cm)).sample(obj, num, steps=4, guided=True, seed=seed)
     pts = load_hand().surface_points(res.poses).detach()
     contact = pts[obj.sdf(pts).detach() < CONTACT_TOLERANCE]
     if len(contact) == 0:

@@ -17,6 +17,7 @@ from evograsp.benchmarks import (
     generalization,
     generation,
     hyper,
+    pipelines,
     region,
     round_timing,
 )
@@ -28,6 +29,7 @@ from evograsp.jsonio import dumps
 
 BENCHMARKS = (
     "table1",
+    "pipelines",
     "table2",
     "steps",
     "evolution",
@@ -149,6 +151,17 @@ def run(
         t0 = time.perf_counter()
         if name == "table1":
             done[name] = generation.table1(
+                models.teacher,
+                models.cm,
+                objs,
+                out,
+                sz.grasps,
+                workers=workers,
+                teacher_steps=sz.teacher_steps,
+                protocol=protocol,
+            )
+        elif name == "pipelines":
+            done[name] = pipelines.pipelines(
                 models.teacher,
                 models.cm,
                 objs,

@@ -23,8 +23,8 @@ EXTRA_MODELS = {
 def register(app: typer.Typer) -> None:
     app.command(
         "bench",
-        help="Run the benchmarks (Table 1, Table 2, steps curve, evolution, degraded model, "
-        "region preference, hyperparameters, round timing, cross-dataset).",
+        help="Run the benchmarks (Table 1, pipelines: raw network vs default vs teacher, Table 2, steps curve, "
+        "evolution, degraded model, region preference, hyperparameters, round timing, cross-dataset, generalization).",
     )(bench)
 
 

@@ -131,6 +131,18 @@ def evolve(
         help="guidance strength λ (0–1) of the training rounds' sampling; "
         "λ < 1 keeps part of each step's noise as exploration (default: as the held-out sampling)",
     ),
+    table: bool = typer.Option(
+        _D.table,
+        "--table",
+        help="a table under every object (normal +z of its frame): the samples keep the hand above it and the "
+        "shake test that labels and evaluates them is the protocol's tabletop variant (v3-table: lift 10 cm)",
+    ),
+    table_height: float | None = typer.Option(
+        _D.table_height,
+        "--table-height",
+        help="with --table: its height in the object frame, m (default: each mesh's lowest vertex)",
+        show_default=False,
+    ),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the held-out evaluation each round"),
     eval_num: int = typer.Option(
         _D.eval_num, "--eval-num", help="held-out grasps per object each round (the same seeds every round)"
@@ -144,6 +156,7 @@ def evolve(
 ) -> None:
     from evograsp.errors import InputError
     from evograsp.hpo import evolve_runs, plan_runs, sim_evaluator
+    from evograsp.hpo.evolve import table_of
     from evograsp.hpo.preferences import parse_preference
     from evograsp.models.shipped import shipped_model_path
     from evograsp.paths import check_writable
@@ -184,10 +197,12 @@ def evolve(
         depth_weight=depth_weight,
         project=project,
         collapse_band=collapse_band,
+        table=table,
+        table_height=table_height,
     )
     check_writable(out, "--out", folder=True)
-    source = parse_preference(preference, store, top_k, labels, depth_weight)
-    evaluator = None if no_eval else sim_evaluator()
+    source = parse_preference(preference, store, top_k, labels, depth_weight, table=table_of(cfg))
+    evaluator = None if no_eval else sim_evaluator(table=table_of(cfg))
     plans = plan_runs(_objects(mesh, scale, dataset, root, split, objects), cfg.mode, out)
     results = evolve_runs(model or shipped_model_path(), plans, cfg, lambda plan: source, lambda plan: evaluator)
     if preference == "human":  # one round per labelled, unused batch of the store, not fresh samples

@@ -7,7 +7,9 @@ from pathlib import Path
 import typer
 
 from evograsp.hpo.config import MAX_SEED
-from evograsp.sampling.defaults import DEFAULT_OVERSAMPLE, DEFAULT_PROJECT_STEPS
+from evograsp.sampling.defaults import SAMPLING
+
+_S = SAMPLING  # the option defaults are the library's own (GraspSampler(model), the demo)
 
 
 def register(app: typer.Typer) -> None:
@@ -19,27 +21,30 @@ def grasp(
     out: Path = typer.Option(..., "--out", help="grasp file to write (.safetensors)"),
     num: int = typer.Option(32, "--num", min=1, help="number of grasps"),
     steps: int = typer.Option(
-        4,
+        _S.steps,
         "--steps",
         help="sampling steps (consistency model: 1, 2, 4, 8 are its trained ones; "
         "up to the model's 100 training timesteps)",
     ),
-    no_guidance: bool = typer.Option(False, "--no-guidance", help="real-time mode: no physics guidance"),
+    no_guidance: bool = typer.Option(not _S.guided, "--no-guidance", help="real-time mode: no physics guidance"),
     model: Path | None = typer.Option(None, "--model", help="model folder (default: the shipped consistency model)"),
     scale: float = typer.Option(1.0, "--scale", help="multiply mesh vertices by this (e.g. 0.001 for millimetres)"),
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
-    solver: str = typer.Option("auto", "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
+    solver: str = typer.Option(_S.solver, "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
     refine: int = typer.Option(
-        0, "--refine", min=0, help="physics descent steps on the final guided sample (v1's default was 10)"
+        _S.refine_steps,
+        "--refine",
+        min=0,
+        help="physics descent steps on the final guided sample (v1's default was 10)",
     ),
     project: int = typer.Option(
-        DEFAULT_PROJECT_STEPS,
+        _S.project_steps,
         "--project",
         min=0,
         help="steps of the projection out of the object that ends sampling (0: the model's output as is)",
     ),
     oversample: int = typer.Option(
-        DEFAULT_OVERSAMPLE,
+        _S.oversample,
         "--oversample",
         min=1,
         help="draw this many grasps per grasp written and keep those whose fingers touch the object best "
@@ -76,9 +81,15 @@ def grasp(
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
     height = tab.height_for(obj) if tab is not None else None
-    res = GraspSampler(net, refine_steps=refine_steps, project_steps=project, oversample=oversample).sample(
-        obj, num, steps=steps, guided=not no_guidance, seed=seed, solver=solver, table=None if tab is None else [height]
+    config = SAMPLING.replace(
+        steps=steps,
+        guided=not no_guidance,
+        solver=solver,
+        refine_steps=refine_steps,
+        project_steps=project,
+        oversample=oversample,
     )
+    res = GraspSampler(net, config).sample(obj, num, seed=seed, table=None if tab is None else [height])
     poses, obj_index, trajectory = res.poses, res.obj_index, res.trajectory.transpose(0, 1).contiguous()
     extra_info, dropped = {}, 0
     if tab is not None:

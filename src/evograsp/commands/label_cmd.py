@@ -30,6 +30,8 @@ def build_session(
     lr: float,
     n_ft: int,
     sim: bool,
+    table: bool = _D.table,
+    table_height: float | None = _D.table_height,
 ):
     """The :class:`LabelSession` the options describe (a new run with --mesh, or the store's latest)."""
     from evograsp.app import LabelSession
@@ -44,7 +46,18 @@ def build_session(
     if num < 2:
         raise InputError("--num must be at least 2")
     # the settings first: a bad one is refused before the store is created
-    cfg = EvolveConfig(rounds=1, steps=steps, num=num, beta=beta, n_ft=n_ft, lr=lr, guided=guided, seed=seed)
+    cfg = EvolveConfig(
+        rounds=1,
+        steps=steps,
+        num=num,
+        beta=beta,
+        n_ft=n_ft,
+        lr=lr,
+        guided=guided,
+        seed=seed,
+        table=table,
+        table_height=table_height,
+    )
     if model is not None:  # and the model: a foreign folder is refused before the store is created
         from evograsp.models import GraspModel
 
@@ -87,12 +100,26 @@ def label(
     lr: float = typer.Option(_D.lr, "--lr"),
     n_ft: int = typer.Option(_D.n_ft, "--n-ft", help="finetuning passes per round"),
     sim: bool = typer.Option(False, "--sim", help="show the shake test's verdict on every grasp (slower batches)"),
+    table: bool = typer.Option(
+        _D.table,
+        "--table",
+        help="a table under the object (normal +z): batches are sampled above it and drawn on it, --sim judges "
+        "them on it (v3-table)",
+    ),
+    table_height: float | None = typer.Option(
+        _D.table_height,
+        "--table-height",
+        help="with --table: its height in the object frame, m (default: the mesh's lowest vertex)",
+        show_default=False,
+    ),
     open_browser: bool = typer.Option(False, "--open", help="also open the app in a browser"),
 ) -> None:
     from evograsp.app import label_server
 
     check_address(host, port)  # before the session writes its store and first batch
-    session = build_session(mesh, store, out, model, num, steps, scale, seed, not no_guidance, beta, lr, n_ft, sim)
+    session = build_session(
+        mesh, store, out, model, num, steps, scale, seed, not no_guidance, beta, lr, n_ft, sim, table, table_height
+    )
     server = label_server(session, host, port, quiet=True)
     print(
         f"labelling {session.obj.name}: batch {session.batch_id} (round {session.store.batch(session.batch_id).round}),"

@@ -17,13 +17,16 @@ def register(app: typer.Typer) -> None:
 
 
 def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None = None):
-    """One scene per object of a canonical grasp file (labels / ``suc6`` / ``pen_mm`` extras shown)."""
+    """One scene per object of a canonical grasp file (labels / ``suc6`` / ``pen_mm`` extras shown, and the
+    table its ``info["table"]`` records)."""
     from evograsp.data import GraspSet
+    from evograsp.data.table import Table
     from evograsp.errors import InputError
     from evograsp.objects.mesh import load_mesh
     from evograsp.view import grasp_scene
 
     gs = GraspSet.load(grasps)
+    table = Table.from_info(gs.info)
     chosen = [k for k, o in enumerate(gs.objects) if object_name in (None, o.name)]
     if not chosen:
         raise InputError(f"no object '{object_name}' in {grasps} (has: {', '.join(o.name for o in gs.objects)})")
@@ -36,6 +39,9 @@ def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None 
         if not ref.mesh or not Path(ref.mesh).is_file():
             raise InputError(f"the mesh of object '{ref.name}' is not found: {ref.mesh or '(none recorded)'}")
         mesh, _ = load_mesh(ref.mesh, ref.scale)
+        height = None
+        if table is not None:  # the recorded height, or (none recorded) the mesh's lowest vertex, as the judge's
+            height = table.height if table.height is not None else float(mesh.vertices[:, 2].min())
         extra = {key: gs.extras[key][idx].reshape(-1) for key in ("label", "suc6", "pen_mm") if key in gs.extras}
         scenes.append(
             grasp_scene(
@@ -46,6 +52,7 @@ def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None 
                 pen_mm=extra.get("pen_mm"),
                 titles=[f"grasp {int(i)}" for i in idx],
                 name=ref.name,
+                table=height,
             )
         )
     if not scenes:

@@ -42,7 +42,7 @@ def _evolution_plot(rounds: list[dict], n: int) -> str:
 
 
 def _speed_plot(speed: list[dict]) -> str:
-    fig, ax = pyplot().subplots(figsize=(6, 2.6))
+    fig, ax = pyplot().subplots(figsize=(7, 1.0 + 0.45 * len(speed)))
     ax.barh([s["method"] for s in speed][::-1], [s["time_s"] for s in speed][::-1], color="tab:blue")
     ax.set_xscale("log")
     ax.set_xlabel("seconds for the grasp batch (log scale)")
@@ -80,19 +80,21 @@ def write_report(out: Path, summary: dict, views: list) -> Path:
         write_html(scene, out / "views" / f"{obj.name}.html", title=f"{obj.name}: best and worst grasps")
         figures.append(
             f'<figure><iframe src="views/{html.escape(obj.name)}.html" title="{html.escape(obj.name)}"></iframe>'
-            f"<figcaption>{html.escape(obj.name)} — best and worst guided grasps (drag to orbit)</figcaption></figure>"
+            f"<figcaption>{html.escape(obj.name)} — best and worst grasps of the default pipeline (drag to orbit)"
+            "</figcaption></figure>"
         )
     res = summary["results"]
     table = _table(
-        ["object", "mode", "Suc.6", "Suc.1", "Pen. (mm)", "time (s)"],
-        [[r["object"], r["mode"], r["suc6"], r["suc1"], r["pen_mm"], r["time_s"]] for r in res],
+        ["object", "pipeline", "Suc.6", "Suc.1", "Pen. (mm)", "time (s)"],
+        [[r["object"], r["pipeline"], r["suc6"], r["suc1"], r["pen_mm"], r["time_s"]] for r in res],
     )
     speed = summary["speed"]
     ref = speed[0]["time_s"]
     speed_table = _table(
-        ["method", f"time for {summary['config']['grasps']} grasps (s)", "speed-up"],
+        ["pipeline", f"time for {summary['config']['grasps']} grasps (s)", "speed-up"],
         [[s["method"], s["time_s"], f"{ref / s['time_s']:.1f}×"] for s in speed],
     )
+    timed_on = ", ".join(speed[0].get("objects", [])) if speed else ""
     evo = summary["evolution"]
     evo_rows = [
         [r["round"], r.get("eval_suc6"), r.get("eval_pen_mm"), f"{r['lr']:.2g}" if r.get("lr") is not None else "–"]
@@ -106,11 +108,14 @@ def write_report(out: Path, summary: dict, views: list) -> Path:
 shake test (protocol {html.escape(summary.get("protocol", "v2"))}), then evolved by preference alignment.
 Total time {summary["seconds"]:.0f} s.</p>
 <h2>Results</h2>
-<p>{summary["config"]["grasps"]} grasps per object, {summary["config"]["steps"]} sampling steps.
-<b>guided</b>: physics-guided steps, then {summary["config"].get("project_steps", 0)} steps of the projection out
-of the object (the default of <code>evograsp grasp</code>);
-<b>real-time</b>: no guidance.</p>{table}
-<h2>Speed</h2>{speed_table}<img class="plot" alt="speed comparison" src="{_speed_plot(speed)}">
+<p>{summary["config"]["grasps"]} grasps per object and pipeline, the same seed for each.
+<b>guided</b>: physics-guided steps; <b>real-time</b>: no guidance; <b>project N</b>: N steps of the projection
+out of the object; <b>best of k</b>: k times as many grasps drawn, the best-touching kept; <b>(raw)</b>: the
+network's output as sampled. <code>evograsp grasp</code> (and <code>GraspSampler(model)</code>) gives
+{html.escape(str(summary.get("default", "")))}. The teacher runs on {html.escape(timed_on)} only.</p>{table}
+<h2>Speed</h2><p>The pipelines of the table above, each timed by the very call whose grasps it judged
+(post-processing included), on {html.escape(timed_on)}.</p>{speed_table}
+<img class="plot" alt="speed comparison" src="{_speed_plot(speed)}">
 <h2>Evolution on {html.escape(evo["object"])}</h2>
 <p>Sim-labelled HPO rounds (LoRA); each round judged on a held-out sample of {summary["config"]["grasps"]} grasps
 with new seeds. With so few grasps a success rate moves by about ±{100 * 0.5 / summary["config"]["grasps"] ** 0.5:.0f}

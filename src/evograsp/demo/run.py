@@ -11,7 +11,7 @@ from evograsp.demo.objects import demo_objects
 from evograsp.demo.report import best_and_worst, write_report
 from evograsp.models import GraspModel
 from evograsp.models.shipped import shipped_model_path
-from evograsp.sampling import DEFAULT_OVERSAMPLE, DEFAULT_PROJECT_STEPS, GraspSampler
+from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
 from evograsp.sim import get_protocol
 
 
@@ -19,18 +19,43 @@ from evograsp.sim import get_protocol
 class DemoConfig:
     objects: tuple[str, ...] | None = None  # None = all
     grasps: int = 32
-    steps: int = 4
+    #: the student's sampling steps and post-processing: the shared defaults (:meth:`sampling`)
+    steps: int = SAMPLING.steps
     rounds: int = 3
     evolve_object: str = "bottle"
     teacher_steps: int = 100
-    project_steps: int = DEFAULT_PROJECT_STEPS
-    oversample: int = DEFAULT_OVERSAMPLE
+    #: the teacher's pipelines run on this many objects (the first ones; its 100 guided steps are slow)
+    teacher_objects: int = 1
+    project_steps: int = SAMPLING.project_steps
+    oversample: int = SAMPLING.oversample
     seed: int = 0
     workers: int | None = None
 
     @staticmethod
     def quick() -> DemoConfig:
         return DemoConfig(objects=("box", "bottle"), grasps=8, rounds=1, teacher_steps=10)
+
+    def sampling(self) -> SamplingConfig:
+        """The student's default pipeline: :data:`~evograsp.sampling.defaults.SAMPLING` (what ``evograsp
+        grasp`` gives) with this demo's steps and post-processing, the same unless they were changed."""
+        return SAMPLING.replace(steps=self.steps, project_steps=self.project_steps, oversample=self.oversample)
+
+    def pipelines(self) -> list[tuple[str, str, SamplingConfig]]:
+        """(name, "teacher" or "cm", settings) of every pipeline the demo judges and times, in its tables'
+        order: the teacher and the student, each raw and with the default post-processing (the projection
+        and over-sampling), and the student's real-time mode with it."""
+        post = self.sampling()
+        raw = RAW_SAMPLING.replace(steps=self.steps)
+        teacher_raw = RAW_SAMPLING.replace(steps=self.teacher_steps)
+        teacher_post = post.replace(steps=self.teacher_steps)
+        realtime = post.replace(guided=False)
+        return [
+            (teacher_raw.label("teacher DDPM"), "teacher", teacher_raw),
+            (teacher_post.label("teacher DDPM"), "teacher", teacher_post),
+            (raw.label("CM"), "cm", raw),
+            (post.label("CM"), "cm", post),
+            (realtime.label("CM"), "cm", realtime),
+        ]
 
 
 def _judge(obj, poses, workers):
@@ -40,6 +65,7 @@ def _judge(obj, poses, workers):
 
 
 def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_path=None) -> Path:
+    from evograsp.hand import load_hand
     from evograsp.hpo import EvolveConfig, Evolver, SimPreference, sim_evaluator
 
     out = Path(out)
@@ -47,48 +73,47 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     cm_path = Path(cm_path or shipped_model_path("consistency"))
     teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
-    cm = GraspModel.from_pretrained(cm_path)
-    # the grasp command's output, as a user gets it
-    sampler = GraspSampler(cm, project_steps=cfg.project_steps, oversample=cfg.oversample)
+    nets = {"cm": GraspModel.from_pretrained(cm_path), "teacher": GraspModel.from_pretrained(teacher_path)}
+    hand = load_hand(n_surface=512)
+    pipelines = cfg.pipelines()
+    samplers = {name: GraspSampler(nets[model], config, hand=hand) for name, model, config in pipelines}
+    default = cfg.sampling().label("CM")  # the grasp command's output, as a user gets it: the 3D views
     rows, views = [], []
     t_start = time.perf_counter()
-    sampler.sample(objs[0], 2, steps=2, guided=True, seed=cfg.seed)  # warm-up: the timed calls below are steady-state
-    for obj in progress(objs, desc="generate + judge", unit="obj"):
-        sampler.objects([obj])
-        for guided in (True, False):
-            res = sampler.sample(obj, cfg.grasps, steps=cfg.steps, guided=guided, seed=cfg.seed)
+    for name, _, config in pipelines:  # warm-up: the timed calls below are steady-state
+        samplers[name].sample(objs[0], 2, steps=min(config.steps, 2), seed=cfg.seed)
+    # quality and speed from the same calls: each pipeline's time is the sampler's own, for the grasps judged
+    timed = objs[: max(1, cfg.teacher_objects)]  # the objects every pipeline runs on (the speed table's)
+    for k, obj in enumerate(progress(objs, desc="generate + judge", unit="obj")):
+        for name, model, _ in pipelines:
+            if model == "teacher" and k >= len(timed):
+                continue
+            smp = samplers[name]
+            smp.objects([obj])  # conditioning once per object, outside the timed call
+            res = smp.sample(obj, cfg.grasps, seed=cfg.seed)
             ev = _judge(obj, res.poses, cfg.workers)
             rows.append(
                 {
                     "object": obj.name,
-                    "mode": "guided" if guided else "real-time",
+                    "pipeline": name,
                     "suc6": float(ev.suc6.mean()),
                     "suc1": float(ev.suc1.mean()),
                     "pen_mm": float(ev.pen_mm.mean()),
                     "time_s": res.seconds,
                 }
             )
-            if guided:
+            if name == default:
                 views.append((obj, res.poses, ev))
-    # speed: the teacher (DDPM, guided) against the consistency model, same object, same grasp count
-    # the models' own speed: neither side post-processes (the projection costs the same after either)
-    teacher = GraspSampler(GraspModel.from_pretrained(teacher_path))
-    raw = GraspSampler(cm)
-    obj = objs[0]
-    teacher.objects([obj])
-    raw.objects([obj])
-    speed = []
-    for label, smp, steps, guided in progress(
-        [
-            (f"teacher DDPM-{cfg.teacher_steps} guided", teacher, cfg.teacher_steps, True),
-            (f"CM-{cfg.steps} guided", raw, cfg.steps, True),
-            (f"CM-{cfg.steps} real-time", raw, cfg.steps, False),
-        ],
-        desc="speed",
-        unit="model",
-    ):
-        res = smp.sample(obj, cfg.grasps, steps=steps, guided=guided, seed=cfg.seed + 1)
-        speed.append({"method": label, "time_s": res.seconds})
+    # speed: the quality table's pipelines, timed by the calls whose grasps it reports, on the objects all ran on
+    names = {o.name for o in timed}
+    speed = [
+        {
+            "method": name,
+            "time_s": sum(r["time_s"] for r in rows if r["pipeline"] == name and r["object"] in names) / len(names),
+            "objects": sorted(names),
+        }
+        for name, _, _ in pipelines
+    ]
     # evolution: a few sim-labelled HPO rounds on one object, judged on held-out seeds
     evo_obj = next((o for o in objs if o.name == cfg.evolve_object), objs[-1])
     evo_cfg = EvolveConfig(rounds=cfg.rounds, num=cfg.grasps, eval_num=cfg.grasps, steps=cfg.steps, seed=cfg.seed)
@@ -103,6 +128,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     summary = {
         "protocol": get_protocol().version,
         "config": cfg.__dict__,
+        "default": default,
         "results": rows,
         "speed": speed,
         "evolution": {"object": evo_obj.name, "rounds": evo},

@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 from evograsp.bounds import MAX_DRAWS, check_number
 from evograsp.errors import InputError
+from evograsp.sampling.defaults import SAMPLING, SamplingConfig
 
 #: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or the
 #: trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`evograsp.hpo.scoring.transition_terms`
@@ -147,8 +148,11 @@ class EvolveConfig:
     #: (:func:`~evograsp.hpo.preferences.graded_scores`); depth only ever lowers a score
     depth_weight: float = 0.1
     #: projection steps out of the object (``GraspSampler(project_steps=…)``) applied to the poses that
-    #: are labelled and judged held-out — what the ``grasp`` command outputs; the scored transitions are
-    #: the raw sampled ones either way (0: judge the raw samples, the behaviour before 2026-12-15)
+    #: are labelled and judged held-out; the scored transitions are the raw sampled ones either way (0:
+    #: judge the raw samples, the behaviour before 2026-12-15). 30, the ``grasp`` command's default when it
+    #: was chosen; that default (:data:`~evograsp.sampling.defaults.SAMPLING`) moved to 20 steps with 3×
+    #: over-sampling since, and evolution keeps 30 without over-sampling so that its recorded numbers stay
+    #: comparable (:meth:`eval_sampling`)
     project: int = 30
     #: collapse of the training batches: a round whose batch's goal rate falls more than this many
     #: standard errors of the difference below the first round's (the starting model's sample) rolls the
@@ -159,6 +163,12 @@ class EvolveConfig:
     #: how a set of objects is evolved: one adapter per object ("per-object") or one adapter on all of them
     #: ("dataset"); see :func:`evograsp.hpo.runs.plan_runs`. One object: the same either way.
     mode: str = MODES[0]
+    #: a table under every object (normal +z of its frame, :class:`~evograsp.data.table.Table`): the
+    #: training and held-out samples keep the hand above it (``GraspSampler.sample(table=…)``) and the shake
+    #: test that labels them is the protocol's tabletop variant (v3 → v3-table: rest on it, lift 10 cm)
+    table: bool = False
+    #: with ``table``: its height in the object frame, m (None: each object's lowest vertex)
+    table_height: float | None = None
 
     def __post_init__(self):
         if self.rounds < 0:
@@ -221,6 +231,11 @@ class EvolveConfig:
             raise InputError("collapse_band must be 0 or more and collapse_lr within (0, 1]")
         if self.explore is not None and not 0.0 <= self.explore <= 1.0:
             raise InputError("explore (the training rounds' guidance strength) must be within [0, 1]")
+        if self.table_height is not None:
+            if not self.table:
+                raise InputError("table_height (--table-height) needs table (--table)")
+            if isinstance(self.table_height, bool) or not isinstance(self.table_height, (int, float)):
+                raise InputError(f"table_height must be a number of metres, got {self.table_height!r}")
         # the checks above bound each value from one side; an infinity passes them and trains to NaN
         for f in fields(self):
             value = getattr(self, f.name)
@@ -230,6 +245,28 @@ class EvolveConfig:
             check_number(
                 getattr(self, name), name, low=1, high=MAX_DRAWS, integer=True, why=" (grasps that fit in memory)"
             )
+
+    def round_sampling(self) -> SamplingConfig:
+        """How the training rounds sample: the shared defaults (:data:`~evograsp.sampling.defaults.SAMPLING`)
+        with this run's steps, guidance, exploration strength and projection, and no over-sampling — HPO
+        scores the sampled transitions x_{n−1} | x_n, and a batch selected by its outcome is not a sample
+        of the policy. The projection moves only the poses that are labelled (the trajectories stay raw)."""
+        return SAMPLING.replace(
+            steps=self.steps,
+            guided=self.guided,
+            strength=SAMPLING.strength if self.explore is None else self.explore,
+            project_steps=self.project,
+            oversample=1,
+        )
+
+    def eval_sampling(self) -> SamplingConfig:
+        """How the held-out evaluation samples: the shared defaults (guidance weights, solver, refinement:
+        :data:`~evograsp.sampling.defaults.SAMPLING`) with this run's steps, guidance and projection, and
+        no over-sampling. Not the shared post-processing (20 projection steps, best of 3): evolution's
+        recorded curves were measured with ``project`` steps and every grasp drawn, and a held-out number
+        is only comparable with the same pipeline — the decision is to keep them (docs/GENERATION.md,
+        "One set of sampling defaults")."""
+        return SAMPLING.replace(steps=self.steps, guided=self.guided, project_steps=self.project, oversample=1)
 
     def to_dict(self) -> dict:
         return asdict(self)

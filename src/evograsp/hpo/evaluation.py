@@ -26,11 +26,13 @@ def held_out(
     steps: int,
     guided: bool,
     seed: int,
+    table: list[float] | None = None,
 ) -> dict:
     """``num`` grasps per object sampled with ``seed`` and judged: ``eval_<metric>`` = the mean of each
-    per-grasp metric over all objects, and with several objects each one's means (``eval_objects``)."""
+    per-grasp metric over all objects, and with several objects each one's means (``eval_objects``).
+    ``table``: each object's table height (the sampling keeps the hand above it)."""
     with torch.no_grad():
-        res = sampler.sample(list(objects), num, steps, guided, seed=seed)
+        res = sampler.sample(list(objects), num, steps, guided, seed=seed, table=table)
     metrics: dict[str, list] = {}
     per_object = {}
     for k, obj in enumerate(objects):
@@ -47,15 +49,16 @@ def held_out(
     return out
 
 
-def sim_evaluator(protocol=None, workers: int | None = None) -> Evaluator:
+def sim_evaluator(protocol=None, workers: int | None = None, table=None) -> Evaluator:
     """Held-out evaluator for :class:`~evograsp.hpo.evolve.Evolver`: the shake test's Suc.6 and Suc.1
-    verdicts and Pen. (mm), under ``protocol`` (default: the current one)."""
-    from evograsp.sim import evaluate_object, get_protocol
+    verdicts and Pen. (mm), under ``protocol`` (default: the current one); on ``table`` (a
+    :class:`~evograsp.data.table.Table`) its tabletop variant (v3 → v3-table)."""
+    from evograsp.sim import evaluate_object, get_protocol, tabletop_protocol
 
-    protocol = get_protocol(protocol)
+    protocol = get_protocol(protocol) if table is None else tabletop_protocol(protocol)
 
     def evaluate(obj: GraspObject, poses: torch.Tensor) -> dict:
-        res = evaluate_object(obj, poses, protocol=protocol, workers=workers, progress=False)
+        res = evaluate_object(obj, poses, protocol=protocol, workers=workers, progress=False, table=table)
         return {"suc6": res.suc6, "suc1": res.suc1, "pen_mm": res.pen_mm}
 
     return evaluate

@@ -19,6 +19,7 @@ import torch
 
 from evograsp.console import progress
 from evograsp.data.safe_torch import load_pt
+from evograsp.data.table import Table
 from evograsp.errors import InputError
 from evograsp.hpo.batch import Batch
 from evograsp.hpo.config import EvolveConfig
@@ -46,6 +47,20 @@ def _adapter_state(model: AdaptedModel) -> dict:
     return get_peft_model_state_dict(model.peft)
 
 
+def table_of(cfg: EvolveConfig) -> Table | None:
+    """The table ``cfg`` puts under every object (``cfg.table``, at ``cfg.table_height``), or None: what a
+    run's sim labels and held-out evaluation are judged on (:func:`~evograsp.hpo.preferences.parse_preference`,
+    :func:`~evograsp.hpo.evaluation.sim_evaluator`)."""
+    return Table(cfg.table_height) if cfg.table else None
+
+
+def table_heights(cfg: EvolveConfig, objects: list[GraspObject]) -> list[float] | None:
+    """Each object's table height (m, its frame) under ``cfg``'s table; an ``InputError`` for an object that
+    would stand inside it. None without a table."""
+    table = table_of(cfg)
+    return None if table is None else [table.height_for(o) for o in objects]
+
+
 class Evolver:
     """Evolves one adapter on a list of objects (one object = per-object mode).
 
@@ -71,6 +86,8 @@ class Evolver:
         self.folder = RunFolder(out)
         self.out = self.folder.path
         self.evaluator = evaluator
+        #: each object's table height (m; ``cfg.table``), checked before anything is written; None: no table
+        self.table_heights = table_heights(cfg, objects)
         self.state = {"round": 0, "lr": cfg.lr, "prev_success": None}
         if self.out.is_dir():  # another process's run is refused before anything here is read or written
             self.folder.lock()
@@ -106,13 +123,14 @@ class Evolver:
         self.folder.reconcile_log()
 
     def _make_samplers(self) -> None:
-        self.sampler = GraspSampler(self.model.model, project_steps=self.cfg.project)
+        # the held-out evaluation's pipeline and the training rounds' (which never over-sample: the rounds
+        # score the transitions they sampled); both from the shared defaults, see EvolveConfig
+        self.sampler = GraspSampler(self.model.model, self.cfg.eval_sampling())
+        rounds = self.cfg.round_sampling()
         self.explorer = (
             self.sampler
-            if self.cfg.explore is None
-            else GraspSampler(
-                self.model.model, self.sampler.hand, strength=self.cfg.explore, project_steps=self.cfg.project
-            )
+            if rounds == self.sampler.config
+            else GraspSampler(self.model.model, rounds, hand=self.sampler.hand)
         )
 
     def _settings(self) -> dict:
@@ -136,7 +154,12 @@ class Evolver:
         """Round r's batch: ``num`` trajectories per object from the current (adapted) model."""
         self.model.eval()
         return self.explorer.sample(
-            self.objects, self.cfg.num, self.cfg.steps, self.cfg.guided, seed=self.proposal_seed(r)
+            self.objects,
+            self.cfg.num,
+            self.cfg.steps,
+            self.cfg.guided,
+            seed=self.proposal_seed(r),
+            table=self.table_heights,
         )
 
     def label(self, res: SampleResult) -> Labels:
@@ -288,6 +311,7 @@ class Evolver:
             self.cfg.steps,
             self.cfg.guided,
             held_out_seed(r, self.cfg.eval_reseed),
+            self.table_heights,
         )
 
     def run_round(self, r: int) -> dict:

@@ -138,9 +138,10 @@ class SimPreference:
         rest: int = NOT_PREFERRED,
         rule: str | None = None,
         depth_weight: float | None = None,
+        table=None,
     ):
         from evograsp.hpo.config import EvolveConfig
-        from evograsp.sim import get_protocol
+        from evograsp.sim import get_protocol, tabletop_protocol
 
         # the rule and k default to the evolution's settings, so every caller labels the same way
         top_k = EvolveConfig.top_k if top_k is None else top_k
@@ -156,13 +157,17 @@ class SimPreference:
         self.rest = rest
         self.rule = rule
         self.depth_weight = checked_depth_weight(depth_weight)
-        self.protocol = get_protocol(protocol)
+        # on a table (a :class:`~evograsp.data.table.Table`): the protocol's tabletop variant (v3 → v3-table)
+        self.table = table
+        self.protocol = get_protocol(protocol) if table is None else tabletop_protocol(protocol)
         self.workers = workers
 
     def __call__(self, obj: GraspObject, poses: torch.Tensor) -> Labels:
         from evograsp.sim import evaluate_object
 
-        res = evaluate_object(obj, poses, protocol=self.protocol, workers=self.workers, progress=False)
+        res = evaluate_object(
+            obj, poses, protocol=self.protocol, workers=self.workers, progress=False, table=self.table
+        )
         return self.labels_of(res)
 
     def labels_of(self, res) -> Labels:
@@ -284,15 +289,17 @@ def parse_preference(
     top_k: int | None = None,
     rule: str | None = None,
     depth_weight: float | None = None,
+    table=None,
 ):
     """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
-    within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``)."""
+    within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``).
+    ``table`` (a :class:`~evograsp.data.table.Table`): the shake test runs on it (its tabletop protocol)."""
     if store is not None and spec != "human":
         raise InputError(f"--store (a labelling store) is read with --preference human only, not with '{spec}'")
     if spec == "sim":
-        return SimPreference(top_k=top_k, rule=rule, depth_weight=depth_weight)
+        return SimPreference(top_k=top_k, rule=rule, depth_weight=depth_weight, table=table)
     if spec.startswith("region:"):
-        sim = SimPreference(top_k=top_k, rule=rule, depth_weight=depth_weight)
+        sim = SimPreference(top_k=top_k, rule=rule, depth_weight=depth_weight, table=table)
         return RegionPreference(Region.parse(spec[len("region:") :]), sim)
     if spec == "human":
         if store is None:

@@ -1,23 +1,27 @@
-"""Grasp sampling: schedulers driven by a model, with optional physics guidance."""
+"""Grasp sampling: schedulers driven by a model, with optional physics guidance.
 
-from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.sampler import (
-    DEFAULT_OVERSAMPLE,
-    DEFAULT_PROJECT_STEPS,
-    SOLVERS,
-    GraspSampler,
-    SampleResult,
-    check_sampling,
-    make_scheduler,
-)
+``from evograsp.sampling import GraspSampler, SamplingConfig, …``. The names are imported on first use,
+so reading the sampling defaults (:mod:`evograsp.sampling.defaults`: the command line's option defaults,
+evolution's settings) does not load torch.
+"""
 
-__all__ = [
-    "DEFAULT_OVERSAMPLE",
-    "DEFAULT_PROJECT_STEPS",
-    "SOLVERS",
-    "GraspSampler",
-    "PhysicsGuidance",
-    "SampleResult",
-    "check_sampling",
-    "make_scheduler",
-]
+from __future__ import annotations
+
+from evograsp.lazy import lazy_exports
+
+_EXPORTS = {
+    "DEFAULT_OVERSAMPLE": "evograsp.sampling.defaults",
+    "DEFAULT_PROJECT_STEPS": "evograsp.sampling.defaults",
+    "RAW_SAMPLING": "evograsp.sampling.defaults",
+    "SAMPLING": "evograsp.sampling.defaults",
+    "SOLVERS": "evograsp.sampling.defaults",
+    "SamplingConfig": "evograsp.sampling.defaults",
+    "PhysicsGuidance": "evograsp.sampling.guidance",
+    "GraspSampler": "evograsp.sampling.sampler",
+    "SampleResult": "evograsp.sampling.sampler",
+    "check_sampling": "evograsp.sampling.sampler",
+    "make_scheduler": "evograsp.sampling.sampler",
+}
+
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

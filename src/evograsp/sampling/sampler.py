@@ -18,6 +18,10 @@ from evograsp.pose import JOINTS
 from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     DEFAULT_OVERSAMPLE,
     DEFAULT_PROJECT_STEPS,
+    RAW_SAMPLING,
+    SAMPLING,
+    SOLVERS,
+    SamplingConfig,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.projection import UNDER_TABLE_RANK, project_out, rank_key
@@ -38,10 +42,6 @@ class SampleResult:
     seconds: float
     guided: bool
     info: dict = field(default_factory=dict)
-
-
-#: the teacher's solvers ("auto": DDPM); a consistency model has one sampler of its own
-SOLVERS = ("auto", "ddpm", "ddim")
 
 
 def check_sampling(config: ModelConfig, steps: int, solver: str = "auto") -> None:
@@ -74,31 +74,38 @@ def make_scheduler(model: GraspModel, steps: int, solver: str = "auto"):
 
 
 class GraspSampler:
-    """Generates grasps for objects. Object conditioning (FPS/kNN) is cached per object key."""
+    """Generates grasps for objects. Object conditioning (FPS/kNN) is cached per object key.
+
+    ``config`` (default :data:`~evograsp.sampling.defaults.SAMPLING`, the one set of defaults that
+    ``evograsp grasp`` and the demo share) says how: network steps and guidance (the defaults of
+    :meth:`sample`), then the post-processing — the projection out of the object and best-of-k
+    over-sampling. ``settings`` override single fields of it (``GraspSampler(model, oversample=1)``).
+    :meth:`raw` is the network's own output, without post-processing (the benchmarks' raw rows). Evolution
+    builds its samplers from its own settings (:meth:`~evograsp.hpo.config.EvolveConfig.round_sampling`):
+    its training rounds never over-sample, since HPO scores the sampled transitions x_{n−1} | x_n and a
+    sample selected by its outcome is not one of them."""
 
     def __init__(
-        self,
-        model: GraspModel,
-        hand: HandModel | None = None,
-        erf_weight: float = 0.2,
-        strength: float = 1.0,
-        erf_reduce: str = "sum",
-        refine_steps: int = 0,
-        refine_size: float = 0.05,
-        project_steps: int = 0,
-        oversample: int = 1,
+        self, model: GraspModel, config: SamplingConfig | None = None, *, hand: HandModel | None = None, **settings
     ):
+        if config is not None and not isinstance(config, SamplingConfig):
+            raise TypeError(f"config must be a SamplingConfig, got {type(config).__name__} (hand= is keyword-only)")
+        self.config = (config or SAMPLING).replace(**settings) if settings else (config or SAMPLING)
+        cfg = self.config
         self.model = model.eval()
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)
         self.hand = hand or load_hand(n_surface=512)
-        self.guidance = PhysicsGuidance(self.hand, erf_weight, strength, erf_reduce)
-        self.refine_steps, self.refine_size = refine_steps, refine_size
-        self.project_steps = project_steps
-        if oversample < 1:
-            raise InputError(f"oversample must be at least 1, got {oversample}")
+        self.guidance = PhysicsGuidance(self.hand, cfg.erf_weight, cfg.strength, cfg.erf_reduce)
+        self.refine_steps, self.refine_size = cfg.refine_steps, cfg.refine_size
+        self.project_steps = cfg.project_steps
         # draw oversample × num grasps an object and keep the num whose fingers touch best (rank_key)
-        self.oversample = oversample
+        self.oversample = cfg.oversample
         self._cache: dict = {}
+
+    @classmethod
+    def raw(cls, model: GraspModel, *, hand: HandModel | None = None, **settings) -> GraspSampler:
+        """The raw network: :data:`~evograsp.sampling.defaults.RAW_SAMPLING` (no projection, no over-sampling)."""
+        return cls(model, RAW_SAMPLING, hand=hand, **settings)
 
     def objects(self, objs: list[GraspObject]) -> ObjectBatch:
         return batch_objects(objs, self.model.config, self._cache)
@@ -108,19 +115,23 @@ class GraspSampler:
         self,
         objs: GraspObject | list[GraspObject],
         num: int,
-        steps: int = 4,
-        guided: bool = True,
+        steps: int | None = None,
+        guided: bool | None = None,
         seed: int = 0,
-        solver: str = "auto",
+        solver: str | None = None,
         table: list[float] | None = None,
     ) -> SampleResult:
-        """``num`` grasps for each object; the same seed gives the same grasps. With ``oversample`` k > 1,
+        """``num`` grasps for each object; the same seed gives the same grasps. ``steps``, ``guided`` and
+        ``solver`` default to the sampler's config's. With ``oversample`` k > 1,
         k × ``num`` are drawn and the ``num`` first by :func:`~evograsp.sampling.projection.rank_key`
         (fingers on the surface, none too deep) kept, best first (trajectories and noises are those of
         the kept grasps). ``table``: the height of a table under each object (m, object frame, normal +z):
         the guidance and the projection then keep the hand above it, and the over-sampling ranks a hand under
         it last."""
         objs = [objs] if isinstance(objs, GraspObject) else list(objs)
+        steps = self.config.steps if steps is None else steps
+        guided = self.config.guided if guided is None else guided
+        solver = self.config.solver if solver is None else solver
         check_draws(num, self.oversample)
         start = time.perf_counter()
         gen = torch.Generator().manual_seed(seed)

@@ -130,7 +130,7 @@ class _Proposers:
                 from evograsp.sampling import GraspSampler
 
                 model = load_model(self.cfg.model or None)
-                self._sampler = GraspSampler(model, project_steps=self.cfg.project_steps)
+                self._sampler = GraspSampler.raw(model, project_steps=self.cfg.project_steps)
             res = self._sampler.sample(obj, self.cfg.num, steps=self.cfg.steps, guided=True, seed=seed)
             return res.poses, {}
         from evograsp.sampling.projection import project_out

@@ -23,6 +23,10 @@ from evograsp.pose import POSE_DIM
 
 SCENE_FORMAT = "evograsp.scene"
 SCENE_VERSION = 1
+#: m: the drawn table's thickness (its top face is the table), and how far it reaches beyond the object's
+#: footprint on every side (at least ``TABLE_MARGIN``, else half the footprint's larger side)
+TABLE_THICKNESS = 0.005
+TABLE_MARGIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,20 @@ class GraspScene:
     vertices: np.ndarray  # (V, 3) float32
     faces: np.ndarray  # (F, 3) int32
     grasps: list[GraspView] = field(default_factory=list)
+    #: m: the height of a table under the object (normal +z of its frame; None: no table)
+    table: float | None = None
+
+    def table_mesh(self) -> trimesh.Trimesh | None:
+        """The table as drawn: a thin box whose top face lies at the table's height, spanning the object's
+        footprint and a margin around it (None without a table)."""
+        if self.table is None:
+            return None
+        lo, hi = self.vertices[:, :2].min(0), self.vertices[:, :2].max(0)
+        margin = max(TABLE_MARGIN, 0.5 * float((hi - lo).max()))
+        size = (*(hi - lo + 2 * margin), TABLE_THICKNESS)
+        centre = (*((lo + hi) / 2), self.table - TABLE_THICKNESS / 2)
+        box = trimesh.creation.box(size, trimesh.transformations.translation_matrix(centre))
+        return trimesh.Trimesh(box.vertices.astype(np.float32), box.faces.astype(np.int32), process=False)
 
     def hand_mesh(self, k: int) -> trimesh.Trimesh:
         """Grasp ``k``'s hand as one mesh in the object frame."""
@@ -117,13 +135,21 @@ def _optional(values, n: int, what: str, cast):
 
 
 def grasp_scene(
-    obj, poses: torch.Tensor, labels=None, suc6=None, pen_mm=None, titles=None, ids=None, name: str | None = None
+    obj,
+    poses: torch.Tensor,
+    labels=None,
+    suc6=None,
+    pen_mm=None,
+    titles=None,
+    ids=None,
+    name: str | None = None,
+    table: float | None = None,
 ) -> GraspScene:
     """A scene of one object and its grasps.
 
     ``obj``: a :class:`~evograsp.objects.GraspObject` or a ``trimesh.Trimesh`` (object frame, metres);
     ``poses`` (N, 33) canonical; optional per-grasp ``labels`` (+1/−1/0), Suc.6 verdicts, penetrations
-    (mm), titles and ids.
+    (mm), titles and ids; ``table``: the height (m, object frame) of a table under the object (normal +z).
     """
     mesh = obj.mesh if hasattr(obj, "mesh") else obj
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
@@ -135,6 +161,10 @@ def grasp_scene(
     pen_mm = _optional(pen_mm, n, "penetrations", float)
     ids = _optional(ids, n, "ids", int)
     titles = _optional(titles, n, "titles", str)
+    if table is not None:
+        table = float(table)
+        if not np.isfinite(table):
+            raise InputError(f"a table height must be a finite number of metres, got {table}")
     grasps = [
         GraspView(frames[k], titles[k] or f"grasp {k + 1}", labels[k], suc6[k], pen_mm[k], ids[k]) for k in range(n)
     ]
@@ -143,6 +173,7 @@ def grasp_scene(
         np.asarray(mesh.vertices, dtype=np.float32),
         np.asarray(mesh.faces, dtype=np.int32),
         grasps,
+        table,
     )
 
 
@@ -152,7 +183,9 @@ def _b64(a: np.ndarray, dtype: str) -> str:
 
 def scene_payload(scenes: GraspScene | list[GraspScene], title: str = "evograsp") -> dict:
     """The JSON the viewer page draws: the hand parts once, then each scene's object and grasp frames
-    (little-endian float32 / uint32 arrays in base64; 4×4 matrices column-major, as WebGL takes them)."""
+    (little-endian float32 / uint32 arrays in base64; 4×4 matrices column-major, as WebGL takes them).
+    A scene with a table adds ``table``: its ``height``, ``normal`` and the box drawn
+    (:meth:`GraspScene.table_mesh`)."""
     scenes = [scenes] if isinstance(scenes, GraspScene) else list(scenes)
     hand = [
         {"name": p.name, "body": p.body, "positions": _b64(p.vertices, "<f4"), "indices": _b64(p.faces, "<u4")}
@@ -171,11 +204,18 @@ def scene_payload(scenes: GraspScene | list[GraspScene], title: str = "evograsp"
             }
             for g in s.grasps
         ]
-        out.append(
-            {
-                "name": s.name,
-                "object": {"positions": _b64(s.vertices, "<f4"), "indices": _b64(s.faces, "<u4")},
-                "grasps": grasps,
+        entry = {
+            "name": s.name,
+            "object": {"positions": _b64(s.vertices, "<f4"), "indices": _b64(s.faces, "<u4")},
+            "grasps": grasps,
+        }
+        table = s.table_mesh()
+        if table is not None:  # only then: a scene without a table is what it always was
+            entry["table"] = {
+                "height": s.table,
+                "normal": [0.0, 0.0, 1.0],
+                "positions": _b64(table.vertices, "<f4"),
+                "indices": _b64(table.faces, "<u4"),
             }
-        )
+        out.append(entry)
     return {"format": SCENE_FORMAT, "version": SCENE_VERSION, "title": title, "hand": hand, "scenes": out}

@@ -75,7 +75,9 @@
   }
   function showScene(k) {
     sceneIndex = k; sel = 0; viewer.setScene(scene()); viewer.select(0);
-    $("subtitle").textContent = scene().name + " · " + count() + " grasps";
+    const t = scene().table;
+    $("subtitle").textContent = scene().name + " · " + count() + " grasps" +
+      (t ? " · on a table at z = " + t.height.toFixed(3) + " m" : "");
     render();
   }
   function setBusy(on) {

@@ -43,6 +43,7 @@
     return o;
   }
   const IDENTITY = new Float32Array([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]);
+  const TABLE_COLOR = [0.42, 0.47, 0.55], TABLE_ALPHA = 0.45;
   const VS = "attribute vec3 position; uniform mat4 model, view, proj; varying vec3 eyePos;" +
     "void main() { vec4 p = view * model * vec4(position, 1.0); eyePos = p.xyz; gl_Position = proj * p; }";
   const FS = "#extension GL_OES_standard_derivatives : enable\nprecision mediump float;" +
@@ -56,7 +57,8 @@
     if (!gl) throw new Error("this browser has no WebGL");
     if (!gl.getExtension("OES_standard_derivatives")) throw new Error("WebGL lacks OES_standard_derivatives");
     this.uint32 = !!gl.getExtension("OES_element_index_uint");
-    this.gl = gl; this.canvas = canvas; this.frames = 0; this.parts = []; this.object = null; this.grasps = [];
+    this.gl = gl; this.canvas = canvas; this.frames = 0; this.parts = []; this.object = null; this.table = null;
+    this.grasps = [];
     this.selected = 0; this.showAll = false; this.colors = []; this.pending = false;
     const prog = gl.createProgram();
     for (const [type, src] of [[gl.VERTEX_SHADER, VS], [gl.FRAGMENT_SHADER, FS]]) {
@@ -97,6 +99,8 @@
   };
   Viewer.prototype.setScene = function (scene) {
     this.object = this._mesh(scene.object.positions, scene.object.indices);
+    // a table under the object (a thin box, its top face at the table's height): drawn translucent, last
+    this.table = scene.table ? this._mesh(scene.table.positions, scene.table.indices) : null;
     this.grasps = scene.grasps.map((g) => decode(g.frames, Float32Array));
     this.selected = Math.min(this.selected, Math.max(this.grasps.length - 1, 0));
     // frame the object and the hand bodies near it (not the forearm, body 0, which reaches far out;
@@ -153,6 +157,13 @@
       const dim = this.showAll && g !== this.selected;
       const color = dim ? base.map((v) => 0.55 * v + 0.4) : base;
       for (const p of this.parts) this._drawMesh(p, frames.subarray(p.body * 16, p.body * 16 + 16), color, 1);
+    }
+    if (this.table) {  // after everything opaque, without writing depth: what lies under it shows through
+      gl.enable(gl.BLEND); gl.depthMask(false);
+      // the canvas keeps alpha 1: a translucent canvas would let the page behind it show through instead
+      gl.blendFuncSeparate(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA, gl.ZERO, gl.ONE);
+      this._drawMesh(this.table, IDENTITY, TABLE_COLOR, TABLE_ALPHA);
+      gl.depthMask(true); gl.disable(gl.BLEND);
     }
     this.frames++;
   };
