@@ -13,8 +13,9 @@ two), not by ``evograsp.sim``. What it does, and where it differs from the judge
 
 * the hand root is a free body welded to a mocap target (an arm's flange: it moves with a velocity, so
   friction carries the object along; the judge's root is the mocap body itself, which never has to lift
-  anything), the hand's weight carried by the arm; one position servo per joint, the wrist's stiff (the
-  judge couples each distal pair on one servo and folds the wrist into the root);
+  anything), the hand's weight carried by the arm; one position servo per joint, the wrist's stiff, except the hand's
+  coupled pairs (the ShadowHand's J2/J1, one tendon on the real hand), which share one servo on their sum
+  when the protocol couples them (the judge also folds the wrist into the root);
 * the trajectory is played as written: root and joint targets interpolated linearly between the points at
   their ``time_from_start`` (quaternions by slerp), every 2 ms step (the judge: 10 jumps a stage, 4 ms steps);
 * a trajectory whose first point overlaps the object deeper than ``START_DEPTH`` (1 cm) fails: it cannot
@@ -126,14 +127,37 @@ class Replay:
                 if p.hand_solimp is not None:
                     g.solimp = [*p.hand_solimp, 0.5, 2.0]
         wrist = set(desc.mjcf_joint_names[: desc.wrist_joints])
+        # the hand's coupled pairs (the ShadowHand's distal J1/J2, one tendon-driven motor each on the real
+        # hand): one servo on the pair's sum when the protocol couples them
+        pairs = (
+            [(desc.mjcf_joint_names[a], desc.mjcf_joint_names[b]) for a, b in desc.coupled_joints]
+            if p.couple_joints
+            else []
+        )
+        second = {b: a for a, b in pairs}
+        first = dict(pairs)
+        self.ctrl_rows = []
         for name in self.names:
             j = spec.joint(name)
             j.damping = [p.joint_damping, 0.0, 0.0]
             j.armature, j.frictionloss = p.joint_armature, p.joint_frictionloss
-            a = spec.add_actuator(name=f"pos:{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            if name in second:
+                continue
             kp, limit = (WRIST_KP, WRIST_FORCE) if name in wrist else (p.kp, p.force_limit)
+            if name in first:
+                t = spec.add_tendon(name=f"pair:{name}")
+                t.wrap_joint(name, 1.0)
+                t.wrap_joint(first[name], 1.0)
+                a = spec.add_actuator(name=f"pos:{name}", target=t.name, trntype=mujoco.mjtTrn.mjTRN_TENDON)
+                lo = j.range[0] + spec.joint(first[name]).range[0]
+                hi = j.range[1] + spec.joint(first[name]).range[1]
+                self.ctrl_rows.append((name, first[name]))
+            else:
+                a = spec.add_actuator(name=f"pos:{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+                lo, hi = j.range
+                self.ctrl_rows.append((name,))
             a.set_to_position(kp=kp)
-            a.ctrllimited, a.ctrlrange = mujoco.mjtLimited.mjLIMITED_TRUE, list(j.range)
+            a.ctrllimited, a.ctrlrange = mujoco.mjtLimited.mjLIMITED_TRUE, [lo, hi]
             a.forcelimited, a.forcerange = mujoco.mjtLimited.mjLIMITED_TRUE, [-limit, limit]
         # The hand root is a free body welded to a mocap target, not the mocap body itself: a mocap body jumps
         # from step to step with no velocity, so friction would hold back an object it lifts; a welded body
@@ -178,7 +202,11 @@ class Replay:
         self.mass = float(model.body_mass[self.obj])
         self.root = model.body(desc.root_body).id
         self.qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in self.names])
-        self.act = np.array([model.actuator(f"pos:{n}").id for n in self.names])
+        self.act = np.array([model.actuator(f"pos:{r[0]}").id for r in self.ctrl_rows])
+        col = {n: i for i, n in enumerate(self.names)}
+        self.ctrl_map = np.zeros((len(self.ctrl_rows), len(self.names)))
+        for k, r in enumerate(self.ctrl_rows):
+            self.ctrl_map[k, [col[n] for n in r]] = 1.0
         self.oadr = int(model.jnt_qposadr[model.body_jntadr[self.obj]])
         under = np.zeros(model.nbody, bool)
         for b in range(model.nbody):
@@ -204,7 +232,7 @@ class Replay:
     def _set(self, pos, quat, q) -> None:
         d = self.data
         d.mocap_pos[0], d.mocap_quat[0] = pos, quat
-        d.ctrl[self.act] = q
+        d.ctrl[self.act] = self.ctrl_map @ q
 
     def _play(self, pts: list[dict], t0: float, t1: float, smooth: bool = False) -> bool:
         """Step from ``t0`` to ``t1`` with the targets interpolated linearly between ``pts`` (``smooth``: along
