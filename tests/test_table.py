@@ -72,15 +72,20 @@ def test_v3_table_is_v3_with_the_tabletop_lift_and_needs_a_staged_protocol():
         tabletop_protocol("v2")
 
 
-def test_on_a_table_a_grasp_lifts_the_object_one_that_only_holds_in_free_space_drops_it(can):
+def test_on_a_table_a_grasp_lifts_the_object_smoothly_and_a_jerky_lift_shakes_a_weaker_one_loose(can):
     obj = load_object(can)
     poses = torch.tensor([HOLDS, DROPS])
     free = evaluate_object(obj, poses, "v3", workers=1, progress=False)
     assert free.suc6.tolist() == [True, True]
     res = evaluate_object(obj, poses, workers=1, progress=False, table=Table())
     assert res.protocol.version == "v3-table" and res.table == pytest.approx(-0.055)
-    assert res.suc6.tolist() == [True, False] and (res.table_pen_mm == 0).all()
-    assert res.reasons()[0] == "held" and res.reasons()[1].startswith("dropped in the lift")
+    assert res.suc6.tolist() == [True, True] and (res.table_pen_mm == 0).all()
+    assert res.reasons() == ["held", "held"]
+    # the same lift in the staged execution's 10 jumps (v3-table's first form) jerks the weaker grasp loose:
+    # why the lift moves in 125 small jumps, as a robot's arm lifts
+    jerky = PROTOCOL_V3_TABLE.with_(version="v3-table-jerky", lift_substeps=10)
+    res = evaluate_object(obj, poses, jerky, workers=1, progress=False, table=Table())
+    assert res.suc6.tolist() == [True, False] and res.reasons()[1].startswith("dropped in the lift")
     # an open hand far from the can: nothing lifts it (it stays on the table, 10 cm off its place in the hand)
     far = make_pose(torch.tensor([[0.3, 0.0, 0.0]]), torch.eye(3)[None], torch.zeros(1, 24))
     res = evaluate_object(obj, far, workers=1, progress=False, table=Table())

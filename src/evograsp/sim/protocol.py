@@ -142,7 +142,11 @@ class Protocol:
     tabletop: bool = False
     gravity: float = 9.81  # m/s², tabletop only (the free-floating tests have no weight but their pushes)
     lift_distance: float = 0.10  # m
-    lift_time: float = 1.0  # s, in ``stage_substeps`` equal jumps
+    lift_time: float = 1.0  # s, in ``lift_substeps`` equal jumps
+    #: the lift's target moves in this many equal jumps (125: every 8 ms, two 4 ms steps, smooth against the
+    #: servos' and the weld's response; the staged execution's 10 jumps jerk the object and let go grasps that a
+    #: robot's smooth lift keeps: bench/replay.py's continuous lift agreed with 0.84 of the 10-jump verdicts)
+    lift_substeps: int = 125
     lift_hold: float = 0.5  # s, held up before the verdict
     #: m; a grasp whose hand (its surface points, forearm included) goes deeper than this under the table at
     #: the pre-grasp, the grasp or the squeeze fails whatever the simulation says (a robot's hand cannot).
@@ -171,6 +175,8 @@ class Protocol:
             for f in ("gravity", "lift_distance", "lift_time", "lift_hold", "root_weld_timeconst"):
                 if not getattr(self, f) > 0:
                     raise InputError(f"protocol {self.version}: {f} must be positive, got {getattr(self, f)}")
+            if self.lift_substeps < 1:
+                raise InputError(f"protocol {self.version}: lift_substeps must be at least 1, got {self.lift_substeps}")
         for f in (
             "squeeze_torque",
             "push_check_interval",

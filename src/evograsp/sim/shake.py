@@ -21,7 +21,7 @@ the grasp did not hold the object
 where it put it (the squeeze dragged or shoved it into some other hold): every direction fails and
 the pushes are skipped.
 Tabletop (``protocol.tabletop``, execution "staged" only): the object starts resting on the table under its
-weight; after the squeeze the hand lifts ``lift_distance`` straight up (+z) in ``stage_substeps`` jumps over
+weight; after the squeeze the hand lifts ``lift_distance`` straight up (+z) in ``lift_substeps`` jumps over
 ``lift_time``, holds ``lift_hold``, and the grasp holds if the object then lies within ``max_displacement`` and
 ``max_rotation`` of its pose in the hand at the grasp (the object at the frame's origin seen from the grasp's
 root): what the execution moved it and what the lift let slip both count. The lift replaces the pushes; its
@@ -348,7 +348,7 @@ def _lift(scene: Scene, out: ShakeBatch, i: int, grasp: tuple, squeeze: tuple, s
     out.contacts[i] = _touching_links(scene)
     out.held[i] = True  # the lift is the test: what the execution moved counts in its verdict
     up = (squeeze[0] + np.array([0.0, 0.0, p.lift_distance]), squeeze[1], squeeze[2])
-    _stage(scene, squeeze, up, p.stage_substeps, p.steps(p.lift_time / p.stage_substeps))
+    _stage(scene, squeeze, up, p.lift_substeps, p.steps(p.lift_time / p.lift_substeps))
     mujoco.mj_step(m, d, nstep=p.steps(p.lift_hold))
     if _unstable(d):
         out.unstable[i] = True
