@@ -149,19 +149,9 @@ def run(
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()
-        if name == "table1":
-            done[name] = generation.table1(
-                models.teacher,
-                models.cm,
-                objs,
-                out,
-                sz.grasps,
-                workers=workers,
-                teacher_steps=sz.teacher_steps,
-                protocol=protocol,
-            )
-        elif name == "pipelines":
-            done[name] = pipelines.pipelines(
+        if name in ("table1", "pipelines"):  # the teacher beside the consistency model, the same arguments
+            run = generation.table1 if name == "table1" else pipelines.pipelines
+            done[name] = run(
                 models.teacher,
                 models.cm,
                 objs,

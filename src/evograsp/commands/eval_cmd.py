@@ -48,7 +48,7 @@ def eval_grasps(
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""
     from evograsp.console import print_table, write_json
     from evograsp.data import load_dataset
-    from evograsp.data.table import resolve_table
+    from evograsp.data.table import check_table_flags, resolve_table
     from evograsp.paths import check_writable
     from evograsp.sim import evaluate_set, get_protocol
 
@@ -58,8 +58,7 @@ def eval_grasps(
         raise InputError("--format needs --root (the dataset folder)")
     if limit is not None and limit < 1:
         raise InputError(f"--limit must be at least 1, got {limit}")
-    if table_height is not None and not table:
-        raise InputError("--table-height needs --table")
+    check_table_flags(table, table_height)
     proto = get_protocol(protocol)
     if json_out is not None:
         check_writable(json_out, "--json")

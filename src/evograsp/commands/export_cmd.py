@@ -60,14 +60,13 @@ def export(
 ) -> None:
     """Write grasps in another tool's format (the waypoints are the ones the judge executes)."""
     from evograsp.data import GraspSet
-    from evograsp.data.table import resolve_table
+    from evograsp.data.table import check_table_flags, resolve_table
     from evograsp.paths import check_writable
     from evograsp.sim import get_protocol
 
     if format not in EXPORT_FORMATS:
         raise InputError(f"unknown export format '{format}' (use one of {', '.join(EXPORT_FORMATS)})")
-    if table_height is not None and not table:
-        raise InputError("--table-height needs --table")
+    check_table_flags(table, table_height)
     if table is not None and format not in FILE_FORMATS:
         raise InputError(f"--table is for --format {' or '.join(FILE_FORMATS)}; dexgraspbench's folder has no table")
     if format in FILE_FORMATS:

@@ -62,11 +62,16 @@ class Table:
         return Table(rec["height"])
 
 
+def check_table_flags(table: bool | None, height: float | None) -> None:
+    """A command's ``--table`` / ``--table-height`` make sense together (checked before any file is read)."""
+    if height is not None and not table:
+        raise InputError("--table-height needs --table")
+
+
 def resolve_table(info: dict, table: bool | None, height: float | None) -> Table | None:
     """The table a command uses: its flags over the grasp file's own. ``table``: True (``--table``, at
     ``height`` or each object's lowest vertex), False (``--no-table``: none), None (the file's, if any)."""
-    if height is not None and not table:
-        raise InputError("--table-height needs --table")
+    check_table_flags(table, height)
     if table is None:
         return Table.from_info(info)
     return Table(height) if table else None
