@@ -170,7 +170,11 @@ def test_self_improvement_rounds_synthesise_train_evaluate_and_resume(tmp_path):
     from evograsp.training.export import export_model
 
     card = (export_model(tmp_path / "run" / "round1" / "cm", tmp_path / "shipped", "cmd") / "MODEL_CARD.md").read_text()
-    assert "round1/synth/grasps.safetensors" in card and "Started from" in card and "checkpoints/consistency" in card
+    assert (
+        "round1/synth/grasps.safetensors" in card
+        and "Started from" in card
+        and "checkpoints/shadow/consistency" in card
+    )
 
 
 @pytest.mark.slow

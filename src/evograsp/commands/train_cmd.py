@@ -78,6 +78,11 @@ ExtraData = Annotated[
     typer.Option("--extra-data", help="a canonical grasp file trained on beside --root (repeatable; data synth's)"),
 ]
 Init = Annotated[Path | None, typer.Option("--init", help="model folder to start from (finetune) instead of scratch")]
+Hand = Annotated[str, typer.Option("--hand", help="shadow, leap or allegro: the hand of the data and the model")]
+InitEncoder = Annotated[
+    Path | None,
+    typer.Option("--init-encoder", help="a model folder (any hand's) whose object encoder the teacher starts from"),
+]
 
 
 def _train(
@@ -90,6 +95,7 @@ def _train(
     no_augment: bool,
     extra_data: list[Path] | None,
     init: Path | None,
+    init_encoder: Path | None = None,
     **cfg,
 ):
     """Train with the :class:`~evograsp.training.TrainConfig` of the shared options and ``cfg``."""
@@ -99,7 +105,8 @@ def _train(
     from evograsp.paths import check_writable
     from evograsp.training import TrainConfig, Trainer
 
-    for p in [*(extra_data or []), *([init / "model.safetensors"] if init else [])]:
+    folders = [f / "model.safetensors" for f in (init, init_encoder) if f]
+    for p in [*(extra_data or []), *folders]:
         if not p.is_file():
             raise InputError(f"not found: {p}")
     check_writable(out, "--out", folder=True)
@@ -110,6 +117,7 @@ def _train(
         augment=not no_augment,
         extra_data=tuple(str(p) for p in extra_data or ()),
         init=str(init) if init else "",
+        init_encoder=str(init_encoder) if init_encoder else "",
         **cfg,
     )
     if threads:
@@ -140,17 +148,20 @@ def teacher(
     fresh: Fresh = False,
     extra_data: ExtraData = None,
     init: Init = None,
+    init_encoder: InitEncoder = None,
+    hand: Hand = "shadow",
 ) -> None:
     """Train the DDPM teacher (noise loss + physics terms)."""
-    from evograsp.models.config import DenoiserConfig, EncoderConfig, ModelConfig, ScheduleConfig
+    from evograsp.models.config import EncoderConfig, ModelConfig, ScheduleConfig
     from evograsp.training import PhysicsWeights
 
     _check_learning_rate(lr)
     _check_architecture(width, encoder_width, beta_schedule)
-    model = ModelConfig(
-        encoder=EncoderConfig(width=encoder_width),
-        denoiser=DenoiserConfig(width=width, blocks=blocks),
-        schedule=ScheduleConfig(beta_schedule=beta_schedule),
+    model = ModelConfig.for_hand(
+        hand,
+        encoder=EncoderConfig(width=encoder_width).__dict__,
+        denoiser={"width": width, "blocks": blocks},
+        schedule=ScheduleConfig(beta_schedule=beta_schedule).__dict__,
     )
     _train(
         threads,
@@ -161,6 +172,8 @@ def teacher(
         no_augment=no_augment,
         extra_data=extra_data,
         init=init,
+        init_encoder=init_encoder,
+        hand=hand,
         stage="teacher",
         split=split,
         steps=steps,
@@ -196,6 +209,7 @@ def distill(
     fresh: Fresh = False,
     extra_data: ExtraData = None,
     init: Init = None,
+    hand: Hand = "shadow",
 ) -> None:
     """Distil a consistency model from a teacher (L2 consistency + physics terms: L_PAD)."""
     from evograsp.errors import InputError
@@ -213,6 +227,7 @@ def distill(
         no_augment=no_augment,
         extra_data=extra_data,
         init=init,
+        hand=hand,
         stage="distill",
         teacher=str(teacher),
         split=split,

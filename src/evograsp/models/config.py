@@ -70,10 +70,21 @@ class ModelConfig(JsonConfig):
     #: hand-root → anchor offset (root frame): the model's translation is this point, near the grasp
     #: centre in front of the palm, so that rotation errors do not swing the hand by the forearm's length.
     anchor_offset: tuple[float, float, float] = (0.01, -0.03, 0.35)
+    #: the hand whose poses the model makes (a registry name, :mod:`evograsp.hand.registry`); its pose is
+    #: translation 3 + rot6d 6 + that hand's joints, so ``denoiser.pose_dim`` must be its ``pose_dim``
+    hand: str = "shadow"
 
     def __post_init__(self):
         if self.kind not in MODEL_KINDS:
             raise InputError(f"model kind must be one of {MODEL_KINDS}, got {self.kind!r}")
+        from evograsp.hand.registry import get_hand
+
+        dim = get_hand(self.hand).pose_dim  # an unknown hand is one line here
+        if self.denoiser.pose_dim != dim:
+            raise InputError(
+                f"model config: pose_dim {self.denoiser.pose_dim} is not the {self.hand} hand's ({dim}: "
+                "translation 3 + rot6d 6 + its joints)"
+            )
         # a hand-edited or foreign config.json: every size a positive integer, every rate finite and in
         # range, so that a bad one is refused here rather than building a network that samples NaN
         for part in (self.encoder, self.denoiser):
@@ -100,6 +111,21 @@ class ModelConfig(JsonConfig):
             check_number(x, "model config anchor_offset", low=-1, high=1)
 
     @staticmethod
+    def for_hand(hand: str, **overrides) -> ModelConfig:
+        """The default architecture sized for ``hand``'s poses, its anchor in front of that hand's palm."""
+        from evograsp.hand.registry import get_hand
+
+        desc = get_hand(hand)
+        d = ModelConfig().to_dict()
+        d["hand"] = desc.name
+        d["denoiser"] = {**d["denoiser"], "pose_dim": desc.pose_dim}
+        if desc.name != "shadow":
+            d["anchor_offset"] = list(grasp_centre(desc.name))
+        for k, v in overrides.items():
+            d[k] = {**d[k], **v} if isinstance(v, dict) else v
+        return ModelConfig.from_dict(d)
+
+    @staticmethod
     def from_dict(d: dict) -> ModelConfig:
         known = {f.name for f in fields(ModelConfig)}
         if not isinstance(d, dict) or set(d) - known:
@@ -116,6 +142,24 @@ class ModelConfig(JsonConfig):
                 schedule=ScheduleConfig(**d.get("schedule", {})),
                 consistency=ConsistencyConfig(**d.get("consistency", {})),
                 anchor_offset=tuple(d.get("anchor_offset", (0.01, -0.03, 0.35))),
+                hand=d.get("hand", "shadow"),
             )
         except (TypeError, AttributeError) as e:
             raise InputError(f"model config has unknown, missing or malformed fields: {e}") from None
+
+
+def grasp_centre(hand: str) -> tuple[float, float, float]:
+    """A point in the hand-root frame where the hand's grasps close (the model's translation anchor):
+    the mean of the fingertips at the open hand, moved 3 cm out along the palm normal."""
+    import torch
+
+    from evograsp.hand import load_hand
+    from evograsp.hand.registry import get_hand
+
+    desc = get_hand(hand)
+    model = load_hand(n_surface=512, hand=desc, dtype=torch.float64)
+    pose = torch.zeros(1, desc.pose_dim, dtype=torch.float64)
+    pose[0, 3] = pose[0, 7] = 1.0
+    pose[0, 9:] = torch.tensor(desc.open_joints, dtype=torch.float64)
+    tips = model.fingertips(pose)[0].mean(0) + 0.03 * torch.tensor(desc.palm_normal, dtype=torch.float64)
+    return tuple(round(float(x), 4) for x in tips)

@@ -73,7 +73,7 @@ class GraspModel(nn.Module):
         self.config = config
         self.encoder = PointEncoder(config.encoder)
         self.denoiser = Denoiser(config.denoiser)
-        self.normalizer = PoseNormalizer(config.anchor_offset)
+        self.normalizer = PoseNormalizer(config.anchor_offset, config.denoiser.pose_dim)
 
     def encode(self, objects: ObjectBatch) -> torch.Tensor:
         """Object tokens (n_obj, M, width)."""

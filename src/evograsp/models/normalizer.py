@@ -18,15 +18,15 @@ MIN_STD = 0.02
 
 
 class PoseNormalizer(nn.Module):
-    def __init__(self, anchor_offset: tuple[float, float, float]):
+    def __init__(self, anchor_offset: tuple[float, float, float], pose_dim: int = POSE_DIM):
         super().__init__()
         self.register_buffer("offset", torch.tensor(anchor_offset, dtype=torch.float32))
-        self.register_buffer("mean", torch.zeros(POSE_DIM))
-        self.register_buffer("std", torch.ones(POSE_DIM))
+        self.register_buffer("mean", torch.zeros(pose_dim))
+        self.register_buffer("std", torch.ones(pose_dim))
 
     @torch.no_grad()
     def fit(self, poses: torch.Tensor, centroids: torch.Tensor) -> None:
-        """Set the statistics from canonical poses (N, 33) of objects with centroids (N, 3)."""
+        """Set the statistics from canonical poses (N, pose_dim) of objects with centroids (N, 3)."""
         v = self._raw(poses.to(self.mean), centroids.to(self.mean))
         self.mean.copy_(v.mean(0))
         self.std.copy_(v.std(0).clamp_min(MIN_STD))
@@ -37,11 +37,11 @@ class PoseNormalizer(nn.Module):
         return torch.cat([anchor - centroids, poses[:, ROT], poses[:, 9:]], -1)
 
     def normalize(self, poses: torch.Tensor, centroids: torch.Tensor) -> torch.Tensor:
-        """Canonical (B, 33) + centroids (B, 3) → model space (B, 33)."""
+        """Canonical (B, pose_dim) + centroids (B, 3) → model space (B, pose_dim)."""
         return (self._raw(poses, centroids) - self.mean) / self.std
 
     def denormalize(self, x: torch.Tensor, centroids: torch.Tensor) -> torch.Tensor:
-        """Model space (B, 33) + centroids (B, 3) → canonical poses (B, 33) with an orthonormal rotation."""
+        """Model space (B, pose_dim) + centroids (B, 3) → canonical poses (B, pose_dim) with an orthonormal rotation."""
         v = x * self.std + self.mean
         rot = rot6d_to_matrix(v[:, 3:9])
         trans = v[:, 0:3] + centroids - (rot @ self.offset[:, None])[..., 0]

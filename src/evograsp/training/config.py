@@ -64,8 +64,15 @@ class TrainConfig(JsonConfig):
     #: a model folder to start from (finetuning): its weights and normaliser, instead of a fresh
     #: network (teacher) or the teacher's weights (distill)
     init: str = ""
+    #: a model folder whose object encoder a new teacher starts from (any hand's; the denoiser is fresh)
+    init_encoder: str = ""
+    #: the hand whose grasps the data must be (a registry name); the model is made for it
+    hand: str = "shadow"
 
     def __post_init__(self):
+        from evograsp.hand.registry import get_hand
+
+        get_hand(self.hand)  # an unknown hand is one line, before anything loads
         object.__setattr__(self, "extra_data", tuple(self.extra_data))
         if self.stage not in STAGES:
             raise InputError(f"stage must be one of {STAGES}")

@@ -26,7 +26,6 @@ from evograsp.data import GraspSet, load_dataset
 from evograsp.data.merge import concat_sets
 from evograsp.errors import InputError
 from evograsp.hand import load_hand
-from evograsp.hand.registry import DEFAULT_HAND
 from evograsp.models import GraspModel, ModelConfig
 from evograsp.paths import FolderLock
 from evograsp.physics import physics_terms
@@ -57,10 +56,23 @@ def load_training_grasps(cfg: TrainConfig) -> GraspSet:
     main = load_dataset(cfg.data_format, cfg.data_root, split=split)
     sets = [(cfg.data_root, main), *((p, GraspSet.load(p)) for p in cfg.extra_data)]
     for where, gs in sets:
-        # the networks' 33-number pose is the ShadowHand's: another hand's joints would be read as its own
-        if gs.hand != DEFAULT_HAND:
-            raise InputError(f"{where}: grasps of the {gs.hand} hand; training data must be {DEFAULT_HAND} grasps")
+        # one model makes one hand's poses: another hand's joints would be read as its own
+        if gs.hand != cfg.hand:
+            raise InputError(f"{where}: grasps of the {gs.hand} hand, not the {cfg.hand} hand (--hand {gs.hand}?)")
     return concat_sets([gs for _, gs in sets])
+
+
+def model_config_for(cfg: TrainConfig, hand: str) -> ModelConfig:
+    """The architecture to train for ``hand``'s data: ``cfg.model``, sized for that hand when it was
+    written for another (its pose length, and its anchor unless one was set for that hand)."""
+    if cfg.model.hand == hand:
+        return cfg.model
+    d = cfg.model.to_dict()
+    keep = d["anchor_offset"] if tuple(d["anchor_offset"]) != ModelConfig().anchor_offset else None
+    parts = {k: d[k] for k in ("encoder", "schedule", "consistency")}
+    parts["denoiser"] = {k: v for k, v in d["denoiser"].items() if k != "pose_dim"}
+    out = ModelConfig.for_hand(hand, kind=d["kind"], **parts)
+    return out if keep is None else ModelConfig.from_dict({**out.to_dict(), "anchor_offset": keep})
 
 
 def lr_lambda(cfg: TrainConfig):
@@ -82,9 +94,11 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         grasps = load_training_grasps(cfg)
         init = GraspModel.from_pretrained(cfg.init) if cfg.init else None
+        if init is not None and init.config.hand != grasps.hand:
+            raise InputError(f"--init {cfg.init}: a {init.config.hand} model; the data are {grasps.hand} grasps")
         if cfg.stage == "teacher":
             # a finetuned teacher keeps the architecture of the model it starts from
-            base = init.config.to_dict() if init is not None else cfg.model.to_dict()
+            base = init.config.to_dict() if init is not None else model_config_for(cfg, grasps.hand).to_dict()
             self.model = GraspModel(ModelConfig.from_dict({**base, "kind": "teacher"}))
             self.teacher = None
         else:
@@ -94,6 +108,10 @@ class Trainer:
                     f"--teacher {cfg.teacher}: a {self.teacher.config.kind} model; distillation needs a teacher "
                     "(train one with 'evograsp train teacher')"
                 )
+            if self.teacher.config.hand != grasps.hand:
+                raise InputError(
+                    f"--teacher {cfg.teacher}: a {self.teacher.config.hand} model; the data are {grasps.hand} grasps"
+                )
             student_cfg = ModelConfig.from_dict({**self.teacher.config.to_dict(), "kind": "consistency"})
             self.model = GraspModel(student_cfg)
             self.model.load_state_dict(self.teacher.state_dict())
@@ -101,6 +119,8 @@ class Trainer:
             if init.config.to_dict() | {"kind": ""} != self.model.config.to_dict() | {"kind": ""}:
                 raise InputError(f"--init {cfg.init}: its architecture differs from the model being trained")
             self.model.load_state_dict(init.state_dict())
+        if cfg.init_encoder and cfg.stage == "teacher" and init is None:
+            self._load_encoder(cfg.init_encoder)
         self.data = GraspTrainData(grasps, self.model.config, cfg.pose_noise, cfg.seed)
         if cfg.stage == "teacher" and init is None:
             poses, cents = (
@@ -110,7 +130,7 @@ class Trainer:
             )
             self.model.normalizer.fit(poses, cents)
         # 512 surface points suffice for the training loss (the Pen. metric uses 2048)
-        self.hand = load_hand(n_surface=512)
+        self.hand = load_hand(n_surface=512, hand=grasps.hand)
         self.target = None
         if cfg.stage == "distill":
             self.target = copy.deepcopy(self.model).eval().requires_grad_(False)
@@ -124,6 +144,14 @@ class Trainer:
         if self.world > 1:
             self.net = torch.nn.parallel.DistributedDataParallel(self.model)
         self.step = 0
+
+    def _load_encoder(self, path: str) -> None:
+        """Start the object encoder from another model's (e.g. another hand's teacher: what an object looks
+        like does not depend on the hand that grasps it); the denoiser starts fresh."""
+        other = GraspModel.from_pretrained(path)
+        if other.config.encoder != self.model.config.encoder:
+            raise InputError(f"--init-encoder {path}: its encoder's architecture differs from the model's")
+        self.model.encoder.load_state_dict(other.encoder.state_dict())
 
     # ---- losses --------------------------------------------------------------------------------
     def _physics(self, x0_hat: torch.Tensor, batch, t: torch.Tensor) -> tuple[torch.Tensor, dict]:
