@@ -163,3 +163,38 @@ def test_ddp_two_cpu_processes_stay_in_sync_and_only_rank0_writes(data, tmp_path
     recs = read_jsonl(out / "metrics.jsonl")
     assert [r["step"] for r in recs] == [1, 2, 3, 4]  # one writer: no duplicated records
     assert (out / "model" / "model.safetensors").is_file()
+
+
+def test_a_training_folder_resumes_only_with_the_settings_it_was_started_with(data, tmp_path):
+    from evograsp.errors import InputError
+
+    out = tmp_path / "run"
+    Trainer(_cfg(data, out, steps=4)).train()
+    with pytest.raises(InputError, match=r"other settings \(lr 0\.0005 → 0\.001\)"):
+        Trainer(_cfg(data, out, steps=4, lr=1e-3)).train()
+    # how often it logs and checkpoints is not a setting of the result; a fresh start may change anything
+    Trainer(_cfg(data, out, steps=4, log_every=1)).train()
+    Trainer(_cfg(data, out, steps=4, lr=1e-3)).train(resume=False)
+    assert read_jsonl(out / "metrics.jsonl")[-1]["step"] == 4
+
+
+def test_a_leap_teacher_trains_on_leap_grasps_and_refuses_shadow_ones(data, tmp_path):
+    from evograsp.data import GraspSet
+    from evograsp.errors import InputError
+    from evograsp.hand.registry import get_hand
+
+    shadow = GraspSet.load(data)
+    leap = get_hand("leap")
+    poses = torch.zeros(len(shadow), leap.pose_dim)
+    poses[:, :9] = shadow.poses[:, :9]
+    poses[:, 9:] = torch.tensor(leap.open_joints)
+    leap_file = tmp_path / "leap.safetensors"
+    GraspSet(poses, shadow.object_index, shadow.objects, hand="leap").save(leap_file)
+    small = tiny_config().to_dict()
+    with pytest.raises(InputError, match="grasps of the leap hand, not the shadow hand"):
+        Trainer(_cfg(leap_file, tmp_path / "refused")).train()
+    assert not (tmp_path / "refused").exists()
+    cfg = _cfg(leap_file, tmp_path / "leap", hand="leap", steps=2, checkpoint_every=2)
+    model = GraspModel.from_pretrained(Trainer(cfg).train())
+    assert model.config.hand == "leap" and model.config.denoiser.pose_dim == 25
+    assert model.config.encoder.__dict__ == small["encoder"]  # the architecture asked for, sized for the hand

@@ -29,6 +29,7 @@ from evograsp.hand import load_hand
 from evograsp.models import GraspModel, ModelConfig
 from evograsp.paths import FolderLock
 from evograsp.physics import physics_terms
+from evograsp.resumable import ResumableFolder
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler
 from evograsp.training.checkpoint import load_training_checkpoint, save_training_checkpoint
 from evograsp.training.config import TrainConfig
@@ -36,6 +37,7 @@ from evograsp.training.data import GraspTrainData, batch_generator, rotate_poses
 from evograsp.training.metrics import MetricsLog
 
 MODEL_DIR = "model"
+TRAIN_CONFIG = "train_config.json"
 
 
 def _dist_info() -> tuple[int, int]:
@@ -204,6 +206,17 @@ class Trainer:
             mods["target"] = self.target
         return mods
 
+    def settings_folder(self) -> ResumableFolder:
+        """The run folder bound to its :class:`TrainConfig` (how often it logs and checkpoints may change)."""
+        return ResumableFolder(
+            self.out,
+            TRAIN_CONFIG,
+            holds="a training",
+            hint="resume it with the same options, start over with --fresh, or choose another --out",
+            ignore=("checkpoint_every", "log_every", "out"),
+            read=lambda d: TrainConfig.from_dict(d).to_dict(),
+        )
+
     def resume(self) -> bool:
         state = load_training_checkpoint(self.out, self._modules(), self.opt, self.lr_sched)
         if state is None:
@@ -220,8 +233,10 @@ class Trainer:
         cfg = self.cfg
         writer = self.rank == 0
         if writer:
+            if resume:  # a checkpoint of other settings is never continued as if it were this run's
+                self.settings_folder().check_settings(cfg.to_dict())
             self.out.mkdir(parents=True, exist_ok=True)
-            cfg.save(self.out / "train_config.json")
+            cfg.save(self.out / TRAIN_CONFIG)
         resumed = self.resume() if resume else False
         log = MetricsLog(self.out / "metrics.jsonl", truncate_after=self.step) if writer else None
         bar = progress(total=cfg.steps, desc=f"train {cfg.stage}", unit="step", initial=self.step) if writer else None
