@@ -238,3 +238,67 @@ def test_a_test_that_needs_the_real_data_without_its_marker_is_refused():
         item("c", ["tmp_path"], marked=False),
     ]
     assert unmarked_shared_tests(items) == ["a"]
+
+
+#: the registered hands' names: comparing something with one of them, or with ``DEFAULT_HAND``, tests a hand's name
+HAND_NAMES = frozenset({"shadow", "leap", "allegro"})
+#: the only place a hand's name may be tested: the hand's own description (its folder)
+OWN_DESCRIPTIONS = (SRC / "hand" / "shadow",)
+_NAME_TESTS = (ast.Eq, ast.NotEq, ast.Is, ast.IsNot, ast.In, ast.NotIn)
+
+
+def _names_a_hand(node: ast.AST) -> bool:
+    if isinstance(node, ast.Constant):
+        return node.value in HAND_NAMES
+    if isinstance(node, (ast.Name, ast.Attribute)):
+        return getattr(node, "id", getattr(node, "attr", None)) == "DEFAULT_HAND"
+    if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+        return any(map(_names_a_hand, node.elts))
+    if isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", None)) == "get_hand":
+        return any(map(_names_a_hand, node.args))  # desc is get_hand("shadow")
+    return False
+
+
+def hand_name_tests(source: str, filename: str = "<string>") -> list[int]:
+    """The lines of ``source`` that test a hand's name: an ``==``, ``!=``, ``is``, ``in`` (or their negations)
+    with a registered hand's name, ``DEFAULT_HAND`` or ``get_hand`` of a name on either side, or a ``case``
+    on a name."""
+    lines = set()
+    for node in ast.walk(ast.parse(source, filename)):
+        if isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            if any(
+                isinstance(op, _NAME_TESTS) and (_names_a_hand(a) or _names_a_hand(b))
+                for op, a, b in zip(node.ops, sides, sides[1:])
+            ):
+                lines.add(node.lineno)
+        elif isinstance(node, ast.MatchValue) and _names_a_hand(node.value):
+            lines.add(node.lineno)
+    return sorted(lines)
+
+
+def test_the_name_test_finder_finds_what_it_should():
+    code = (
+        'if hand.name == "shadow": pass\n'  # 1
+        "if desc.name != DEFAULT_HAND: pass\n"  # 2
+        "x = registry.DEFAULT_HAND is h\n"  # 3
+        'y = n in ("leap", "allegro")\n'  # 4
+        "match h:\n"
+        '    case "allegro": pass\n'  # 6
+        'z = get_hand("shadow") if k == "thj0" else DEFAULT_HAND\n'  # a use, not a test: not found
+        'w = {"shadow": 1}[name]\n'
+        'if desc is not registry.get_hand("leap"): pass\n'  # 9
+    )
+    assert hand_name_tests(code) == [1, 2, 3, 4, 6, 9]
+
+
+def test_no_code_tests_a_hand_name_outside_its_own_description():
+    # generic code asks the description (fingertips, flexion joints, palm normal, point rules), never the name
+    found = []
+    for path in sorted(SRC.rglob("*.py")):
+        if any(path.is_relative_to(own) for own in OWN_DESCRIPTIONS):
+            continue
+        text = path.read_text()
+        rows = text.splitlines()
+        found += [f"{path.relative_to(SRC)}:{n}: {rows[n - 1].strip()}" for n in hand_name_tests(text, str(path))]
+    assert not found, "a hand's name tested outside its description:\n" + "\n".join(found)

@@ -1,4 +1,5 @@
-"""The canonical hand: FK against MuJoCo's own kinematics, joint limits, the link-fixed point sets."""
+"""The canonical hand: FK against MuJoCo's own kinematics, joint limits, the link-fixed point sets (its own
+rules, :mod:`evograsp.hand.shadow.points`), its description."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from evograsp.hand import MJCF_JOINT_NAMES, load_hand
+from evograsp.hand import MJCF_JOINT_NAMES, build_hand, get_hand, load_hand
 from evograsp.hand.assets import ROOT_BODY, canonical_hand_xml
-from evograsp.hand.geometry import BOX, CAPSULE, MESH, finger_of
+from evograsp.hand.geometry import BOX, CAPSULE, MESH
+from evograsp.hand.model import finger_groups
+from evograsp.hand.shadow.points import FINGERS, ShadowPointRules, finger_of
 from evograsp.pose import JOINT_NAMES, make_pose, matrix_to_quat, random_rotations
 
 
@@ -127,9 +130,9 @@ def test_surface_points_lie_on_the_collision_geometry():
 
 
 def test_surface_sampling_is_deterministic_and_seeded():
-    a = load_hand.__wrapped__(512, 0)  # bypass the cache: sample again
+    a = build_hand(n_surface=512, seed=0)  # bypass the cache: sample again
     b = load_hand(512, 0)
-    c = load_hand.__wrapped__(512, 1)
+    c = build_hand(n_surface=512, seed=1)
     assert torch.equal(a.surface.local, b.surface.local) and torch.equal(a.surface.normal, b.surface.normal)
     assert not torch.equal(a.surface.local, c.surface.local)
 
@@ -193,3 +196,24 @@ def test_hand_moves_between_dtypes():
     assert (
         h.dtype == torch.float64 and h.surface.local.dtype == torch.float64 and h.tree.offset_pos.dtype == torch.float64
     )
+
+
+def test_the_shadowhand_is_one_description_with_its_own_point_rules(hand64):
+    """What the ShadowHand's model is made of comes from its description: its rules (the capsule patches,
+    the palm grid, the capsule keypoints, fingers by body name), its fingertips and its joints."""
+    desc = get_hand("shadow")
+    assert isinstance(desc.point_rules, ShadowPointRules) and hand64.description is desc
+    assert hand64.mjcf_joint_names == desc.mjcf_joint_names == MJCF_JOINT_NAMES
+    assert hand64.joint_names == desc.joint_names == JOINT_NAMES
+    # however it is named, one hand with the same arguments is one cached model
+    assert load_hand() is load_hand(hand="shadow") is load_hand(2048, 0, torch.float32, desc)
+    # 140 finger candidates (5 fingers × 28) + the palm grid; 15 finger capsules × 2 keypoints
+    assert (len(hand64.surface), len(hand64.contacts), len(hand64.keypoints)) == (2048, 156, 30)
+    assert len(hand64.keypoint_pairs) == 360
+    groups = finger_groups(hand64)
+    names = hand64.body_names
+    assert [finger_of(names[int(hand64.contacts.body[g[0]])]) for g in groups] == sorted(FINGERS)
+    assert [len(g) for g in groups] == [28] * 5
+    palm = hand64.contacts.body == names.index("robot0:palm")
+    assert int(palm.sum()) == 16 and not set(torch.cat(groups).tolist()) & set(torch.nonzero(palm)[:, 0].tolist())
+    assert desc.point_rules.fingers(names, hand64.tree.parent) == tuple(finger_of(n) for n in names)

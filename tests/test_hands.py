@@ -3,6 +3,7 @@ MuJoCo's, their derived point sets, the physics terms and the judge's pre-grasp 
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 from pathlib import Path
 
@@ -14,7 +15,9 @@ import trimesh
 
 import evograsp
 from evograsp.errors import InputError
-from evograsp.hand import HAND_NAMES, get_hand, load_hand
+from evograsp.hand import HAND_NAMES, PointRules, get_hand, load_hand
+from evograsp.hand.description import GENERIC_POINTS
+from evograsp.hand.model import finger_groups
 from evograsp.hand.registry import MENAGERIE, HandDescription
 from evograsp.objects import object_from_mesh
 from evograsp.physics import contact_count, penetration_mm, physics_terms, srf
@@ -253,3 +256,33 @@ def test_a_grasp_set_carries_its_hand(tmp_path):
 
     with pytest.raises(InputError, match="leap hand, not the shadow hand"):
         evaluate_set(gs, hand="shadow", workers=1, progress=False)
+
+
+class _FingertipPads(PointRules):
+    """A hand's own rules override what differs from the generic ones: here, contacts on the fingertips only."""
+
+    def point_sets(self, desc, model, tree, n_surface, seed):
+        sets = super().point_sets(desc, model, tree, n_surface, seed)
+        tips = [tree.body_names.index(b) for b in desc.fingertip_bodies]
+        body, local = sets.contacts
+        keep = np.isin(body, tips)
+        return dataclasses.replace(sets, contacts=(body[keep], local[keep]))
+
+
+def test_a_new_hand_is_one_description():
+    """docs/ARCHITECTURE.md's worked example: a hand is added by writing its description. load_hand builds it
+    the one way it builds every hand, by the generic point rules unless the description names its own."""
+    leap = get_hand("leap")
+    assert leap.point_rules is GENERIC_POINTS and get_hand("allegro").point_rules is GENERIC_POINTS
+    mine = dataclasses.replace(leap, name="my_leap")  # an unregistered description is used as given
+    a, b = load_hand(512, hand=mine), load_hand(512, hand="leap")
+    assert a.name == "my_leap" and a.description is mine and a is load_hand(512, hand=mine)
+    for s in ("surface", "contacts", "keypoints"):
+        assert torch.equal(getattr(a, s).local, getattr(b, s).local)
+    assert torch.equal(a.keypoint_pairs, b.keypoint_pairs)
+    pads = load_hand(512, hand=dataclasses.replace(leap, name="leap_pads", point_rules=_FingertipPads()))
+    tips = {pads.body_names.index(t) for t in leap.fingertip_bodies}
+    assert set(pads.contacts.body.tolist()) == tips and len(pads.contacts) == 4 * 8
+    assert [len(g) for g in finger_groups(pads)] == [8] * 4  # one group a finger, from the rules' fingers
+    with pytest.raises(InputError, match="point_rules"):
+        dataclasses.replace(leap, name="bad", point_rules=object())

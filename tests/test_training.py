@@ -198,3 +198,23 @@ def test_a_leap_teacher_trains_on_leap_grasps_and_refuses_shadow_ones(data, tmp_
     model = GraspModel.from_pretrained(Trainer(cfg).train())
     assert model.config.hand == "leap" and model.config.denoiser.pose_dim == 25
     assert model.config.encoder.__dict__ == small["encoder"]  # the architecture asked for, sized for the hand
+
+
+@pytest.mark.parametrize("stage", ["teacher", "distill"])
+def test_train_option_defaults_are_the_stage_presets(stage):
+    """A setting is written once: ``evograsp train STAGE``'s defaults are its preset's, and the config the
+    command builds from them is the preset (what a library user gets from ``preset(stage)``)."""
+    import typer.main
+
+    from evograsp.commands.train_cmd import train_app
+    from evograsp.training.config import PRESETS, preset
+
+    command = typer.main.get_command(train_app).commands[stage]
+    defaults = {p.name: p.default for p in command.params}
+    for name, value in PRESETS[stage].items():
+        if name in defaults:
+            assert defaults[name] == value, name
+    built = preset(stage, teacher="t" if stage == "distill" else "")
+    assert built.warmup == PRESETS[stage].get("warmup", TrainConfig().warmup)
+    if stage == "distill":
+        assert built.physics == TrainConfig().physics.scaled(defaults["physics_scale"])

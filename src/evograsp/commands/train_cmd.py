@@ -8,6 +8,9 @@ from typing import Annotated
 import typer
 
 from evograsp.hpo.config import MAX_SEED
+from evograsp.training.config import DISTILL_PHYSICS_SCALE, PRESETS
+
+TEACHER, DISTILL = PRESETS["teacher"], PRESETS["distill"]
 
 train_app = typer.Typer(
     help="Train the teacher and distil the consistency model (resumable; torchrun for DDP).", no_args_is_help=True
@@ -103,14 +106,15 @@ def _train(
 
     from evograsp.errors import InputError
     from evograsp.paths import check_writable
-    from evograsp.training import TrainConfig, Trainer
+    from evograsp.training import Trainer
+    from evograsp.training.config import preset
 
     folders = [f / "model.safetensors" for f in (init, init_encoder) if f]
     for p in [*(extra_data or []), *folders]:
         if not p.is_file():
             raise InputError(f"not found: {p}")
     check_writable(out, "--out", folder=True)
-    config = TrainConfig(
+    config = preset(
         data_format=format,
         data_root=_data_root(root),
         out=str(out),
@@ -131,8 +135,8 @@ def teacher(
     root: Root = None,
     format: Format = "multidex",
     split: Split = "train",
-    steps: Steps = 30000,
-    lr: LearningRate = 5e-4,
+    steps: Steps = TEACHER["steps"],
+    lr: LearningRate = TEACHER["lr"],
     width: int = typer.Option(256, "--width", min=1, help="denoiser width (a multiple of its attention heads, 4)"),
     blocks: int = typer.Option(4, "--blocks", min=1),
     encoder_width: int = typer.Option(
@@ -193,13 +197,13 @@ def distill(
     root: Root = None,
     format: Format = "multidex",
     split: Split = "train",
-    steps: Steps = 10000,
-    lr: LearningRate = 1e-4,
+    steps: Steps = DISTILL["steps"],
+    lr: LearningRate = DISTILL["lr"],
     ema_decay: float = typer.Option(0.95, "--ema-decay", help="EMA decay of the target network, within [0, 1)"),
     skip: int = typer.Option(1, "--skip", min=1, help="teacher solver from t to t-skip"),
     no_physics: bool = typer.Option(False, "--no-physics", help="plain consistency distillation (no PGD)"),
     physics_scale: float = typer.Option(
-        0.1, "--physics-scale", min=0.0, help="physics weights relative to the teacher's"
+        DISTILL_PHYSICS_SCALE, "--physics-scale", min=0.0, help="physics weights relative to the teacher's"
     ),
     no_augment: NoAugment = False,
     pose_noise: PoseNoise = 0.0,
@@ -233,7 +237,6 @@ def distill(
         split=split,
         steps=steps,
         lr=lr,
-        warmup=200,
         ema_decay=ema_decay,
         skip=skip,
         physics=PhysicsWeights(0, 0, 0) if no_physics else PhysicsWeights().scaled(physics_scale),

@@ -1,8 +1,10 @@
-"""Hands: the canonical ShadowHand (the OpenAI MJCF from gymnasium-robotics, the default) and the other
-registered hands (:mod:`evograsp.hand.registry`: LEAP, Allegro), their kinematics and their point sets."""
+"""Hands: each one frozen :class:`HandDescription` (:mod:`evograsp.hand.description`), registered by name
+(:mod:`evograsp.hand.registry`): the canonical ShadowHand (the default, :mod:`evograsp.hand.shadow`), LEAP
+and Allegro; :func:`load_hand` builds any of them (kinematics, joint limits, point sets) the same way."""
 
-from evograsp.hand.model import MJCF_JOINT_NAMES, HandModel, HandPoints, load_hand
-from evograsp.hand.registry import DEFAULT_HAND, HAND_NAMES, HandDescription, get_hand
+from evograsp.hand.description import HandDescription, PointRules
+from evograsp.hand.model import MJCF_JOINT_NAMES, HandModel, HandPoints, build_hand, load_hand
+from evograsp.hand.registry import DEFAULT_HAND, HAND_NAMES, get_hand
 
 __all__ = [
     "DEFAULT_HAND",
@@ -11,6 +13,8 @@ __all__ = [
     "HandDescription",
     "HandModel",
     "HandPoints",
+    "PointRules",
+    "build_hand",
     "get_hand",
     "load_hand",
 ]

@@ -1,4 +1,6 @@
-"""The hand's collision geometry and the fixed point sets defined on it (link-local coordinates).
+"""A hand's collision geometry, sampling on it, and the generic rules that derive its point sets from the
+MJCF alone (link-local coordinates). A hand's description chooses which rules build its sets
+(:class:`evograsp.hand.description.PointRules`); the ShadowHand's own are in :mod:`evograsp.hand.shadow.points`.
 
 All sets are deterministic: random ones come from a seeded generator, the rest from fixed patterns,
 so that every process, run and machine computes the same points.
@@ -14,19 +16,6 @@ import numpy as np
 from evograsp.triangles import sample_triangles
 
 CAPSULE, BOX, MESH = int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_MESH)
-
-#: which finger a body belongs to (for the self-penetration pairs); None = palm, wrist or forearm.
-FINGERS = ("ff", "mf", "rf", "lf", "th")
-
-
-def finger_of(body_name: str) -> str | None:
-    short = body_name.split(":")[-1]
-    if short.startswith("lfmetacarpal"):
-        return "lf"
-    for f in FINGERS:
-        if short.startswith(f):
-            return f
-    return None
 
 
 @dataclass(frozen=True)
@@ -128,95 +117,15 @@ def _sample_mesh(g: Geom, n: int, rng: np.random.Generator) -> tuple[np.ndarray,
     return pts, nrm * np.where(out == 0, 1, out)
 
 
-def sample_surface(geoms: list[Geom], n: int, seed: int, n_forearm: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``n`` points with outward normals on the collision surface: ``n_forearm`` of them on the forearm
-    (a large convex mesh that would otherwise take most of the points), the rest spread over the
-    other geoms in proportion to their area, each geom getting at least 8.
-
-    Returns body index (n,), points (n, 3) and normals (n, 3), in body frames.
-    """
-    rng = np.random.default_rng(seed)
-    forearm = [g for g in geoms if g.type == MESH]
-    rest = [g for g in geoms if g.type != MESH]
-    areas = np.array([g.area() for g in rest])
-    n_rest = n - (n_forearm if forearm else 0)
-    counts = np.maximum(8, np.floor(areas / areas.sum() * n_rest)).astype(int)
-    while counts.sum() > n_rest:
-        counts[np.argmax(counts)] -= 1
-    counts[np.argmax(areas)] += n_rest - counts.sum()
-    plan = list(zip(rest, counts)) + ([(forearm[0], n_forearm)] if forearm else [])
-    bodies, pts, nrms = [], [], []
-    for g, k in plan:
-        sampler = {CAPSULE: _sample_capsule, BOX: _sample_box, MESH: _sample_mesh}[g.type]
-        p, nr = sampler(g, int(k), rng)
-        bodies.append(np.full(int(k), g.body))
-        pts.append(g.to_body(p))
-        nrms.append(g.dir_to_body(nr))
-    return np.concatenate(bodies), np.concatenate(pts), np.concatenate(nrms)
+def sample_geom(g: Geom, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points and their outward normals on a capsule, box or convex mesh, in its geom frame."""
+    return {CAPSULE: _sample_capsule, BOX: _sample_box, MESH: _sample_mesh}[g.type](g, n, rng)
 
 
-def _palmar_dir(g: Geom, body_name: str) -> tuple[np.ndarray, np.ndarray]:
-    """(palmar direction, sideways direction) in the geom frame of a finger capsule.
-
-    Fingers flex about +x, curling towards -y; the thumb's distal joints flex about +y, curling towards -x.
-    """
-    to_geom = g.rot.T
-    if finger_of(body_name) == "th":
-        return to_geom @ np.array([-1.0, 0, 0]), to_geom @ np.array([0, 1.0, 0])
-    return to_geom @ np.array([0, -1.0, 0]), to_geom @ np.array([1.0, 0, 0])
-
-
-def contact_candidates(geoms: list[Geom], body_names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed palmar contact candidates for SPF: on each finger capsule a 3 × 3 patch on the palmar side
-    (±35° around the palmar direction, at -h/2, 0, +h/2 along the axis), one more on the distal pads
-    towards the tip, and a 4 × 4 grid on the palm's palmar face. Returns body index (C,) and points (C, 3)."""
-    bodies, pts = [], []
-    for g in geoms:
-        name = body_names[g.body]
-        if g.type == CAPSULE and finger_of(name) is not None:
-            r, h = g.size[0], g.size[1]
-            palm, side = _palmar_dir(g, name)
-            axis = np.array([0, 0, 1.0])
-            for zf in (-0.5, 0.0, 0.5):
-                for phi in np.deg2rad([-35.0, 0.0, 35.0]):
-                    d = np.cos(phi) * palm + np.sin(phi) * side
-                    pts.append(g.to_body(r * d + zf * h * axis))
-                    bodies.append(g.body)
-            if name.endswith("distal"):
-                d = np.cos(np.pi / 4) * palm + np.sin(np.pi / 4) * axis
-                pts.append(g.to_body(h * axis + r * d))
-                bodies.append(g.body)
-        elif g.type == BOX and g.name.endswith("C_palm0"):
-            sx, sy, sz = g.size
-            for x in np.linspace(-0.75, 0.75, 4):
-                for z in np.linspace(-0.75, 0.75, 4):
-                    pts.append(g.to_body(np.array([x * sx, -sy, z * sz])))
-                    bodies.append(g.body)
-    return np.array(bodies), np.array(pts)
-
-
-def keypoints(geoms: list[Geom], body_names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Self-penetration keypoints: the centre and the distal end of each finger capsule's axis.
-
-    Returns body index (K,), points (K, 3) and a (K, K) boolean mask of the pairs SRF compares
-    (keypoints on different fingers, each pair once)."""
-    bodies, pts, finger = [], [], []
-    for g in geoms:
-        f = finger_of(body_names[g.body])
-        if g.type != CAPSULE or f is None:
-            continue
-        for z in (0.0, g.size[1]):
-            pts.append(g.to_body(np.array([0, 0, z])))
-            bodies.append(g.body)
-            finger.append(FINGERS.index(f))
-    finger = np.array(finger)
-    mask = (finger[:, None] != finger[None, :]) & np.triu(np.ones((len(finger),) * 2, bool), 1)
-    return np.array(bodies), np.array(pts), mask
-
-
-# --- any hand: the rules that derive the point sets from the MJCF alone ----------------------------------
+# --- the generic rules: the point sets from the MJCF alone ------------------------------------------------
 #
-# The ShadowHand's sets above follow its body names and capsule axes. For any other hand they come from the
+# What :class:`evograsp.hand.description.PointRules` builds every hand's sets with (the ShadowHand's own
+# follow its body names and capsule axes: :mod:`evograsp.hand.shadow.points`). They come from the
 # geometry and the kinematics (``finger``: which finger each body is on, from the tree; ``closing``: how a
 # body-frame point moves when every flexion joint closes at unit rate, evaluated at the open hand).
 
@@ -254,7 +163,7 @@ def sample_surface_any(geoms: list[Geom], n: int, seed: int) -> tuple[np.ndarray
     counts[np.argmax(areas)] += n - counts.sum()
     bodies, pts, nrms = [], [], []
     for g, k in zip(geoms, counts):
-        p, nr = {CAPSULE: _sample_capsule, BOX: _sample_box, MESH: _sample_mesh}[g.type](g, int(k), rng)
+        p, nr = sample_geom(g, int(k), rng)
         bodies.append(np.full(int(k), g.body))
         pts.append(g.to_body(p))
         nrms.append(g.dir_to_body(nr))
@@ -324,7 +233,8 @@ def keypoints_any(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Self-penetration keypoints of any hand from a surface sample: on each finger link the centre of
     its points' bounding box and, on a link longer than 3 cm, two more at ±¼ of its length along its
-    longest axis. ``finger[b]`` is the finger of tree body ``b`` (−1: palm). Returns as :func:`keypoints`."""
+    longest axis. ``finger[b]`` is the finger of tree body ``b`` (−1: palm). Returns body index (K,), points
+    (K, 3) and a (K, K) boolean mask of the pairs SRF compares (keypoints on different fingers, each pair once)."""
     bodies, pts, fing = [], [], []
     for b in np.unique(body):
         if finger[b] < 0:

@@ -16,11 +16,11 @@ import torch
 
 from evograsp.errors import InputError
 from evograsp.hand import geometry
-from evograsp.hand.assets import ROOT_BODY, canonical_hand_xml
+from evograsp.hand.description import CANDIDATE_SAMPLE  # noqa: F401 (read here too)
 from evograsp.hand.kinematics import KinematicTree, forward_kinematics
 from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
 from evograsp.hand.shadow import FINGERTIP_BODIES, FLEXION_JOINTS, MJCF_JOINT_NAMES, PALM_NORMAL  # noqa: F401 (read here too)
-from evograsp.pose import JOINT_NAMES, NUM_JOINTS, split_pose
+from evograsp.pose import JOINT_NAMES, split_pose
 
 
 @dataclass(frozen=True)
@@ -183,115 +183,56 @@ class HandModel:
 
 
 def finger_groups(hand: HandModel) -> list[torch.Tensor]:
-    """Indices of the contact candidates on each finger (the palm's excluded). The ShadowHand's fingers
-    go by body name (ff, mf, rf, lf, th); any other hand's are the subtrees hanging from its root."""
-    names, parent = hand.body_names, hand.tree.parent
-    finger: list[object] = []
-    for i, p in enumerate(parent):
-        if hand.name == "shadow":
-            finger.append(geometry.finger_of(names[i]))
-        else:
-            finger.append(None if p < 0 else (i if p == 0 else finger[p]))
+    """Indices of the contact candidates on each finger (the palm's excluded), fingers as the hand's point
+    rules tell them (:meth:`~evograsp.hand.description.PointRules.fingers`; the ShadowHand's go by body name,
+    ff, lf, mf, rf, th, any other hand's are the subtrees hanging from its root), in the order of their keys."""
+    finger = hand.description.point_rules.fingers(hand.body_names, hand.tree.parent)
     of = [finger[b] for b in hand.contacts.body.tolist()]
     keys = sorted({f for f in of if f is not None}, key=str)
     return [torch.tensor([k for k, f in enumerate(of) if f == key]) for key in keys]
 
 
-@functools.lru_cache(maxsize=16)
 def load_hand(
     n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.float32, hand: str | HandDescription = DEFAULT_HAND
 ) -> HandModel:
     """The hand named ``hand`` (default: the canonical ShadowHand; a :class:`HandDescription` is used as
-    given) with ``n_surface`` surface points sampled with ``seed``."""
+    given) with ``n_surface`` surface points sampled with ``seed``. Cached by description: however it is
+    named (``load_hand()``, ``load_hand(hand="shadow")``, ``hand=get_hand("shadow")``) one hand with the
+    same arguments is one model; :func:`build_hand` builds a fresh one."""
+    return _cached(n_surface, seed, dtype, get_hand(hand))
+
+
+@functools.lru_cache(maxsize=16)
+def _cached(n_surface: int, seed: int, dtype: torch.dtype, desc: HandDescription) -> HandModel:
+    return build_hand(desc, n_surface, seed, dtype)
+
+
+def build_hand(
+    hand: str | HandDescription = DEFAULT_HAND, n_surface: int = 2048, seed: int = 0, dtype: torch.dtype = torch.float32
+) -> HandModel:
+    """:func:`load_hand` without the cache: the description's MJCF compiled, its tree and joint ranges read,
+    its point sets made by its ``point_rules``."""
     desc = get_hand(hand)
-    if desc.name != "shadow":
-        return _load_any(desc, n_surface, seed, dtype)
-    model = mujoco.MjModel.from_xml_string(canonical_hand_xml(visual_meshes=False))
-    tree = KinematicTree.from_mujoco(model, ROOT_BODY)
-    index = {model.body(n).id: i for i, n in enumerate(tree.body_names)}
-    jids = [model.joint(n).id for n in MJCF_JOINT_NAMES]
-    if sorted(jids) != jids or len(jids) != NUM_JOINTS:  # pragma: no cover - guards a changed upstream model
-        raise RuntimeError("MJCF joint order differs from the canonical order")
-    geoms = geometry.collision_geoms(model, index)
-    sb, sp, sn = geometry.sample_surface(geoms, n_surface, seed, n_forearm=min(128, n_surface // 8))
-    cb, cp = geometry.contact_candidates(geoms, tree.body_names)
-    kb, kp, mask = geometry.keypoints(geoms, tree.body_names)
-    # MuJoCo stores geoms grouped by body, so the keypoints are already sorted and the pair mask holds.
-    return _assemble(tree, model.jnt_range[jids], (sb, sp, sn), (cb, cp), (kb, kp, mask), geoms, dtype)
-
-
-def _assemble(tree, ranges, surface, contacts, keypoints, geoms, dtype, **names) -> HandModel:
-    """The :class:`HandModel` of a loaded tree, joint ranges (J, 2) and point sets (body, local[, normal]);
-    the keypoints must come sorted by body (their pair mask indexes them as given)."""
-    kb, kp, mask = keypoints
-    kpts = HandPoints.build(kb, kp, None, dtype)
-    assert torch.equal(kpts.body, torch.as_tensor(kb))
-    return HandModel(
-        tree=tree.to(dtype),
-        joint_lower=torch.tensor(ranges[:, 0], dtype=dtype),
-        joint_upper=torch.tensor(ranges[:, 1], dtype=dtype),
-        surface=HandPoints.build(*surface, dtype),
-        contacts=HandPoints.build(*contacts, None, dtype),
-        keypoints=kpts,
-        keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
-        geoms=tuple(geoms),
-        **names,
-    )
-
-
-#: dense surface sample the contact candidates of a hand other than the ShadowHand are chosen from
-CANDIDATE_SAMPLE = 8192
-
-
-def _closing_velocity(model, data, desc: HandDescription, tree: KinematicTree, body, local) -> np.ndarray:
-    """Body-frame velocity (N, 3) of each point when every flexion joint closes at 1 rad/s, at the open hand."""
-    data.qpos[:] = desc.open_joints
-    mujoco.mj_kinematics(model, data)
-    mids = [model.body(n).id for n in tree.body_names]
-    jids = [model.joint(n).id for n in desc.mjcf_joint_names]
-    sign = dict(zip(desc.flexion_joints, desc.closing_sign))
-    out = np.zeros_like(local)
-    for b in np.unique(body):
-        sel = body == b
-        rot, pos = data.xmat[mids[b]].reshape(3, 3), data.xpos[mids[b]]
-        world = local[sel] @ rot.T + pos
-        vel = np.zeros_like(world)
-        i = b
-        while i > 0:  # the hinges between this body and the root
-            j = tree.joint[i]
-            if j >= 0 and j in sign:
-                jid = jids[j]
-                vel += sign[j] * np.cross(data.xaxis[jid], world - data.xanchor[jid])
-            i = tree.parent[i]
-        out[sel] = vel @ rot
-    return out
-
-
-def _load_any(desc: HandDescription, n_surface: int, seed: int, dtype: torch.dtype) -> HandModel:
-    """A hand other than the ShadowHand: its point sets follow the generic rules of :mod:`geometry`."""
     model = mujoco.MjModel.from_xml_string(desc.xml())
     tree = KinematicTree.from_mujoco(model, desc.root_body)
     jids = [model.joint(n).id for n in desc.mjcf_joint_names]
     if sorted(jids) != jids or len(jids) != model.njnt:
         raise InputError(f"hand {desc.name}: the pose's joint order must be the MJCF's and name every joint")
-    index = {model.body(n).id: i for i, n in enumerate(tree.body_names)}
-    geoms = geometry.hull_geoms(geometry.collision_geoms(model, index))
-    sb, sp, sn = geometry.sample_surface_any(geoms, n_surface, seed)
-    db, dp, dn = geometry.sample_surface_any(geoms, CANDIDATE_SAMPLE, seed=0)
-    closing = _closing_velocity(model, mujoco.MjData(model), desc, tree, db, dp)
-    cb, cp = geometry.contact_candidates_any(db, dp, dn, closing, np.asarray(desc.palm_normal))
-    finger = []  # a finger is a subtree hanging from the root
-    for i, p in enumerate(tree.parent):
-        finger.append(-1 if p < 0 else (i if p == 0 else finger[p]))
-    kb, kp, mask = geometry.keypoints_any(db, dp, tuple(finger))  # emitted by body already
-    return _assemble(
-        tree,
-        model.jnt_range[jids],
-        (sb, sp, sn),
-        (cb, cp),
-        (kb, kp, mask),
-        geoms,
-        dtype,
+    sets = desc.point_rules.point_sets(desc, model, tree, n_surface, seed)
+    kb, kp, mask = sets.keypoints
+    kpts = HandPoints.build(kb, kp, None, dtype)
+    # the pair mask indexes the keypoints as given: the rules must emit them sorted by body
+    assert torch.equal(kpts.body, torch.as_tensor(kb))
+    ranges = model.jnt_range[jids]
+    return HandModel(
+        tree=tree.to(dtype),
+        joint_lower=torch.tensor(ranges[:, 0], dtype=dtype),
+        joint_upper=torch.tensor(ranges[:, 1], dtype=dtype),
+        surface=HandPoints.build(*sets.surface, dtype),
+        contacts=HandPoints.build(*sets.contacts, None, dtype),
+        keypoints=kpts,
+        keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
+        geoms=tuple(sets.geoms),
         joint_names=desc.joint_names,
         mjcf_joint_names=desc.mjcf_joint_names,
         description=desc,

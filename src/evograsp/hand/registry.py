@@ -1,91 +1,30 @@
 """Which hands evograsp knows: one frozen :class:`HandDescription` per hand, looked up by name.
 
-A hand is an input, not a constant: the kinematics (:func:`evograsp.hand.load_hand`), the physics terms,
-the judge and the optimizer proposer all read what they need about a hand from its description:
+A hand is an input, not a constant: the kinematics and point sets (:func:`evograsp.hand.load_hand`), the
+physics terms, the judge and the optimizer proposer all read what they need about a hand from its
+description (:mod:`evograsp.hand.description`), never from its name.
 
-* its MJCF (a function of no arguments, so the description stays small and picklable by name),
-* its root body (the body a pose places; the judge drives it as a mocap body),
-* its joints in pose order (a pose is translation 3 + rot6d 6 + these joints),
-* the palm's outward normal in the root frame (the approach direction of the pre-grasp),
-* its flexion joints, the sign that closes each, and the open configuration a pre-grasp opens them to,
-* its fingertip bodies, and how many leading joints are a wrist (driven by a stiffer servo).
-
-The ShadowHand's description repeats the constants of :mod:`evograsp.hand.model` (which stay its public
-names); LEAP and Allegro are the MuJoCo Menagerie models shipped in ``hand/menagerie/`` (see the README
-there). docs/HANDS.md explains how to add a hand.
+The ShadowHand's description lives in its own folder (:mod:`evograsp.hand.shadow`: constants, point-set
+rules, builder); LEAP and Allegro are the MuJoCo Menagerie models shipped in ``hand/menagerie/`` (see the
+README there), described below with the generic point-set rules. docs/ARCHITECTURE.md ("Adding a hand")
+shows how to add one.
 """
 
 from __future__ import annotations
 
+import copyreg
 import functools
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 from evograsp.errors import InputError
+from evograsp.hand import shadow
+from evograsp.hand.description import HandDescription
+
+__all__ = ["DEFAULT_HAND", "HAND_NAMES", "MENAGERIE", "HandDescription", "get_hand", "menagerie_xml"]
 
 MENAGERIE = Path(__file__).parent / "menagerie"
-
-
-@dataclass(frozen=True)
-class HandDescription:
-    """Everything the pipeline needs to know about one hand (see the module docstring)."""
-
-    name: str
-    xml: Callable[[], str]  # the simulation MJCF: collision geometry only, root a mocap body, no actuators
-    root_body: str
-    mjcf_joint_names: tuple[str, ...]  # MJCF joint names, in pose order (= MuJoCo's joint order)
-    joint_names: tuple[str, ...]  # the names a pose's joints go by (e.g. in data files)
-    palm_normal: tuple[float, float, float]  # unit, root frame
-    flexion_joints: tuple[int, ...]  # pose indices of the joints that close the hand
-    closing_sign: tuple[float, ...]  # per flexion joint: +1 if increasing the angle closes it, −1 otherwise
-    open_joints: tuple[float, ...]  # per joint: the open hand (a pre-grasp opens flexion joints towards it)
-    fingertip_bodies: tuple[str, ...]
-    wrist_joints: int = 0  # the first this many joints are a wrist (the judge's wrist servo drives them)
-    #: bodies that are the arm's rather than the hand's (a protocol may take them out of contact)
-    arm_bodies: tuple[str, ...] = ()
-    #: pairs of joint indices a real hand drives together (one tendon, one actuator on their sum)
-    coupled_joints: tuple[tuple[int, int], ...] = ()
-
-    def __post_init__(self):
-        n = len(self.mjcf_joint_names)
-        if not self.name or n == 0:
-            raise InputError("a hand description needs a name and at least one joint")
-        if len(self.joint_names) != n or len(self.open_joints) != n:
-            raise InputError(f"hand {self.name}: joint_names and open_joints must have one entry per joint ({n})")
-        if len(set(self.mjcf_joint_names)) != n:
-            raise InputError(f"hand {self.name}: joint names repeat")
-        if len(self.closing_sign) != len(self.flexion_joints) or any(s not in (1.0, -1.0) for s in self.closing_sign):
-            raise InputError(f"hand {self.name}: one closing sign (±1) per flexion joint")
-        if any(not 0 <= i < n for i in self.flexion_joints) or len(set(self.flexion_joints)) != len(
-            self.flexion_joints
-        ):
-            raise InputError(f"hand {self.name}: flexion joints must be distinct indices below {n}")
-        if abs(sum(c * c for c in self.palm_normal) - 1.0) > 1e-6:
-            raise InputError(f"hand {self.name}: the palm normal must be a unit vector")
-        if not 0 <= self.wrist_joints <= n:
-            raise InputError(f"hand {self.name}: wrist_joints must be between 0 and {n}")
-        if not self.fingertip_bodies:
-            raise InputError(f"hand {self.name}: no fingertip bodies")
-        flat = [i for pair in self.coupled_joints for i in pair]
-        if any(len(pair) != 2 for pair in self.coupled_joints) or len(set(flat)) != len(flat):
-            raise InputError(f"hand {self.name}: coupled joints must be disjoint pairs")
-        if any(not self.wrist_joints <= i < n for i in flat):
-            raise InputError(f"hand {self.name}: coupled joints must be finger joints")
-
-    @property
-    def num_joints(self) -> int:
-        return len(self.mjcf_joint_names)
-
-    @property
-    def pose_dim(self) -> int:
-        return 9 + self.num_joints
-
-    def __reduce__(self):
-        # Pickled (to a worker process) by name, so the xml builder need not be picklable: only a
-        # registered hand crosses processes (unpickling looks the name up in the registry).
-        return (get_hand, (self.name,))
 
 
 @functools.lru_cache(maxsize=8)
@@ -116,35 +55,6 @@ def menagerie_xml(folder: str, root: str) -> str:
         body.attrib.pop(attr, None)
     body.set("mocap", "true")
     return ET.tostring(tree, encoding="unicode")
-
-
-def _shadow_xml() -> str:
-    from evograsp.hand.assets import canonical_hand_xml
-
-    return canonical_hand_xml(visual_meshes=False)
-
-
-def _shadow() -> HandDescription:
-    from evograsp.hand import shadow as m
-
-    return HandDescription(
-        name="shadow",
-        xml=_shadow_xml,
-        root_body="robot0:forearm",
-        mjcf_joint_names=m.MJCF_JOINT_NAMES,
-        joint_names=m.JOINT_NAMES,
-        palm_normal=m.PALM_NORMAL,
-        flexion_joints=m.FLEXION_JOINTS,
-        closing_sign=(1.0,) * len(m.FLEXION_JOINTS),
-        open_joints=(0.0,) * len(m.MJCF_JOINT_NAMES),
-        fingertip_bodies=m.FINGERTIP_BODIES,
-        wrist_joints=2,
-        arm_bodies=("robot0:forearm", "robot0:wrist"),
-        # J2 and J1 of each finger (Shadow naming; J1 distal): one tendon in the real hand
-        coupled_joints=tuple(
-            (m.JOINT_NAMES.index(f + "J2"), m.JOINT_NAMES.index(f + "J1")) for f in ("FF", "MF", "RF", "LF")
-        ),
-    )
 
 
 _LEAP_JOINTS = tuple(f"{f}_{j}" for f in ("if", "mf", "rf") for j in ("mcp", "rot", "pip", "dip")) + (
@@ -197,7 +107,11 @@ def _allegro() -> HandDescription:
     )
 
 
-_BUILDERS: dict[str, Callable[[], HandDescription]] = {"shadow": _shadow, "leap": _leap, "allegro": _allegro}
+_BUILDERS: dict[str, Callable[[], HandDescription]] = {
+    "shadow": shadow.description,
+    "leap": _leap,
+    "allegro": _allegro,
+}
 HAND_NAMES: tuple[str, ...] = tuple(_BUILDERS)
 DEFAULT_HAND = "shadow"
 
@@ -210,3 +124,12 @@ def get_hand(name: str | HandDescription = DEFAULT_HAND) -> HandDescription:
     if name not in _BUILDERS:
         raise InputError(f"unknown hand '{name}' (use one of {', '.join(HAND_NAMES)})")
     return _BUILDERS[name]()
+
+
+def _by_name(desc: HandDescription):
+    # A description pickles (to a worker process) by name, so its xml builder need not be picklable: only a
+    # registered hand crosses processes (unpickling looks the name up here).
+    return (get_hand, (desc.name,))
+
+
+copyreg.pickle(HandDescription, _by_name)

@@ -119,8 +119,7 @@ class ModelConfig(JsonConfig):
         d = ModelConfig().to_dict()
         d["hand"] = desc.name
         d["denoiser"] = {**d["denoiser"], "pose_dim": desc.pose_dim}
-        if desc.name != "shadow":
-            d["anchor_offset"] = list(grasp_centre(desc.name))
+        d["anchor_offset"] = list(desc.grasp_anchor or grasp_centre(desc.name))
         for k, v in overrides.items():
             d[k] = {**d[k], **v} if isinstance(v, dict) else v
         return ModelConfig.from_dict(d)

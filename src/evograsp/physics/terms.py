@@ -13,7 +13,7 @@ e.g. an :class:`~evograsp.objects.sdf.SDFGrid` or an :class:`SDFBank` bound to p
 
 All three are in metres (SRF: metres summed over pairs). :func:`penetration_mm` is ERF in mm. They take any
 :class:`~evograsp.hand.HandModel` (the ShadowHand or another registered hand): every point set they use is
-the hand's own (docs/HANDS.md gives the rule for a hand other than the ShadowHand).
+the hand's own, made by its description's point rules (docs/HANDS.md).
 """
 
 from __future__ import annotations

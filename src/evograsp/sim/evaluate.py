@@ -322,10 +322,8 @@ def _prepare(
     given: tuple | None = None,
     table: Table | None = None,
 ) -> _Prepared:
-    if desc.name == DEFAULT_HAND:  # the cache entry every other ShadowHand caller of load_hand shares
-        hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
-    else:
-        hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=desc)
+    # load_hand caches by description: a ShadowHand here is the model every other caller of it shares
+    hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=desc)
     if poses.ndim != 2 or poses.shape[1] != hand.pose_dim:
         raise InputError(f"grasp poses must have shape (N, {hand.pose_dim}), got {tuple(poses.shape)}")
     poses = poses.detach().to(torch.float64).cpu()
@@ -373,8 +371,8 @@ def _prepare(
         pos, q = pregrasp(hand, good, protocol.pregrasp_distance, protocol.pregrasp_open, protocol.pregrasp_open_max)
         prep.pre_pen[prep.valid] = _penetration(hand, torch.cat([pos, good[:, 3:9], q], 1), g.sdf)
         pre_pos, pre_q = pos.numpy(), q.numpy()
-    # the ShadowHand's key is what it was before hands were a parameter; another hand's adds its name
-    ident = f"{g.key}:{protocol!r}" if desc.name == DEFAULT_HAND else f"{g.key}:{protocol!r}:{desc.name}"
+    # the scene's key within this process and its workers (never stored): object, protocol, hand
+    ident = f"{g.key}:{protocol!r}:{desc.name}"
     if prep.table is not None:
         ident += f":table={prep.table!r}"
     key = hashlib.sha256(ident.encode()).hexdigest()[:24]

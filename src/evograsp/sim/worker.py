@@ -33,7 +33,7 @@ class SceneSpec:
     joint_names: tuple[str, ...]
     parts: tuple[tuple[np.ndarray, np.ndarray], ...]
     protocol: Protocol
-    hand: str = "shadow"
+    hand: str  # its registry name; no default: reading the registry's DEFAULT_HAND would load torch here
     root_body: str = HAND_ROOT
     wrist_joints: int = WRIST_JOINTS
     arm_bodies: tuple[str, ...] = ()

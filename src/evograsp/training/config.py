@@ -11,6 +11,8 @@ from evograsp.jsonio import JsonConfig
 from evograsp.models.config import ModelConfig
 
 STAGES = ("teacher", "distill")
+#: the distillation's physics weights relative to the teacher's (its consistency loss is ~100× smaller)
+DISTILL_PHYSICS_SCALE = 0.1
 
 
 @dataclass(frozen=True)
@@ -94,3 +96,17 @@ class TrainConfig(JsonConfig):
             return TrainConfig(**d)
         except TypeError as e:
             raise InputError(f"train config: {e}") from None
+
+
+#: what each stage trains with unless told otherwise (``evograsp train``'s option defaults are read here)
+PRESETS: dict[str, dict] = {
+    "teacher": {"steps": 30000, "lr": 5e-4},
+    "distill": {"steps": 10000, "lr": 1e-4, "warmup": 200, "physics": PhysicsWeights().scaled(DISTILL_PHYSICS_SCALE)},
+}
+
+
+def preset(stage: str, **settings) -> TrainConfig:
+    """The :class:`TrainConfig` of ``stage``'s preset with ``settings`` over it."""
+    if stage not in PRESETS:
+        raise InputError(f"stage must be one of {STAGES}")
+    return TrainConfig(stage=stage, **{**PRESETS[stage], **settings})

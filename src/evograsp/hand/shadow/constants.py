@@ -1,7 +1,6 @@
 """The canonical ShadowHand's constants (the OpenAI MJCF of :mod:`evograsp.hand.assets`): its joints'
-MJCF names, its palm normal, the joints that close it, its fingertips. Read by its registry entry
-(:mod:`evograsp.hand.registry`) and by the hand model; this module imports neither, so neither depends
-on the other through it."""
+MJCF names, its palm normal, the joints that close it, its fingertips. Its description
+(:func:`evograsp.hand.shadow.description`) reads them, and :mod:`evograsp.hand.model` re-exports them."""
 
 from __future__ import annotations
 
