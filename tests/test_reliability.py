@@ -161,7 +161,7 @@ def test_another_hands_grasps_are_refused_as_shadowhand_training_data(work, tmp_
     line = refused(
         capsys, monkeypatch, work, "train", "teacher", "--format", "grasps", "--root", root, *extra, "--out", "run"
     )
-    assert "leap hand" in line and "training data must be shadow" in line
+    assert "leap hand" in line and "not the shadow hand (--hand leap?)" in line
 
 
 def test_a_dexgraspnet_file_whose_header_disagrees_with_its_payload_is_refused(work, capsys, monkeypatch):

@@ -191,7 +191,6 @@ def test_synth_makes_and_verifies_leap_grasps_with_the_optimizer(tmp_path):
     from evograsp.data.check import check_grasps
 
     assert check_grasps(kept)["num_grasps"] == len(kept)  # data check reads another hand's file
-    with pytest.raises(InputError, match="model proposer"):
-        SynthConfig(hand="leap")
+    assert SynthConfig(hand="leap").proposers == ("model",)  # every hand has the model proposer (its own model)
     with pytest.raises(InputError):
         SynthConfig(hand="robotiq", proposers=("optimizer",))

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from evograsp.hand.registry import DEFAULT_HAND, HAND_NAMES
 from evograsp.hpo.config import MAX_SEED
 from evograsp.sampling.defaults import SAMPLING
 
@@ -27,7 +28,12 @@ def grasp(
         "up to the model's 100 training timesteps)",
     ),
     no_guidance: bool = typer.Option(not _S.guided, "--no-guidance", help="real-time mode: no physics guidance"),
-    model: Path | None = typer.Option(None, "--model", help="model folder (default: the shipped consistency model)"),
+    hand: str = typer.Option(
+        DEFAULT_HAND, "--hand", help=f"the hand to grasp with: {', '.join(HAND_NAMES)} (--model must be that hand's)"
+    ),
+    model: Path | None = typer.Option(
+        None, "--model", help="model folder (default: the --hand's shipped consistency model)"
+    ),
     scale: float = typer.Option(1.0, "--scale", help="multiply mesh vertices by this (e.g. 0.001 for millimetres)"),
     seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED),
     solver: str = typer.Option(_S.solver, "--solver", help="teacher only: ddpm or ddim (auto: ddpm)"),
@@ -68,16 +74,19 @@ def grasp(
     from evograsp.bounds import check_draws
     from evograsp.data import GraspSet, ObjectRef
     from evograsp.data.table import resolve_table
+    from evograsp.hand.registry import get_hand
     from evograsp.models.shipped import load_model
     from evograsp.objects import load_object
     from evograsp.paths import check_writable
-    from evograsp.sampling import GraspSampler, check_sampling
+    from evograsp.sampling import GraspSampler, check_model_hand, check_sampling
 
     check_draws(num, oversample)
+    desc = get_hand(hand)  # an unknown hand is one line, before the model loads
     tab = resolve_table({}, table, table_height)
     check_writable(out, "--out")
     refine_steps = 0 if no_guidance else refine  # refinement polishes guided samples only
-    net = load_model(model)
+    net = load_model(model, hand=desc.name)
+    check_model_hand(net.config, desc)  # another hand's model would write its poses as this hand's
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
     height = tab.height_for(obj) if tab is not None else None
@@ -98,7 +107,7 @@ def grasp(
         from evograsp.sim.evaluate import waypoint_table_depth
 
         # the final check: the hand above the table at every waypoint the judge (and a robot) executes
-        keep = torch.from_numpy(~(np.nan_to_num(waypoint_table_depth(obj, poses, height), nan=np.inf) > 0))
+        keep = torch.from_numpy(~(np.nan_to_num(waypoint_table_depth(obj, poses, height, hand=desc), nan=np.inf) > 0))
         dropped = int((~keep).sum())
         poses, obj_index, trajectory = poses[keep], obj_index[keep], trajectory[keep]
         extra_info = {"table": tab.to_info(height), "table_dropped": dropped}
@@ -108,7 +117,7 @@ def grasp(
         [ObjectRef(obj.name, str(mesh.resolve()), scale)],
         {"trajectory": trajectory},
         {
-            "model": str(model) if model else "shipped:consistency",
+            "model": str(model) if model else f"shipped:{desc.name}/consistency",
             "kind": net.config.kind,
             "steps": steps,
             "guided": not no_guidance,
@@ -120,12 +129,13 @@ def grasp(
             "seconds": res.seconds,
             **extra_info,
         },
+        hand=desc.name,
     )
     gs.save(out)
     print(
         f"wrote {len(poses)} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
-        f"({net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'}, project {project}"
-        + (f", best {num} of {num * oversample})" if oversample > 1 else ")")
+        f"({desc.name} hand, {net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'}, "
+        f"project {project}" + (f", best {num} of {num * oversample})" if oversample > 1 else ")")
     )
     if tab is not None:
         print(

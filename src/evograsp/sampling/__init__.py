@@ -19,6 +19,7 @@ _EXPORTS = {
     "PhysicsGuidance": "evograsp.sampling.guidance",
     "GraspSampler": "evograsp.sampling.sampler",
     "SampleResult": "evograsp.sampling.sampler",
+    "check_model_hand": "evograsp.sampling.sampler",
     "check_sampling": "evograsp.sampling.sampler",
     "make_scheduler": "evograsp.sampling.sampler",
 }

@@ -33,7 +33,7 @@ class PhysicsGuidance:
     table_weight: float = TABLE_WEIGHT
 
     def energy(self, poses: torch.Tensor, distance: Callable, table: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, 33) canonical poses → (B,) E; ``table``: (B,) plane heights (None: no table)."""
+        """(B, 9 + the hand's joints) canonical poses → (B,) E; ``table``: (B,) plane heights (None: no table)."""
         t = physics_terms(self.hand, poses, distance, erf_reduce=self.erf_reduce)
         energy = (t.srf + t.spf + self.erf_weight * t.erf).abs()
         if table is None:

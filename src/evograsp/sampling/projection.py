@@ -158,7 +158,7 @@ def project_out(
     dtype = hand.dtype
     base = poses.detach().to(dtype)
     t = base[:, TRANS].clone().requires_grad_(True)
-    q = base[:, 9:].clone().requires_grad_(True)  # any hand's joints (JOINTS is the ShadowHand's)
+    q = base[:, 9:].clone().requires_grad_(True)  # the hand's joints, whichever hand
     rot = base[:, 3:9]
     opt = torch.optim.Adam([{"params": [t], "lr": LR_TRANSLATION}, {"params": [q], "lr": LR_JOINTS}])
     best = base.clone()

@@ -10,11 +10,10 @@ import torch
 from evograsp.bounds import check_draws
 from evograsp.data.table import table_depth
 from evograsp.errors import InputError
-from evograsp.hand import HandModel, load_hand
+from evograsp.hand import DEFAULT_HAND, HandDescription, HandModel, get_hand, load_hand
 from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
-from evograsp.pose import JOINTS
 from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     DEFAULT_OVERSAMPLE,
     DEFAULT_PROJECT_STEPS,
@@ -30,9 +29,10 @@ from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMSchedul
 
 @dataclass
 class SampleResult:
-    """``poses`` (N, 33) canonical, object frames, joints clamped to the limits; ``obj_index`` (N,);
-    ``trajectory`` (K + 1, N, 33) in model space: x at τ_K (the initial noise) … x after the last step;
-    ``noises`` (K, N, 33) the noise actually added at each step (guided or not); ``timesteps`` (K,)."""
+    """``poses`` (N, D) canonical, object frames, joints clamped to the limits (D: the hand's pose length,
+    9 + its joints; the ShadowHand's 33); ``obj_index`` (N,); ``trajectory`` (K + 1, N, D) in model space:
+    x at τ_K (the initial noise) … x after the last step; ``noises`` (K, N, D) the noise actually added at
+    each step (guided or not); ``timesteps`` (K,); ``hand``: the hand the poses are of (the model's)."""
 
     poses: torch.Tensor
     obj_index: torch.Tensor
@@ -42,6 +42,7 @@ class SampleResult:
     seconds: float
     guided: bool
     info: dict = field(default_factory=dict)
+    hand: str = DEFAULT_HAND
 
 
 def check_sampling(config: ModelConfig, steps: int, solver: str = "auto") -> None:
@@ -57,6 +58,15 @@ def check_sampling(config: ModelConfig, steps: int, solver: str = "auto") -> Non
     limit = config.schedule.num_train_timesteps
     if not 1 <= steps <= limit:
         raise InputError(f"sampling steps must be between 1 and {limit} (this model's training timesteps), got {steps}")
+
+
+def check_model_hand(config: ModelConfig, hand: str | HandDescription, what: str = "--model") -> HandDescription:
+    """The description of ``hand``; an :class:`InputError` (one line, naming ``what``) when the model of
+    ``config`` makes another hand's grasps (its poses would be read as the wrong hand's joints)."""
+    desc, own = get_hand(hand), get_hand(config.hand)
+    if own.name != desc.name:
+        raise InputError(f"{what}: a model of the {own.name} hand, not the {desc.name} hand (--hand {own.name}?)")
+    return desc
 
 
 def make_scheduler(model: GraspModel, steps: int, solver: str = "auto"):
@@ -83,7 +93,11 @@ class GraspSampler:
     :meth:`raw` is the network's own output, without post-processing (the benchmarks' raw rows). Evolution
     builds its samplers from its own settings (:meth:`~evograsp.hpo.config.EvolveConfig.round_sampling`):
     its training rounds never over-sample, since HPO scores the sampled transitions x_{n−1} | x_n and a
-    sample selected by its outcome is not one of them."""
+    sample selected by its outcome is not one of them.
+
+    The grasps are of the model's hand (``model.config.hand``): the guidance, the projection, the ranking and
+    the table check use that hand's kinematics; ``hand`` (the guidance's hand model, 512 surface points by
+    default) must be that hand's too."""
 
     def __init__(
         self, model: GraspModel, config: SamplingConfig | None = None, *, hand: HandModel | None = None, **settings
@@ -93,14 +107,27 @@ class GraspSampler:
         self.config = (config or SAMPLING).replace(**settings) if settings else (config or SAMPLING)
         cfg = self.config
         self.model = model.eval()
+        #: the hand the model makes grasps of (its config's): every hand model below is this hand's
+        self.description = get_hand(model.config.hand)
+        if hand is not None:
+            check_model_hand(model.config, hand.description, "the sampler's hand")
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)
-        self.hand = hand or load_hand(n_surface=512)
+        self.hand = hand or load_hand(n_surface=512, hand=self.description.name)
+        self._metric_hand: HandModel | None = None
         self.guidance = PhysicsGuidance(self.hand, cfg.erf_weight, cfg.strength, cfg.erf_reduce)
         self.refine_steps, self.refine_size = cfg.refine_steps, cfg.refine_size
         self.project_steps = cfg.project_steps
         # draw oversample × num grasps an object and keep the num whose fingers touch best (rank_key)
         self.oversample = cfg.oversample
         self._cache: dict = {}
+
+    @property
+    def metric_hand(self) -> HandModel:
+        """The model's hand on the metric's 2048 surface points (the projection, the ranking and the table
+        check use it: the guidance's 512 miss the points Pen. finds inside); built on first use."""
+        if self._metric_hand is None:
+            self._metric_hand = load_hand(hand=self.description.name)
+        return self._metric_hand
 
     @classmethod
     def raw(cls, model: GraspModel, *, hand: HandModel | None = None, **settings) -> GraspSampler:
@@ -169,22 +196,23 @@ class GraspSampler:
             x = self.guidance.refine(x, to_pose, distance, self.refine_steps, self.refine_size, heights)
             traj[-1] = x
         poses = to_pose(x)
-        poses = torch.cat([poses[:, :9], self.hand.clamp_joints(poses[:, JOINTS])], -1)
+        poses = torch.cat([poses[:, :9], self.hand.clamp_joints(poses[:, 9:])], -1)
         if self.project_steps or self.oversample > 1:
             # out of the object as the simulator collides it (mesh and convex pieces), which is what a
             # judge penetrates; the guidance keeps the mesh's distance, the one the network learnt with
             collision = SDFBank([o.collision_sdf for o in objs]).bind(obj_index)
         if self.project_steps:
             # on the metric's 2048 points (the guidance's 512 miss the points Pen. finds inside)
-            poses = project_out(load_hand(), poses, collision, self.project_steps, table=heights)
+            poses = project_out(self.metric_hand, poses, collision, self.project_steps, table=heights)
         traj, noises = torch.stack(traj), torch.stack(noises)
         if self.oversample > 1:
-            key = rank_key(load_hand(), poses, collision)
+            key = rank_key(self.metric_hand, poses, collision)
             if heights is not None:  # a hand under the table cannot be executed: after every one that can
-                key = key + UNDER_TABLE_RANK * (table_depth(load_hand(), poses, heights) > 0)
+                key = key + UNDER_TABLE_RANK * (table_depth(self.metric_hand, poses, heights) > 0)
             keep = _best_per_object(key, len(objs), num)
             poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
-        return SampleResult(poses, obj_index, traj, noises, ts, time.perf_counter() - start, guided)
+        seconds = time.perf_counter() - start
+        return SampleResult(poses, obj_index, traj, noises, ts, seconds, guided, hand=self.description.name)
 
 
 def _best_per_object(score: torch.Tensor, num_objects: int, num: int) -> torch.Tensor:

@@ -592,15 +592,19 @@ def evaluate_set(
 
 
 def waypoint_table_depth(
-    obj: GraspObject, poses: torch.Tensor, height: float, protocol: Protocol | str | None = None
+    obj: GraspObject,
+    poses: torch.Tensor,
+    height: float,
+    protocol: Protocol | str | None = None,
+    hand: str | HandDescription = DEFAULT_HAND,
 ) -> np.ndarray:
-    """(N,) mm: how far each grasp's hand (its surface points, forearm included) goes under a table at
+    """(N,) mm: how far each grasp's ``hand`` (its surface points, forearm included) goes under a table at
     ``height`` over the waypoints ``protocol`` (staged; default the current one) executes — the pre-grasp,
     the grasp and the squeeze of its rule, as :func:`_prepare` makes them; NaN for an invalid pose."""
     protocol = get_protocol(protocol)
     if protocol.execution != "staged":
         raise InputError(f"protocol {protocol.version} has no staged waypoints to keep above a table")
-    hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64)
+    hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=get_hand(hand))
     poses = torch.as_tensor(poses).detach().to(torch.float64).cpu()
     valid = valid_poses(poses)
     good = poses[valid].clone()

@@ -1,8 +1,9 @@
 """The grasp data engine: propose → refine → judge → keep, per object, resumable.
 
-For every object and proposer, ``num`` grasps are proposed (the current model's guided few-step
-samples, or the optimizer from random starts), refined by the projection out of the object, and
-judged with the default protocol (v3). Every proposal is kept in the object's shard with its
+For every object and proposer, ``num`` grasps of the run's hand are proposed (the guided few-step
+samples of that hand's model — ``model`` or its shipped consistency model —, or the optimizer from
+random starts), refined by the projection out of the object, and judged with the default protocol
+(v3). Every proposal is kept in the object's shard with its
 provenance (proposer, energies, verdicts); the successes (Suc.6: admissible and held in all six
 directions) are merged into ``grasps.safetensors``, the canonical format that ``data check``,
 ``eval``, ``view`` and ``train --format grasps`` read.
@@ -36,6 +37,7 @@ from evograsp.bounds import MAX_DRAWS, check_number
 from evograsp.console import progress
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import InputError
+from evograsp.hand.registry import DEFAULT_HAND
 from evograsp.jsonio import JsonConfig, read_json, write_json
 from evograsp.resumable import ResumableFolder
 from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
@@ -54,7 +56,7 @@ class SynthConfig(JsonConfig):
     #: grasps proposed per object and proposer
     num: int = 32
     proposers: tuple[str, ...] = ("model",)
-    #: model folder of the ``model`` proposer ("" = the shipped consistency model)
+    #: model folder of the ``model`` proposer ("" = the hand's shipped consistency model); a model of ``hand``
     model: str = ""
     steps: int = 4
     project_steps: int = DEFAULT_PROJECT_STEPS
@@ -62,7 +64,8 @@ class SynthConfig(JsonConfig):
     #: protocol version of the judge ("" = the default)
     protocol: str = ""
     seed: int = 0
-    hand: str = "shadow"
+    #: the hand whose grasps are made (a registry name); the model proposer's model must be this hand's
+    hand: str = DEFAULT_HAND
 
     def __post_init__(self):
         object.__setattr__(self, "proposers", tuple(self.proposers))
@@ -79,10 +82,25 @@ class SynthConfig(JsonConfig):
         from evograsp.hand.registry import get_hand
 
         get_hand(self.hand)  # an unknown hand is one line here, before anything is written
-        if self.hand != "shadow" and "model" in self.proposers:
-            raise InputError(
-                f"the model proposer makes ShadowHand grasps; for --hand {self.hand} use --proposer optimizer"
-            )
+
+
+def proposer_model(cfg: SynthConfig):
+    """The ``model`` proposer's model: ``cfg.model``, or the shipped consistency model of ``cfg.hand``; an
+    :class:`InputError` (one line) when it is another hand's model, an
+    :class:`~evograsp.errors.EvograspError` when the hand has no shipped model."""
+    from evograsp.models.shipped import load_model
+    from evograsp.sampling import check_model_hand
+
+    model = load_model(cfg.model or None, hand=cfg.hand)
+    check_model_hand(model.config, cfg.hand, f"--model {cfg.model}" if cfg.model else "the shipped model")
+    return model
+
+
+def check_proposers(cfg: SynthConfig) -> None:
+    """Whatever the proposers need, checked before anything is written: the model proposer's model exists
+    and is the run's hand's (:func:`proposer_model`)."""
+    if "model" in cfg.proposers:
+        proposer_model(cfg)
 
 
 @dataclass
@@ -107,10 +125,12 @@ def _relative(path: str, base: Path) -> str:
 
 
 class _Proposers:
-    """The proposers, built once per run (the model and hand load lazily)."""
+    """The proposers, built once per run (the model and hand load lazily; ``model``: the model proposer's,
+    already loaded)."""
 
-    def __init__(self, cfg: SynthConfig):
+    def __init__(self, cfg: SynthConfig, model=None):
         self.cfg = cfg
+        self._model = model
         self._sampler = None
         self._hand = None
 
@@ -126,10 +146,10 @@ class _Proposers:
         seed = named_seed(self.cfg.seed, proposer, name)
         if proposer == "model":
             if self._sampler is None:
-                from evograsp.models.shipped import load_model
                 from evograsp.sampling import GraspSampler
 
-                model = load_model(self.cfg.model or None)
+                model = self._model if self._model is not None else proposer_model(self.cfg)
+                # the sampler's hand is the model's, which proposer_model checked is the run's
                 self._sampler = GraspSampler.raw(model, project_steps=self.cfg.project_steps)
             res = self._sampler.sample(obj, self.cfg.num, steps=self.cfg.steps, guided=True, seed=seed)
             return res.poses, {}
@@ -295,12 +315,14 @@ def synthesize(
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise InputError(f"two objects share a name: {', '.join(dup)}")
+    # the model proposer's model, checked before anything is written (another hand's is one line)
+    model = proposer_model(cfg) if "model" in cfg.proposers else None
     with synth_folder(out) as folder:  # two processes never synthesise into one folder
-        return _synthesize(objects, folder, cfg, workers, backend, fresh, show_progress, group)
+        return _synthesize(objects, folder, cfg, workers, backend, fresh, show_progress, group, model)
 
 
 def _synthesize(
-    objects, folder: ResumableFolder, cfg: SynthConfig, workers, backend, fresh, show_progress, group
+    objects, folder: ResumableFolder, cfg: SynthConfig, workers, backend, fresh, show_progress, group, model=None
 ) -> SynthResult:
     from evograsp.sim.parallel import default_workers
 
@@ -314,7 +336,7 @@ def _synthesize(
         print(f"skipped {name}: {err}", flush=True)
     todo = [o for o in todo if o.name not in skipped]
     write_json(skipped_path, skipped)
-    props = _Proposers(cfg)
+    props = _Proposers(cfg, model)
     bar = progress(total=len(objects), desc="synth", unit="obj", initial=len(objects) - len(todo))
     if not show_progress:
         bar.disable = True

@@ -13,6 +13,9 @@ Round 1 synthesises on the given meshes and the first ``procedural_first`` proce
 objects; every later round on ``procedural_per_round`` new ones (the next indices), so each round
 brings objects the model has not been trained on. Every stage resumes: the engine per object, the
 trainings from their checkpoints, a finished evaluation is read back, not rerun.
+
+Every round is of one hand (``hand``): the models, the synthesised grasps and the dataset trained on
+beside them are that hand's (the starting models default to its shipped ones).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from evograsp.errors import InputError
+from evograsp.hand.registry import DEFAULT_HAND
 from evograsp.jsonio import JsonConfig, read_json, write_json
 from evograsp.resumable import ResumableFolder
 from evograsp.sim.protocol import DEFAULT_PROTOCOL
@@ -50,8 +54,13 @@ class ImproveConfig(JsonConfig):
     data_root: str = ""
     split: str = "train"
     seed: int = 0
+    #: the hand of every round (a registry name): its models, its synthesised grasps, its dataset
+    hand: str = DEFAULT_HAND
 
     def __post_init__(self):
+        from evograsp.hand.registry import get_hand
+
+        get_hand(self.hand)  # an unknown hand is one line, before anything is written
         if self.rounds < 1 or self.num < 1 or self.teacher_steps < 1 or self.distill_steps < 1:
             raise InputError("--rounds, --num and the training steps must be at least 1")
         if self.procedural_first < 0 or self.procedural_per_round < 0:
@@ -81,6 +90,7 @@ def _train(stage: str, cfg: ImproveConfig, out: Path, extra: list[str], init: st
         init=init,
         seed=cfg.seed,
         checkpoint_every=250,
+        hand=cfg.hand,
     )
     if stage == "teacher":
         tc = TrainConfig(stage="teacher", steps=cfg.teacher_steps, lr=cfg.teacher_lr, warmup=100, **common)
@@ -107,13 +117,21 @@ def self_improve(
     workers: int | None = None,
     backend: str = "process",
 ) -> dict:
-    """Run (or resume) the rounds from ``teacher`` and ``cm`` (model folders; None: the shipped ones);
-    returns the curve (also written to ``<out>/curve.json``)."""
+    """Run (or resume) the rounds from ``teacher`` and ``cm`` (model folders of ``cfg.hand``; None: that
+    hand's shipped ones); returns the curve (also written to ``<out>/curve.json``). A starting model of
+    another hand is one line, before anything is written."""
+    from evograsp.models.config import ModelConfig
+    from evograsp.models.grasp_model import CONFIG_NAME
     from evograsp.models.shipped import shipped_model_path
+    from evograsp.sampling import check_model_hand
 
     synth_model = cm or ""  # the engine's name for the shipped model
-    teacher = str(teacher or shipped_model_path("teacher"))
-    cm = str(cm or shipped_model_path("consistency"))
+    teacher = str(teacher or shipped_model_path("teacher", hand=cfg.hand))
+    cm = str(cm or shipped_model_path("consistency", hand=cfg.hand))
+    for what, path in (("--teacher", teacher), ("--cm", cm)):
+        if not (Path(path) / CONFIG_NAME).is_file():
+            raise InputError(f"{what} {path} is not a model folder (needs {CONFIG_NAME})")
+        check_model_hand(ModelConfig.load(Path(path) / CONFIG_NAME), cfg.hand, f"{what} {path}")
     # more (or fewer) rounds continue the same run; any other setting would mix two runs
     folder = ResumableFolder(
         out,
@@ -139,7 +157,11 @@ def _rounds(
     for r in range(1, cfg.rounds + 1):
         rd = out / f"round{r}"
         synth_cfg = SynthConfig(
-            num=cfg.num, model=cm if r > 1 else synth_model, protocol=DEFAULT_PROTOCOL.version, seed=cfg.seed + r - 1
+            num=cfg.num,
+            model=cm if r > 1 else synth_model,
+            protocol=DEFAULT_PROTOCOL.version,
+            seed=cfg.seed + r - 1,
+            hand=cfg.hand,
         )
         objs = round_objects(cfg, r, list(meshes), out / "meshes")
         res = synthesize(objs, rd / "synth", synth_cfg, workers=workers, backend=backend)
