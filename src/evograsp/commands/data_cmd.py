@@ -25,16 +25,21 @@ def check(
     split: str = typer.Option("all", "--split", help="all, train or test"),
     limit: int | None = typer.Option(None, "--limit", min=1, help="at most N grasps per object"),
     json_out: Path | None = typer.Option(None, "--json", help="also write the statistics as JSON"),
+    hand: str = typer.Option(
+        "shadow",
+        "--hand",
+        help="the hand whose grasps these are (a DexGraspBench folder is read as this hand's): shadow, leap or allegro",
+    ),
 ) -> None:
     """Convert a dataset and print per-object penetration, contact and joint-limit statistics."""
     from evograsp.console import print_table, write_json
-    from evograsp.data import load_dataset
+    from evograsp.data import load_for_hand
     from evograsp.data.check import check_grasps
     from evograsp.paths import check_writable
 
     if json_out:
         check_writable(json_out, "--json")
-    grasps = load_dataset(format, root, split=split, limit=limit)
+    grasps = load_for_hand(format, root, hand, split=split, limit=limit)
     res = check_grasps(grasps)
     cols = ["object", "grasps", "pen median mm", "pen p95 mm", "contact ratio", "limit violations"]
     rows = [
@@ -58,10 +63,11 @@ def check(
             res["limit_violations"],
         ]
     )
-    print_table(cols, rows, title=f"{format} {split}: {res['num_grasps']} grasps, {res['num_objects']} objects")
+    title = f"{format} {split}: {res['num_grasps']} grasps, {res['num_objects']} objects, {grasps.hand} hand"
+    print_table(cols, rows, title=title)
     if res["skipped_objects"]:
         print(f"skipped (no mesh): {', '.join(res['skipped_objects'])}")
-    res.update({"format": format, "root": str(root), "split": split})
+    res.update({"format": format, "root": str(root), "split": split, "hand": grasps.hand})
     if json_out:
         write_json(json_out, res)
         print(f"wrote {json_out}")
@@ -74,15 +80,20 @@ def convert(
     out: Path = typer.Option(..., "--out", help="canonical grasp file to write (.safetensors)"),
     split: str = typer.Option("all", "--split", help="all, train or test"),
     limit: int | None = typer.Option(None, "--limit", min=1, help="at most N grasps per object"),
+    hand: str = typer.Option(
+        "shadow",
+        "--hand",
+        help="the hand whose grasps these are (a DexGraspBench folder is read as this hand's): shadow, leap or allegro",
+    ),
 ) -> None:
     """Convert a dataset into one canonical grasp file."""
-    from evograsp.data import load_dataset
+    from evograsp.data import load_for_hand
     from evograsp.paths import check_writable
 
     check_writable(out, "--out")
-    grasps = load_dataset(format, root, split=split, limit=limit)
+    grasps = load_for_hand(format, root, hand, split=split, limit=limit)  # its hand checked before writing
     grasps.save(out)
-    print(f"wrote {len(grasps)} grasps of {len(grasps.objects)} objects to {out}")
+    print(f"wrote {len(grasps)} grasps of {len(grasps.objects)} objects to {out} ({grasps.hand} hand)")
 
 
 @data_app.command("synth")
@@ -94,11 +105,13 @@ def synth(
     scale: float = typer.Option(1.0, "--scale", help="factor from the --meshes' units to metres"),
     num: int = typer.Option(32, "--num", min=1, help="grasps proposed per object and proposer"),
     proposer: list[str] = typer.Option(["model"], "--proposer", help="model and/or optimizer (repeat the option)"),
-    model: Path | None = typer.Option(None, "--model", help="model folder of the model proposer (default: shipped)"),
+    model: Path | None = typer.Option(
+        None, "--model", help="model folder of the model proposer, a --hand model (default: that hand's shipped one)"
+    ),
     steps: int = typer.Option(4, "--steps", min=1, help="sampling steps of the model proposer"),
     project: int | None = typer.Option(None, "--project", min=0, help="projection steps out of the object"),
     optimizer_steps: int = typer.Option(200, "--optimizer-steps", min=1),
-    hand: str = typer.Option("shadow", "--hand", help="shadow, leap or allegro"),
+    hand: str = typer.Option("shadow", "--hand", help="the hand whose grasps are made: shadow, leap or allegro"),
     protocol: str | None = typer.Option(None, "--protocol", help="protocol of the judge (default: the current one)"),
     seed: int = typer.Option(0, "--seed", min=0),
     workers: int | None = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
@@ -112,7 +125,7 @@ def synth(
     from evograsp.paths import check_writable
     from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
     from evograsp.sim import get_protocol
-    from evograsp.synth.engine import SynthConfig, check_resumable, synthesize
+    from evograsp.synth.engine import SynthConfig, check_proposers, check_resumable, synthesize
     from evograsp.synth.sources import mesh_objects, procedural_objects
 
     if meshes is None and procedural == 0:
@@ -133,6 +146,7 @@ def synth(
         seed=seed,
         hand=hand,
     )
+    check_proposers(cfg)  # the model proposer's model exists and is the --hand's, before anything is written
     objects = []
     if meshes is not None:
         found, excluded = mesh_objects(meshes, scale)
@@ -161,9 +175,17 @@ def improve(
     procedural_per_round: int = typer.Option(100, "--procedural-per-round", min=0, help="new ones each later round"),
     teacher_steps: int = typer.Option(1000, "--teacher-steps", min=1, help="teacher finetuning steps per round"),
     distill_steps: int = typer.Option(1000, "--distill-steps", min=1, help="distillation steps per round"),
-    teacher: Path | None = typer.Option(None, "--teacher", help="starting teacher (default: shipped)"),
-    cm: Path | None = typer.Option(None, "--cm", help="starting consistency model (default: shipped)"),
-    root: Path | None = typer.Option(None, "--root", help="MultiDex_UR folder trained on beside the synthesised data"),
+    teacher: Path | None = typer.Option(None, "--teacher", help="starting teacher, a --hand model (default: shipped)"),
+    cm: Path | None = typer.Option(None, "--cm", help="starting consistency model, a --hand model (default: shipped)"),
+    root: Path | None = typer.Option(None, "--root", help="the dataset trained on beside the synthesised data"),
+    format: str = typer.Option(
+        "multidex",
+        "--format",
+        help="the --root dataset's layout (multidex: MultiDex_UR, ShadowHand grasps; grasps: a canonical grasp file "
+        "of the --hand, e.g. a 'data synth' run's grasps.safetensors)",
+    ),
+    split: str = typer.Option("train", "--split", help="the --root dataset's split (all, train or test; grasps: all)"),
+    hand: str = typer.Option("shadow", "--hand", help="the hand of every round: shadow, leap or allegro"),
     eval_grasps: int = typer.Option(32, "--eval-grasps", min=1, help="grasps per object of each round's benchmark"),
     no_eval: bool = typer.Option(False, "--no-eval", help="skip the per-round generalization benchmark"),
     seed: int = typer.Option(0, "--seed", min=0),
@@ -181,9 +203,13 @@ def improve(
     if workers is not None:
         check_number(workers, "--workers", low=1, integer=True)
     check_writable(out, "--out", folder=True)
-    data_root = root or find_data("MultiDex_UR")
+    data_root = root or (find_data("MultiDex_UR") if format == "multidex" else None)
     if data_root is None:
-        raise InputError("no --root given and no MultiDex_UR under the data roots (set EVOGRASP_DATA)")
+        raise InputError(
+            "no --root given and no MultiDex_UR under the data roots (set EVOGRASP_DATA)"
+            if format == "multidex"
+            else f"--format {format} needs --root"
+        )
     cfg = ImproveConfig(
         rounds=rounds,
         num=num,
@@ -191,8 +217,11 @@ def improve(
         procedural_per_round=procedural_per_round,
         teacher_steps=teacher_steps,
         distill_steps=distill_steps,
+        data_format=format,
         data_root=str(data_root),
+        split=split,
         seed=seed,
+        hand=hand,
     )
     found = []
     if meshes is not None:

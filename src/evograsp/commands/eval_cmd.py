@@ -13,6 +13,10 @@ FORMAT_HELP = (
     "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt), "
     "dexgraspbench (its grasp folder: <object>/scaleXXX_pose000/<i>.npy), grasps (a canonical grasp file as --root)"
 )
+HAND_HELP = (
+    "the hand whose grasps these are: shadow, leap or allegro (a grasp file records its own; a DexGraspBench "
+    "folder is read as this hand's)"
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -44,10 +48,11 @@ def eval_grasps(
         help="with --table: its height in the object frame, m (default: each mesh's lowest vertex)",
         show_default=False,
     ),
+    hand: str = typer.Option("shadow", "--hand", help=HAND_HELP),
 ) -> None:
     """Shake-test grasps: a canonical grasp file, or a dataset with --format and --root."""
     from evograsp.console import print_table, write_json
-    from evograsp.data import load_dataset
+    from evograsp.data import load_for_hand
     from evograsp.data.table import check_table_flags, resolve_table
     from evograsp.paths import check_writable
     from evograsp.sim import evaluate_set, get_protocol
@@ -63,15 +68,15 @@ def eval_grasps(
     if json_out is not None:
         check_writable(json_out, "--json")
     if grasps is not None:
-        data = load_dataset("grasps", grasps, limit=limit)
+        data = load_for_hand("grasps", grasps, hand, limit=limit, where=str(grasps))
         source = str(grasps)
     else:
-        data = load_dataset(format, root, split=split, limit=limit)
+        data = load_for_hand(format, root, hand, split=split, limit=limit)
         source = f"{format}:{root} ({split})"
     tab = resolve_table(data.info, table, table_height)
     if tab is None:
         data.info.pop("table", None)  # --no-table: free-floating, whatever the file records
-    res = evaluate_set(data, protocol=proto, workers=workers, backend=backend, table=tab)
+    res = evaluate_set(data, protocol=proto, workers=workers, backend=backend, hand=data.hand, table=tab)
     proto = res.protocol  # with a table: the tabletop variant
     summary = res.summary()
 
@@ -83,7 +88,8 @@ def eval_grasps(
 
     rows = [row(n, s) for n, s in summary["objects"].items()]
     rows.append(row("ALL", summary))
-    print_table(cols, rows, title=f"shake test {proto.version}: {summary['num_grasps']} grasps of {source}")
+    title = f"shake test {proto.version}: {summary['num_grasps']} grasps of {source}, {data.hand} hand"
+    print_table(cols, rows, title=title)
     dirs = summary["directions"]
     if proto.tabletop:
         heights = ", ".join(f"{n} z = {r.table:.4f} m" for n, r in res.objects.items() if r.table is not None)
@@ -101,6 +107,7 @@ def eval_grasps(
         print(f"skipped (no mesh): {', '.join(summary['skipped_objects'])}")
     if json_out:
         summary["source"] = source
+        summary["hand"] = data.hand
         summary["grasps"] = res.verdicts()
         write_json(json_out, summary)
         print(f"wrote {json_out}")

@@ -57,9 +57,12 @@ def export(
         help="with --table: its height in the object frame, m (default: the mesh's lowest vertex)",
         show_default=False,
     ),
+    hand: str = typer.Option(
+        "shadow", "--hand", help="the hand whose grasps the file holds (it records its own): shadow, leap or allegro"
+    ),
 ) -> None:
     """Write grasps in another tool's format (the waypoints are the ones the judge executes)."""
-    from evograsp.data import GraspSet
+    from evograsp.data import load_for_hand
     from evograsp.data.table import check_table_flags, resolve_table
     from evograsp.paths import check_writable
     from evograsp.sim import get_protocol
@@ -81,7 +84,7 @@ def export(
             raise InputError(f"{out} exists and is not an empty folder: export into a new one")
         check_writable(out, "--out", folder=True)
     proto = get_protocol(protocol)
-    data = GraspSet.load(grasps)
+    data = load_for_hand("grasps", grasps, hand, where=str(grasps))  # before anything is written
     if format in FILE_FORMATS:
         from evograsp.sim.trajectory import export_trajectories
 
@@ -97,4 +100,7 @@ def export(
     from evograsp.sim.export import export_dexgraspbench
 
     index = export_dexgraspbench(data, out, proto)
-    print(f"wrote {len(index['grasps'])} grasps to {out} ({index['waypoints']}); index: {out / 'index.json'}")
+    print(
+        f"wrote {len(index['grasps'])} grasps of the {data.hand} hand to {out} ({index['waypoints']}); "
+        f"index: {out / 'index.json'}"
+    )

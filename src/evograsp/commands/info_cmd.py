@@ -1,4 +1,4 @@
-"""``evograsp info``: versions, the hand, the data roots found."""
+"""``evograsp info``: versions, a hand (``--hand``, default the canonical ShadowHand), the data roots found."""
 
 from __future__ import annotations
 
@@ -6,31 +6,52 @@ import typer
 
 
 def register(app: typer.Typer) -> None:
-    app.command("info", help="Print versions, the canonical hand and the data roots found.")(info)
+    app.command("info", help="Print versions, a hand (--hand; the canonical one by default) and the data roots found.")(
+        info
+    )
 
 
-def info() -> None:
+def _sources() -> dict:
+    """Where a hand's MJCF comes from, for the hands not shipped as a Menagerie model."""
+    from evograsp.hand.assets import asset_root
+    from evograsp.hand.registry import DEFAULT_HAND
+
+    return {DEFAULT_HAND: lambda: f"OpenAI ShadowHand MJCF from {asset_root() / 'hand'}"}
+
+
+def info(
+    hand: str = typer.Option("shadow", "--hand", help="the hand to describe: shadow, leap or allegro"),
+) -> None:
     import platform
 
     import mujoco
     import torch
 
     import evograsp
+    from evograsp.data.dexgraspbench import DGB_HANDS
     from evograsp.hand import load_hand
-    from evograsp.hand.assets import asset_root
+    from evograsp.hand.registry import HAND_NAMES, MENAGERIE, get_hand
     from evograsp.paths import cache_dir, data_roots
 
-    hand = load_hand()
+    desc = get_hand(hand)  # an unknown --hand is refused in one line
+    model = load_hand(hand=desc.name)
     print(
         f"evograsp {evograsp.__version__}  python {platform.python_version()}  "
         f"torch {torch.__version__}  mujoco {mujoco.__version__}"
     )
-    print(f"hand: OpenAI ShadowHand MJCF from {asset_root() / 'hand'}")
-    print(f"  {len(hand.joint_names)} joints, {len(hand.body_names)} bodies, root {hand.body_names[0]}")
+    source = _sources().get(desc.name, lambda: f"MuJoCo Menagerie model shipped in {MENAGERIE}")()
+    print(f"hand: {desc.name}: {source} (hands: {', '.join(HAND_NAMES)}; --hand)")
+    wrist = f" ({desc.wrist_joints} of them a wrist)" if desc.wrist_joints else ""
     print(
-        f"  {len(hand.surface)} surface points, {len(hand.contacts)} contact candidates, "
-        f"{len(hand.keypoints)} keypoints ({len(hand.keypoint_pairs)} SRF pairs)"
+        f"  {model.num_joints} joints{wrist}, {len(model.body_names)} bodies, root {model.body_names[0]}, "
+        f"poses of {model.pose_dim} numbers"
     )
+    print(
+        f"  {len(model.surface)} surface points, {len(model.contacts)} contact candidates, "
+        f"{len(model.keypoints)} keypoints ({len(model.keypoint_pairs)} SRF pairs)"
+    )
+    if desc.name in DGB_HANDS:
+        print(f"  DexGraspBench: hand={DGB_HANDS[desc.name].config} ({DGB_HANDS[desc.name].xml})")
     print(f"cache: {cache_dir()}")
     roots = data_roots()
     if not roots:

@@ -16,16 +16,20 @@ def register(app: typer.Typer) -> None:
     )(view)
 
 
-def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None = None):
+def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None = None, hand: str | None = None):
     """One scene per object of a canonical grasp file (labels / ``suc6`` / ``pen_mm`` extras shown, and the
-    table its ``info["table"]`` records)."""
+    table its ``info["table"]`` records), drawn with the file's hand; ``hand`` (a ``--hand``): the hand the
+    file must be of (None: whichever it records)."""
     from evograsp.data import GraspSet
+    from evograsp.data.format import check_hand
     from evograsp.data.table import Table
     from evograsp.errors import InputError
     from evograsp.objects.mesh import load_mesh
     from evograsp.view import grasp_scene
 
     gs = GraspSet.load(grasps)
+    if hand is not None:
+        check_hand(gs, hand, grasps)
     table = Table.from_info(gs.info)
     chosen = [k for k, o in enumerate(gs.objects) if object_name in (None, o.name)]
     if not chosen:
@@ -53,6 +57,7 @@ def load_scenes(grasps: Path, object_name: str | None = None, limit: int | None 
                 titles=[f"grasp {int(i)}" for i in idx],
                 name=ref.name,
                 table=height,
+                hand=gs.hand,
             )
         )
     if not scenes:
@@ -72,6 +77,9 @@ def view(
     limit: int | None = typer.Option(None, "--limit", min=1, help="at most this many grasps per object"),
     layout: str = typer.Option("grid", "--layout", help="GLB: grid (one cell per grasp) or overlay"),
     title: str | None = typer.Option(None, "--title", help="page title"),
+    hand: str = typer.Option(
+        "shadow", "--hand", help="the hand whose grasps the file holds (it records its own): shadow, leap or allegro"
+    ),
 ) -> None:
     from evograsp.errors import InputError
     from evograsp.paths import check_writable
@@ -87,7 +95,7 @@ def view(
             check_writable(path, option)
     if serve:
         check_address(host, port)
-    scenes = load_scenes(grasps, object_name, limit)
+    scenes = load_scenes(grasps, object_name, limit, hand)
     title = title or f"evograsp · {grasps.name}"
     count = sum(len(s.grasps) for s in scenes)
     if html is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evograsp.data.format import GraspSet, ObjectRef
+from evograsp.data.format import GraspSet, ObjectRef, check_hand
 from evograsp.errors import InputError
 
 FORMATS = ("multidex", "dexgraspnet", "dga", "dexgraspbench", "grasps")
@@ -40,4 +40,25 @@ def load_dataset(fmt: str, root: str | Path, split: str = "all", limit: int | No
     return loaders[fmt](root, split=split, limit=limit)
 
 
-__all__ = ["FORMATS", "GraspSet", "ObjectRef", "load_dataset"]
+def load_for_hand(
+    fmt: str, root: str | Path, hand: str, split: str = "all", limit: int | None = None, where: str | None = None
+) -> GraspSet:
+    """The dataset :func:`load_dataset` reads, as the grasps of the hand named ``hand``: a
+    DexGraspBench folder (whose files do not say their hand) is read as that hand's; any other source
+    records its hand (a grasp file its own, the benchmark datasets the ShadowHand), which must be ``hand``
+    (:func:`~evograsp.data.format.check_hand`: one line naming ``where``, default ``fmt:root``, and the
+    ``--hand`` to pass)."""
+    from evograsp.data.dexgraspbench import load_dexgraspbench
+    from evograsp.hand.registry import get_hand
+
+    name = get_hand(hand).name  # an unknown --hand is refused before anything is read
+    if fmt == "dexgraspbench":
+        root = Path(root)
+        if not root.is_dir():
+            raise InputError(f"data root not found: {root}")
+        return load_dexgraspbench(root, split=split, limit=limit, hand=name)
+    grasps = load_dataset(fmt, root, split=split, limit=limit)
+    return check_hand(grasps, name, where or (str(root) if fmt == "grasps" else f"{fmt}:{root}"))
+
+
+__all__ = ["FORMATS", "GraspSet", "ObjectRef", "load_dataset", "load_for_hand"]

@@ -1,4 +1,4 @@
-"""DexGraspBench's grasp layout, both ways (its ShadowHand: MuJoCo Menagerie's ``right_hand.xml``).
+"""DexGraspBench's grasp layout, both ways, for each hand it has: the ShadowHand, LEAP and Allegro.
 
 DexGraspBench (the BODex / Dexonomy papers' MuJoCo benchmark) reads one ``.npy`` file per grasp,
 ``<grasp_dir>/<object>/scaleXXX_pose000/<i>.npy``, each a pickled dict::
@@ -6,14 +6,22 @@ DexGraspBench (the BODex / Dexonomy papers' MuJoCo benchmark) reads one ``.npy``
     obj_path       str, the object folder in its processed layout (info/simplified.json, urdf/meshes/*.obj)
     obj_scale      float, multiplies the folder's (normalised) meshes
     obj_pose       (7,) the object's pose, position + quaternion (w, x, y, z); identity for its force-closure test
-    pregrasp_qpos  (29,) the hand where the test starts: root position (3) + quaternion (w, x, y, z) (4) +
-    grasp_qpos     (29,) 22 joints rh_FFJ4 … rh_THJ1 (Menagerie order);
-    squeeze_qpos   (29,) the hand is driven pre-grasp → grasp → squeeze in two linear stages
+    pregrasp_qpos  (7 + J,) the hand where the test starts: root position (3) + quaternion (w, x, y, z) (4) +
+    grasp_qpos     (7 + J,) its J joints in its hand file's order (ShadowHand 22, LEAP and Allegro 16);
+    squeeze_qpos   (7 + J,) the hand is driven pre-grasp → grasp → squeeze in two linear stages
 
-How its hand maps onto the canonical one (measured by forward kinematics, ``tests/test_dexgraspbench.py``):
-its root body is our ``robot0:palm`` frame moved by (0, 0, −0.034) m in the palm frame, same rotation (it has
-no forearm or wrist, so our wrist angles fold into its root); its joints are ours by Shadow name, with the
-signs of FFJ4, MFJ4, THJ2 and THJ1 flipped (their axes point the other way in Menagerie's file).
+Its root is the world frame of its hand file (``assets/hand/<hand>/right_hand.xml``, attached with a free
+joint). How each of its hands maps onto ours is one :class:`DGBHand` in :data:`DGB_HANDS` (measured by forward
+kinematics: ``tests/test_dexgraspbench.py``, ``tests/test_hands_judge.py``, docs/HANDS.md):
+
+* ShadowHand (Menagerie's ``shadow_hand/right_hand.xml``): its root is our ``robot0:palm`` frame moved by
+  (0, 0, −0.034) m in the palm frame, same rotation (it has no forearm or wrist, so our wrist angles fold
+  into its root); its joints are ours by Shadow name, with the signs of FFJ4, MFJ4, THJ2 and THJ1 flipped
+  (their axes point the other way in Menagerie's file).
+* LEAP and Allegro: the same Menagerie models as ours (``evograsp/hand/menagerie``), so the joints are ours
+  in the same order and sign, and its root is where the file places the palm: we drop that placement (our
+  root is the palm), DexGraspBench keeps it (LEAP: palm at (0, 0, 0.1), turned 180° about x; Allegro: palm
+  at the origin, turned 180° about (1, 0, 1)/√2).
 
 Reading a DexGraspBench file unpickles: :func:`read_grasp_file` allows only numpy's reconstruction helpers,
 builtin scalars, strings and dicts, and checks every value it returns.
@@ -31,60 +39,144 @@ import torch
 
 from evograsp.data.safe_npy import load_object_npy
 from evograsp.errors import InputError
+from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
 from evograsp.pose import JOINT_NAMES, matrix_to_quat, quat_to_matrix
 
-#: DexGraspBench's (Menagerie's) ShadowHand joints, in its qpos order; ``DGB_JOINT_NAMES[i]`` is canonical
-#: ``JOINT_NAMES[i + 2]`` (the canonical hand's first two joints are its wrist).
-DGB_JOINT_NAMES: tuple[str, ...] = tuple(f"rh_{n}" for n in JOINT_NAMES[2:])
-#: multiply DexGraspBench joint angles by this to get canonical ones (and back: the same).
-DGB_JOINT_SIGN = np.array([-1.0 if n in ("FFJ4", "MFJ4", "THJ2", "THJ1") else 1.0 for n in JOINT_NAMES[2:]])
-#: DexGraspBench's hand root in the canonical palm frame (metres).
-ROOT_IN_PALM = np.array([0.0, 0.0, -0.034])
-PALM_BODY = "robot0:palm"
 QPOS_KEYS = ("pregrasp_qpos", "grasp_qpos", "squeeze_qpos")
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
-# --- the hand map ---------------------------------------------------------------------------------
+# --- the hand maps --------------------------------------------------------------------------------
 
 
-def _hand():
+@dataclass(frozen=True, eq=False)
+class DGBHand:
+    """How one of DexGraspBench's hands maps onto ours.
+
+    Its qpos is its root's pose (position, quaternion w x y z) in the object frame, then ``joint_names``.
+    ``source[i]`` is the index (among our hand's joints) of its joint ``i`` and ``sign[i]`` the factor from
+    its angle to ours (and back: ±1); our joints it lacks (the ShadowHand's wrist) fold into its root.
+    Its root is fixed to our body ``frame_body``: at ``root_pos`` in that body's frame, turned by
+    ``root_rot`` (None: not turned)."""
+
+    hand: str  # our registry name
+    config: str  # its hand config (config/hand/<config>.yaml; its command line's ``hand=<config>``)
+    xml: str  # the hand file that config loads, relative to a DexGraspBench checkout
+    joint_names: tuple[str, ...]
+    source: tuple[int, ...]
+    sign: np.ndarray
+    frame_body: str
+    root_pos: np.ndarray
+    root_rot: np.ndarray | None = None
+
+    @property
+    def qpos_dim(self) -> int:
+        return 7 + len(self.joint_names)
+
+
+def _same_joints(name: str, config: str, root_pos, root_rot) -> DGBHand:
+    """A DexGraspBench hand that is our Menagerie model: our joints, order and signs; its root where its file
+    puts the palm (``root_pos``, ``root_rot``: the file's world frame in the palm frame)."""
+    desc = get_hand(name)
+    n = desc.num_joints
+    xml = f"assets/hand/{config}/right_hand.xml"
+    joints, source = desc.mjcf_joint_names, tuple(range(n))
+    return DGBHand(name, config, xml, joints, source, np.ones(n), desc.root_body, np.array(root_pos), root_rot)
+
+
+def _table() -> dict[str, DGBHand]:
+    shadow = DGBHand(
+        DEFAULT_HAND,
+        "shadow",
+        "assets/hand/shadow/right_hand.xml",
+        tuple(f"rh_{n}" for n in JOINT_NAMES[2:]),
+        tuple(range(2, len(JOINT_NAMES))),
+        np.array([-1.0 if n in ("FFJ4", "MFJ4", "THJ2", "THJ1") else 1.0 for n in JOINT_NAMES[2:]]),
+        "robot0:palm",
+        np.array([0.0, 0.0, -0.034]),
+    )
+    # LEAP: <body name="palm" pos="0 0 0.1" quat="0 1 0 0">: its inverse (180° about x is its own inverse)
+    leap = _same_joints(
+        "leap",
+        "leap",
+        (0.0, 0.0, 0.1),
+        np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
+    )
+    # Allegro: <body name="palm" quat="0 1 0 1">: 180° about (1, 0, 1)/√2, its own inverse too
+    allegro = _same_joints(
+        "allegro",
+        "allegro",
+        (0.0, 0.0, 0.0),
+        np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]]),
+    )
+    return {h.hand: h for h in (shadow, leap, allegro)}
+
+
+#: DexGraspBench's hands by our registry name
+DGB_HANDS: dict[str, DGBHand] = _table()
+#: DexGraspBench's (Menagerie's) ShadowHand joints, in its qpos order; ``DGB_JOINT_NAMES[i]`` is canonical
+#: ``JOINT_NAMES[i + 2]`` (the canonical hand's first two joints are its wrist).
+DGB_JOINT_NAMES: tuple[str, ...] = DGB_HANDS[DEFAULT_HAND].joint_names
+#: multiply DexGraspBench ShadowHand joint angles by this to get canonical ones (and back: the same).
+DGB_JOINT_SIGN = DGB_HANDS[DEFAULT_HAND].sign
+#: DexGraspBench's ShadowHand root in the canonical palm frame (metres).
+ROOT_IN_PALM = DGB_HANDS[DEFAULT_HAND].root_pos
+PALM_BODY = DGB_HANDS[DEFAULT_HAND].frame_body
+
+
+def dgb_hand(hand: str | HandDescription = DEFAULT_HAND) -> DGBHand:
+    """DexGraspBench's map of the hand ``hand`` (an :class:`InputError` for a hand it does not have)."""
+    name = get_hand(hand).name
+    if name not in DGB_HANDS:
+        raise InputError(f"DexGraspBench has no {name} hand (it has {', '.join(DGB_HANDS)})")
+    return DGB_HANDS[name]
+
+
+def _hand(spec: DGBHand):
     from evograsp.hand import load_hand
 
-    hand = load_hand(dtype=torch.float64)
-    return hand, hand.body_names.index(PALM_BODY)
+    hand = load_hand(dtype=torch.float64, hand=spec.hand)
+    return hand, hand.body_names.index(spec.frame_body)
 
 
-def canonical_to_qpos(poses: torch.Tensor) -> np.ndarray:
-    """Canonical ShadowHand poses (N, 33) → DexGraspBench qpos (N, 29), float64."""
+def canonical_to_qpos(poses: torch.Tensor, hand: str | HandDescription = DEFAULT_HAND) -> np.ndarray:
+    """Poses of the hand ``hand`` (N, 9 + J; the ShadowHand's: canonical, 33) → DexGraspBench qpos
+    (N, 7 + its joints), float64."""
+    spec = dgb_hand(hand)
+    h, frame = _hand(spec)
     poses = torch.as_tensor(poses, dtype=torch.float64)
-    if poses.ndim != 2 or poses.shape[1] != 9 + len(JOINT_NAMES):
-        raise InputError(f"ShadowHand poses must have shape (N, {9 + len(JOINT_NAMES)}), got {tuple(poses.shape)}")
-    hand, palm = _hand()
-    frames = hand.link_frames(poses)
-    rot, pos = frames[0][:, palm], frames[1][:, palm]
-    root = pos + (rot @ torch.as_tensor(ROOT_IN_PALM)[:, None])[..., 0]
+    if poses.ndim != 2 or poses.shape[1] != h.pose_dim:
+        raise InputError(f"{h.name} hand poses must have shape (N, {h.pose_dim}), got {tuple(poses.shape)}")
+    frames = h.link_frames(poses)
+    rot, pos = frames[0][:, frame], frames[1][:, frame]
+    root = pos + (rot @ torch.as_tensor(spec.root_pos)[:, None])[..., 0]
+    if spec.root_rot is not None:
+        rot = rot @ torch.as_tensor(spec.root_rot)
     quat = matrix_to_quat(rot)
-    q = poses[:, 11:].numpy() * DGB_JOINT_SIGN
+    q = poses[:, 9:].numpy()[:, list(spec.source)] * spec.sign
     return np.concatenate([root.numpy(), quat.numpy(), q], 1)
 
 
-def qpos_to_canonical(qpos: np.ndarray) -> torch.Tensor:
-    """DexGraspBench qpos (N, 29) → canonical poses (N, 33), float64, wrist angles 0."""
+def qpos_to_canonical(qpos: np.ndarray, hand: str | HandDescription = DEFAULT_HAND) -> torch.Tensor:
+    """DexGraspBench qpos (N, 7 + its joints) → poses of the hand ``hand`` (N, 9 + J), float64; our joints
+    it lacks (the ShadowHand's wrist) at 0."""
+    spec = dgb_hand(hand)
     qpos = np.asarray(qpos, dtype=np.float64)
-    if qpos.ndim != 2 or qpos.shape[1] != 7 + len(DGB_JOINT_NAMES):
-        raise InputError(f"DexGraspBench qpos must have shape (N, {7 + len(DGB_JOINT_NAMES)}), got {qpos.shape}")
+    if qpos.ndim != 2 or qpos.shape[1] != spec.qpos_dim:
+        raise InputError(f"DexGraspBench {spec.hand} qpos must have shape (N, {spec.qpos_dim}), got {qpos.shape}")
     quat = torch.as_tensor(qpos[:, 3:7])
     norm = quat.norm(dim=1, keepdim=True)
     if not bool((norm > 1e-6).all()):
         raise InputError("DexGraspBench qpos holds a zero quaternion")
     rot = quat_to_matrix(quat / norm)
-    palm = torch.as_tensor(qpos[:, :3]) - (rot @ torch.as_tensor(ROOT_IN_PALM)[:, None])[..., 0]
-    # the palm's pose in the canonical root frame with the wrist at 0, measured by FK (not assumed)
-    hand, k = _hand()
-    root_rot, root_pos = hand.root_placing(k, rot, palm)
-    q = torch.as_tensor(qpos[:, 7:] * DGB_JOINT_SIGN)
-    wrist = torch.zeros(len(qpos), 2, dtype=torch.float64)
-    return torch.cat([root_pos, root_rot[..., 0], root_rot[..., 1], wrist, q], 1)
+    if spec.root_rot is not None:
+        rot = rot @ torch.as_tensor(spec.root_rot).T
+    palm = torch.as_tensor(qpos[:, :3]) - (rot @ torch.as_tensor(spec.root_pos)[:, None])[..., 0]
+    # the frame body's pose in our root frame with the joints between at 0, measured by FK (not assumed)
+    h, k = _hand(spec)
+    root_rot, root_pos = h.root_placing(k, rot, palm)
+    q = torch.zeros(len(qpos), h.num_joints, dtype=torch.float64)
+    q[:, list(spec.source)] = torch.as_tensor(qpos[:, 7:] * spec.sign)
+    return torch.cat([root_pos, root_rot[..., 0], root_rot[..., 1], q], 1)
 
 
 # --- files ----------------------------------------------------------------------------------------
@@ -97,7 +189,7 @@ class GraspFile:
     obj_path: str
     obj_scale: float
     obj_pose: np.ndarray
-    qpos: dict[str, np.ndarray]  # the three QPOS_KEYS, each (29,)
+    qpos: dict[str, np.ndarray]  # the three QPOS_KEYS, each (7 + the hand's joints,): the ShadowHand's 29
 
 
 def read_npy_dict(path: str | Path) -> dict:
@@ -113,9 +205,10 @@ def read_npy_dict(path: str | Path) -> dict:
     return d
 
 
-def read_grasp_file(path: str | Path) -> GraspFile:
-    """Read one DexGraspBench ``.npy`` grasp dict (restricted unpickling, values checked)."""
+def read_grasp_file(path: str | Path, hand: str | HandDescription = DEFAULT_HAND) -> GraspFile:
+    """Read one DexGraspBench ``.npy`` grasp dict of the hand ``hand`` (restricted unpickling, values checked)."""
     path = Path(path)
+    spec = dgb_hand(hand)
     d = read_npy_dict(path)
     missing = [k for k in ("obj_path", "obj_scale", *QPOS_KEYS) if k not in d]
     if missing:
@@ -123,8 +216,11 @@ def read_grasp_file(path: str | Path) -> GraspFile:
     qpos = {}
     for k in QPOS_KEYS:
         v = np.asarray(d[k], dtype=np.float64)
-        if v.shape != (7 + len(DGB_JOINT_NAMES),) or not np.isfinite(v).all():
-            raise InputError(f"{path}: {k} must be 29 finite numbers, got shape {v.shape}")
+        if v.shape != (spec.qpos_dim,) or not np.isfinite(v).all():
+            fits = [h.hand for h in DGB_HANDS.values() if v.shape == (h.qpos_dim,) != (spec.qpos_dim,)]
+            hint = f"; {' or '.join(fits)} hand qpos have that length" if fits else ""
+            need = f"{spec.qpos_dim} finite numbers (the {spec.hand} hand's)"
+            raise InputError(f"{path}: {k} must be {need}, got shape {v.shape}{hint}")
         qpos[k] = v
     scale = float(d["obj_scale"])
     if not np.isfinite(scale) or scale <= 0:
@@ -210,8 +306,11 @@ def _resolve_object(obj_path: str, grasp_dir: Path) -> Path | None:
     return None
 
 
-def load_dexgraspbench(root: str | Path, split: str = "all", limit: int | None = None):
-    """Read a DexGraspBench grasp folder (``<root>/<object>/scaleXXX_pose000/<i>.npy``) into a grasp set.
+def load_dexgraspbench(
+    root: str | Path, split: str = "all", limit: int | None = None, hand: str | HandDescription = DEFAULT_HAND
+):
+    """Read a DexGraspBench grasp folder (``<root>/<object>/scaleXXX_pose000/<i>.npy``) of the hand ``hand``
+    (its files do not say which) into a grasp set of that hand.
 
     Each grasp keeps its own pre-grasp and squeeze as the extras ``pregrasp`` and ``squeeze`` (canonical
     poses), which a three-waypoint protocol executes; objects are ``<folder name>@<scale>`` whose mesh is
@@ -230,7 +329,7 @@ def load_dexgraspbench(root: str | Path, split: str = "all", limit: int | None =
     refs, index, rows, skipped, kept = [], [], {k: [] for k in QPOS_KEYS}, [], []
     counts: dict[int, int] = {}
     for f in files:
-        g = read_grasp_file(f)
+        g = read_grasp_file(f, hand)
         if not np.allclose(g.obj_pose, IDENTITY_POSE, atol=1e-9):
             raise InputError(f"{f}: obj_pose is not the identity (only the force-closure layout is read)")
         folder = _resolve_object(g.obj_path, root)
@@ -252,8 +351,8 @@ def load_dexgraspbench(root: str | Path, split: str = "all", limit: int | None =
             rows[name].append(g.qpos[name])
     if not index:
         raise InputError(f"{root}: no grasp whose object folder was found (looked for {skipped[:2]})")
-    poses = {name: qpos_to_canonical(np.stack(v)) for name, v in rows.items()}
+    poses = {name: qpos_to_canonical(np.stack(v), hand) for name, v in rows.items()}
     extras = {"pregrasp": poses["pregrasp_qpos"].float(), "squeeze": poses["squeeze_qpos"].float()}
     # files: each grasp's file (relative to root), in grasp order
     info = {"source": "dexgraspbench", "root": str(root.resolve()), "skipped_objects": skipped, "files": kept}
-    return GraspSet(poses["grasp_qpos"], torch.tensor(index), refs, extras, info)
+    return GraspSet(poses["grasp_qpos"], torch.tensor(index), refs, extras, info, get_hand(hand).name)

@@ -29,7 +29,6 @@ from evograsp.errors import InputError
 from evograsp.hand.registry import DEFAULT_HAND, get_hand
 from evograsp.jsonio import dumps
 from evograsp.paths import atomic_write_bytes
-from evograsp.pose import JOINT_NAMES
 
 FORMAT_NAME = "evograsp.grasps"
 FORMAT_VERSION = 1
@@ -109,12 +108,11 @@ class GraspSet:
         meta = {
             "format": FORMAT_NAME,
             "version": FORMAT_VERSION,
-            "joint_names": list(JOINT_NAMES if self.hand == DEFAULT_HAND else get_hand(self.hand).joint_names),
+            "joint_names": list(get_hand(self.hand).joint_names),
             "objects": [o.to_json() for o in self.objects],
             "info": self.info,
+            "hand": self.hand,  # a file records its hand (one written before hands had names is the ShadowHand's)
         }
-        if self.hand != DEFAULT_HAND:
-            meta["hand"] = self.hand
         atomic_write_bytes(path, st_save(tensors, metadata={"evograsp": dumps(meta)}))
         return path
 
@@ -139,13 +137,11 @@ class GraspSet:
             raise InputError(f"{path}: unsupported grasp format {meta.get('format')} v{meta.get('version')}")
         hand = meta.get("hand", DEFAULT_HAND)
         try:
-            names = JOINT_NAMES if hand == DEFAULT_HAND else get_hand(hand).joint_names
+            names = get_hand(hand).joint_names
         except InputError as e:
             raise InputError(f"{path}: {e}") from None
         if list(meta.get("joint_names", [])) != list(names):
-            raise InputError(
-                f"{path}: joint names/order differ from the {'canonical' if hand == DEFAULT_HAND else hand} hand's"
-            )
+            raise InputError(f"{path}: joint names/order differ from the {hand} hand's")
         for key in ("poses", "object_index"):
             if key not in tensors:
                 raise InputError(f"{path}: missing tensor '{key}'")
@@ -193,3 +189,12 @@ def _parse_meta(path: Path, raw) -> dict:
     if not isinstance(meta.get("version", 0), int) or not isinstance(meta.get("hand", DEFAULT_HAND), str):
         raise InputError(f"{bad}: 'version' must be an integer and 'hand' a name")
     return meta
+
+
+def check_hand(grasps: GraspSet, hand: str, where: str | os.PathLike) -> GraspSet:
+    """``grasps`` if they are of the hand named ``hand`` (a command's ``--hand``), else a one-line
+    :class:`InputError` naming ``where`` (the file or dataset read) and the ``--hand`` its grasps need."""
+    name = get_hand(hand).name
+    if grasps.hand != name:
+        raise InputError(f"{where}: grasps of the {grasps.hand} hand; pass --hand {grasps.hand}")
+    return grasps

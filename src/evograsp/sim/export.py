@@ -15,17 +15,18 @@ import trimesh
 
 from evograsp.data.dexgraspbench import (
     canonical_to_qpos,
+    dgb_hand,
     grasp_dict,
     processed_folder_of,
     save_grasp_dict,
     scale_folder,
     write_object_folder,
 )
-from evograsp.errors import InputError
 
 
 def export_dexgraspbench(grasps, out: str | Path, protocol=None, progress: bool = True) -> dict:
-    """Write a ShadowHand grasp set in DexGraspBench's layout under ``out`` and return the index.
+    """Write a grasp set in DexGraspBench's layout under ``out`` and return the index: its hand's (the
+    ShadowHand, LEAP or Allegro: :data:`evograsp.data.dexgraspbench.DGB_HANDS`), for its ``hand=<name>``.
 
     The pre-grasp and squeeze are the grasp's own (extras ``pregrasp`` / ``squeeze``) or, for a grasp
     without them, the ones ``protocol`` executes (:func:`evograsp.sim.pregrasp.staged_waypoints`). An
@@ -39,11 +40,10 @@ def export_dexgraspbench(grasps, out: str | Path, protocol=None, progress: bool 
     from evograsp.sim.pregrasp import staged_waypoints
     from evograsp.sim.protocol import get_protocol
 
-    if grasps.hand != "shadow":
-        raise InputError(f"export to DexGraspBench reads ShadowHand grasps, these are the {grasps.hand} hand's")
+    spec = dgb_hand(grasps.hand)  # a hand DexGraspBench lacks is refused before anything is written
     proto = get_protocol(protocol)
     out = Path(out)
-    hand = load_hand(dtype=torch.float64)
+    hand = load_hand(dtype=torch.float64, hand=spec.hand)
     own = "pregrasp" in grasps.extras and "squeeze" in grasps.extras
     entries: list[dict | None] = [None] * len(grasps)
     next_id: dict[Path, int] = {}
@@ -72,8 +72,8 @@ def export_dexgraspbench(grasps, out: str | Path, protocol=None, progress: bool 
                 if g is None:
                     g = load_object(ref.mesh, ref.scale, name=ref.name)
                 pre, sq = staged_waypoints(hand, poses, g.sdf, proto)
-            qp = {"pregrasp_qpos": canonical_to_qpos(pre), "grasp_qpos": canonical_to_qpos(poses)}
-            qp["squeeze_qpos"] = canonical_to_qpos(sq)
+            qp = {"pregrasp_qpos": canonical_to_qpos(pre, spec.hand), "grasp_qpos": canonical_to_qpos(poses, spec.hand)}
+            qp["squeeze_qpos"] = canonical_to_qpos(sq, spec.hand)
             target = out / name / scale_folder(scale)
             target.mkdir(parents=True, exist_ok=True)
             for row, i in enumerate(idx.tolist()):
@@ -89,6 +89,8 @@ def export_dexgraspbench(grasps, out: str | Path, protocol=None, progress: bool 
             bar.close()
     index = {
         "format": "evograsp.dexgraspbench-export/1",
+        "hand": spec.hand,
+        "dexgraspbench_hand": spec.config,  # its hand=<config> (config/hand/<config>.yaml)
         "protocol": proto.version,
         "waypoints": "the grasps' own" if own else f"protocol {proto.version}'s rule",
         "grasps": [e for e in entries if e is not None],

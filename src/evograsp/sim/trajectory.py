@@ -186,7 +186,7 @@ def trajectories(grasps, protocol=None, object_name: str | None = None, table=No
     module docstring)."""
     from evograsp.data.table import Table
     from evograsp.hand import load_hand
-    from evograsp.hand.registry import DEFAULT_HAND, get_hand
+    from evograsp.hand.registry import get_hand
     from evograsp.objects import load_object
     from evograsp.pose import matrix_to_quat, rot6d_to_matrix
 
@@ -209,7 +209,7 @@ def trajectories(grasps, protocol=None, object_name: str | None = None, table=No
     desc = get_hand(grasps.hand)
     # the judge's hand (its surface points place the squeeze), as evaluate._prepare loads it
     args = (proto.hand_points, proto.hand_points_seed, torch.float64)
-    hand = load_hand(*args) if desc.name == DEFAULT_HAND else load_hand(*args, hand=desc)
+    hand = load_hand(*args, hand=desc.name)
     idx = grasps.indices_of(k)
     poses = grasps.poses[idx].to(torch.float64)
     valid = valid_poses(poses)

@@ -14,7 +14,7 @@ import trimesh
 
 from evograsp.errors import InputError
 from evograsp.paths import atomic_write_bytes
-from evograsp.view.scene import GraspScene, hand_parts
+from evograsp.view.scene import GraspScene, hand_parts, scene_hand
 
 LAYOUTS = ("grid", "overlay")
 OBJECT_RGBA = (219, 199, 158, 255)
@@ -45,7 +45,7 @@ def build_glb_scene(scenes: GraspScene | list[GraspScene], layout: str = "grid")
         raise InputError(f"layout must be one of {', '.join(LAYOUTS)}")
     scenes = [scenes] if isinstance(scenes, GraspScene) else list(scenes)
     out = trimesh.Scene()
-    parts = hand_parts()
+    parts = hand_parts(scene_hand(scenes))  # the scenes' one hand
     used: set[str] = set()
     # a cell fits the object and the hand with its forearm around it
     extent = max(float(np.ptp(s.vertices, axis=0).max()) for s in scenes) if scenes else 0.1

@@ -1,8 +1,10 @@
 """One scene description of an object and hand poses, shared by the HTML page, the GLB and the apps.
 
-The hand's visual meshes (the ``robot0:V_*`` geoms of the canonical MJCF) are read once, each in the
-frame of its body; a grasp is then just its body frames (from :meth:`HandModel.link_frames`), so a page
-carries the hand geometry once however many grasps it shows.
+A scene is of one hand (the grasps' own: ``GraspScene.hand``, a registry name). The hand's meshes are read
+once, each in the frame of its body: the ShadowHand's visual meshes (the ``robot0:V_*`` geoms of the
+canonical MJCF), any other hand's collision geometry (the shipped Menagerie hands have no visual meshes);
+a grasp is then just its body frames (from :meth:`HandModel.link_frames`), so a page carries the hand
+geometry once however many grasps it shows.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import trimesh
 from evograsp.errors import InputError
 from evograsp.hand import load_hand
 from evograsp.hand.assets import canonical_hand_xml
-from evograsp.pose import POSE_DIM
+from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
 
 SCENE_FORMAT = "evograsp.scene"
 SCENE_VERSION = 1
@@ -32,7 +34,7 @@ TABLE_MARGIN = 0.05
 @dataclass(frozen=True)
 class HandPart:
     """One visual mesh of the hand: ``vertices`` (V, 3) float32 in the frame of body ``body`` (an index
-    into ``load_hand().body_names``), ``faces`` (F, 3) int32."""
+    into its hand's ``load_hand(hand=...).body_names``), ``faces`` (F, 3) int32."""
 
     name: str
     body: int
@@ -40,11 +42,9 @@ class HandPart:
     faces: np.ndarray
 
 
-@functools.lru_cache(maxsize=1)
-def hand_parts() -> tuple[HandPart, ...]:
-    """The hand's visual meshes, in their bodies' frames."""
+def _visual_parts(bodies: tuple[str, ...]) -> tuple[HandPart, ...]:
+    """The ShadowHand's visual meshes (the canonical MJCF's ``robot0:V_*`` geoms), in their bodies' frames."""
     model = mujoco.MjModel.from_xml_string(canonical_hand_xml(visual_meshes=True))
-    bodies = load_hand().body_names
     parts = []
     for g in range(model.ngeom):
         name = model.geom(g).name
@@ -65,13 +65,50 @@ def hand_parts() -> tuple[HandPart, ...]:
     return tuple(parts)
 
 
-def body_frames(poses: torch.Tensor) -> np.ndarray:
-    """(N, 33) canonical poses → (N, nb, 4, 4) float32 body-to-object transforms."""
+def _geom_mesh(g) -> trimesh.Trimesh:
+    """One collision geom (:class:`evograsp.hand.geometry.Geom`) as a mesh in its own frame."""
+    if g.type == int(mujoco.mjtGeom.mjGEOM_BOX):
+        return trimesh.creation.box(2 * np.asarray(g.size[:3]))
+    if g.type == int(mujoco.mjtGeom.mjGEOM_CAPSULE):  # along z, half-length size[1], as MuJoCo's
+        return trimesh.creation.capsule(height=2 * float(g.size[1]), radius=float(g.size[0]), count=[12, 12])
+    return trimesh.Trimesh(g.vertices, g.faces, process=False)
+
+
+def _collision_parts(hand: HandDescription) -> tuple[HandPart, ...]:
+    """A hand's collision geometry (its model's geoms, meshes as their hulls), in their bodies' frames."""
+    model = load_hand(hand=hand.name)
+    parts = []
+    for i, g in enumerate(model.geoms):
+        mesh = _geom_mesh(g)
+        local = g.to_body(np.asarray(mesh.vertices, dtype=np.float64))
+        name = g.name or f"{model.body_names[g.body]}_{i}"
+        parts.append(HandPart(name, g.body, local.astype(np.float32), np.asarray(mesh.faces, dtype=np.int32)))
+    return tuple(parts)
+
+
+#: the hands drawn with visual meshes of their own (a builder from the tree's body names); any other hand is
+#: drawn as its collision geometry
+VISUAL_PARTS = {DEFAULT_HAND: _visual_parts}
+
+
+@functools.lru_cache(maxsize=4)
+def hand_parts(hand: str | HandDescription = DEFAULT_HAND) -> tuple[HandPart, ...]:
+    """The meshes a viewer draws of the hand ``hand``, in their bodies' frames."""
+    desc = get_hand(hand)
+    if desc.name in VISUAL_PARTS:
+        return VISUAL_PARTS[desc.name](load_hand(hand=desc.name).body_names)
+    return _collision_parts(desc)
+
+
+def body_frames(poses: torch.Tensor, hand: str | HandDescription = DEFAULT_HAND) -> np.ndarray:
+    """(N, 9 + J) poses of the hand ``hand`` (the ShadowHand's: canonical, 33) → (N, nb, 4, 4) float32
+    body-to-object transforms."""
+    model = load_hand(hand=get_hand(hand).name)
     poses = torch.as_tensor(poses, dtype=torch.float32)
-    if poses.ndim != 2 or poses.shape[1] != POSE_DIM:
-        raise InputError(f"hand poses must have shape (N, {POSE_DIM}), got {tuple(poses.shape)}")
+    if poses.ndim != 2 or poses.shape[1] != model.pose_dim:
+        raise InputError(f"{model.name} hand poses must have shape (N, {model.pose_dim}), got {tuple(poses.shape)}")
     with torch.no_grad():
-        rot, pos = load_hand().link_frames(poses)
+        rot, pos = model.link_frames(poses)
     out = np.zeros((*rot.shape[:2], 4, 4), dtype=np.float32)
     out[..., :3, :3] = rot.numpy()
     out[..., :3, 3] = pos.numpy()
@@ -101,6 +138,8 @@ class GraspScene:
     grasps: list[GraspView] = field(default_factory=list)
     #: m: the height of a table under the object (normal +z of its frame; None: no table)
     table: float | None = None
+    #: the grasps' hand (a registry name): its meshes are drawn at the frames
+    hand: str = DEFAULT_HAND
 
     def table_mesh(self) -> trimesh.Trimesh | None:
         """The table as drawn: a thin box whose top face lies at the table's height, spanning the object's
@@ -117,7 +156,7 @@ class GraspScene:
     def hand_mesh(self, k: int) -> trimesh.Trimesh:
         """Grasp ``k``'s hand as one mesh in the object frame."""
         vs, fs, n = [], [], 0
-        for p in hand_parts():
+        for p in hand_parts(self.hand):
             m = self.grasps[k].frames[p.body]
             vs.append(p.vertices @ m[:3, :3].T + m[:3, 3])
             fs.append(p.faces + n)
@@ -144,17 +183,20 @@ def grasp_scene(
     ids=None,
     name: str | None = None,
     table: float | None = None,
+    hand: str | HandDescription = DEFAULT_HAND,
 ) -> GraspScene:
     """A scene of one object and its grasps.
 
     ``obj``: a :class:`~evograsp.objects.GraspObject` or a ``trimesh.Trimesh`` (object frame, metres);
-    ``poses`` (N, 33) canonical; optional per-grasp ``labels`` (+1/−1/0), Suc.6 verdicts, penetrations
-    (mm), titles and ids; ``table``: the height (m, object frame) of a table under the object (normal +z).
+    ``poses`` (N, 9 + J) of the hand ``hand`` (the ShadowHand's: canonical, 33); optional per-grasp ``labels``
+    (+1/−1/0), Suc.6 verdicts, penetrations (mm), titles and ids; ``table``: the height (m, object frame) of a
+    table under the object (normal +z).
     """
     mesh = obj.mesh if hasattr(obj, "mesh") else obj
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError("a scene needs an object mesh with faces")
-    frames = body_frames(poses)
+    hand = get_hand(hand).name
+    frames = body_frames(poses, hand)
     n = len(frames)
     labels = _optional(labels, n, "labels", int)
     suc6 = _optional(suc6, n, "verdicts", bool)
@@ -174,6 +216,7 @@ def grasp_scene(
         np.asarray(mesh.faces, dtype=np.int32),
         grasps,
         table,
+        hand,
     )
 
 
@@ -189,7 +232,7 @@ def scene_payload(scenes: GraspScene | list[GraspScene], title: str = "evograsp"
     scenes = [scenes] if isinstance(scenes, GraspScene) else list(scenes)
     hand = [
         {"name": p.name, "body": p.body, "positions": _b64(p.vertices, "<f4"), "indices": _b64(p.faces, "<u4")}
-        for p in hand_parts()
+        for p in hand_parts(scene_hand(scenes))
     ]
     out = []
     for s in scenes:
@@ -219,3 +262,11 @@ def scene_payload(scenes: GraspScene | list[GraspScene], title: str = "evograsp"
             }
         out.append(entry)
     return {"format": SCENE_FORMAT, "version": SCENE_VERSION, "title": title, "hand": hand, "scenes": out}
+
+
+def scene_hand(scenes: list[GraspScene]) -> str:
+    """The one hand of ``scenes`` (a page and a GLB draw one hand's meshes; the ShadowHand's for none)."""
+    hands = sorted({s.hand for s in scenes})
+    if len(hands) > 1:
+        raise InputError(f"scenes of different hands ({', '.join(hands)}) cannot share one page or GLB")
+    return hands[0] if hands else DEFAULT_HAND
