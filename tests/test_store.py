@@ -176,21 +176,22 @@ def test_migrations_upgrade_old_files_and_a_failed_one_leaves_the_file_as_it_was
     path = tmp_path / "s.sqlite"
     s = Store(path)
     s.add_object(fake_object())
+    real, latest = schema.MIGRATIONS, schema.latest_version()
     monkeypatch.setattr(
         schema,
         "MIGRATIONS",
-        [*schema.MIGRATIONS, ("ALTER TABLE objects ADD COLUMN note TEXT", "SELECT no_such_function()")],
+        [*real, ("ALTER TABLE objects ADD COLUMN note TEXT", "SELECT no_such_function()")],
     )
     with pytest.raises(StoreError):
         Store(path)
     con = sqlite3.connect(path)
-    assert con.execute("SELECT version FROM schema_version").fetchone()[0] == 1
+    assert con.execute("SELECT version FROM schema_version").fetchone()[0] == latest
     assert "note" not in [r[1] for r in con.execute("PRAGMA table_info(objects)")]
     con.close()
-    monkeypatch.setattr(schema, "MIGRATIONS", [*schema.MIGRATIONS[:1], ("ALTER TABLE objects ADD COLUMN note TEXT",)])
+    monkeypatch.setattr(schema, "MIGRATIONS", [*real, ("ALTER TABLE objects ADD COLUMN note TEXT",)])
     s = Store(path)
     con = sqlite3.connect(path)
-    assert con.execute("SELECT version FROM schema_version").fetchone()[0] == 2
+    assert con.execute("SELECT version FROM schema_version").fetchone()[0] == latest + 1
     assert "note" in [r[1] for r in con.execute("PRAGMA table_info(objects)")]
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert s.counts()["objects"] == 1

@@ -3,6 +3,9 @@
 The current batch is the newest open batch of the object sampled in this run folder; Evolve learns one
 HPO round from it (:func:`evograsp.hpo.human.learn_batch`) and samples the next batch with the
 evolved adapter (``Evolver.propose``). One lock serialises Evolve; labelling goes on concurrently.
+
+The hand is the base model's (:attr:`LabelSession.hand`): its batches are stored, judged (``sim``) and
+drawn as that hand's grasps; a store holding another hand's grasps is refused before anything is written.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from pathlib import Path
 
 from evograsp.errors import EvograspError
 from evograsp.hpo import EvolveConfig, Evolver
+from evograsp.hpo.hands import model_hand
 from evograsp.hpo.human import learn_batch, recover, round_dir
 from evograsp.hpo.lora import weights_digest
 from evograsp.store import BatchClosedError, Store
@@ -29,6 +33,9 @@ class LabelSession:
         self.store = store
         self.obj = obj
         self.base_path = Path(base_path).resolve()
+        #: the hand whose grasps the base model makes, which this session stores, judges and draws
+        self.hand = model_hand(self.base_path).name
+        store.check_hand(self.hand)  # another hand's store: refused before the session writes to it
         self.cfg = cfg
         self.run_dir = Path(run_dir).resolve()
         self.sim = sim
@@ -65,13 +72,14 @@ class LabelSession:
             seed=self.evolver.proposal_seed(r),  # the seed Evolver.propose drew round r with
             adapter_path=adapter,
             run_dir=self.run_dir,
+            hand=self.hand,
         )
         if self.sim:
             from evograsp.data.table import Table
             from evograsp.sim import evaluate_object
 
             table = None if self.table is None else Table(self.table)
-            verdict = evaluate_object(self.obj, res.poses, progress=False, table=table)
+            verdict = evaluate_object(self.obj, res.poses, progress=False, table=table, hand=self.hand)
             self.store.set_verdicts(batch_id, verdict.suc6, verdict.pen_mm)
         return batch_id
 
@@ -96,6 +104,7 @@ class LabelSession:
         return {
             "batch": {"id": info.id, "round": info.round, "num": info.num, "status": info.status},
             "object": self.obj.name,
+            "hand": self.hand,
             "grasps": out,
             "busy": self.busy,
             "rounds": len(self.store.rounds(self.run_dir)),
@@ -114,6 +123,7 @@ class LabelSession:
                 suc6=[g.sim_suc6 for g in grasps],
                 pen_mm=[g.sim_pen_mm for g in grasps],
                 table=self.table,
+                hand=info.hand,
             )
             self._scenes = {batch_id: scene_payload(s, f"{self.obj.name}: batch {batch_id}")}
         return self._scenes[batch_id]

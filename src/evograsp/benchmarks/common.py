@@ -88,6 +88,20 @@ def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Pa
     return out_dir / f"{name}.json"
 
 
+def models_hand(*models) -> str:
+    """The hand whose grasps the models (folders, or None for one a benchmark goes without) make: a
+    benchmark compares models of one hand, so models of several are refused (one line)."""
+    from evograsp.hpo.hands import model_hand
+
+    hands = {str(m): model_hand(m).name for m in models if m is not None}
+    if len(set(hands.values())) > 1:
+        shown = ", ".join(f"{m} ({h})" for m, h in hands.items())
+        raise InputError(f"a benchmark compares the models of one hand, got {shown}: pass one hand's models")
+    if not hands:
+        raise InputError("a benchmark needs at least one model")
+    return next(iter(hands.values()))
+
+
 def protocol_version(protocol=None) -> str:
     """The version string a benchmark records: ``protocol``'s, or the default protocol's."""
     from evograsp.sim import get_protocol

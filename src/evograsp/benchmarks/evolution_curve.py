@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
+from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.evolution import evolve_objects, seed_runs, seed_summary, sim_source
 from evograsp.benchmarks.plots import plot_evolution, plot_seed_curve
 from evograsp.hpo import EvolveConfig, sim_evaluator
@@ -28,6 +28,7 @@ def evolution_curve(
     ``seeds`` the mean over seeds (``suc6``, ``pen_mm``), their standard errors (``suc6_se``) and each
     seed's gain (``suc6_gain_per_seed``; ``suc6_gain`` is their mean, ``suc6_gain_se`` its error)."""
     cfg = cfg or EvolveConfig()
+    hand = models_hand(cm)
 
     def one(c: EvolveConfig, folder: Path) -> dict[str, list[dict]]:
         return evolve_objects(
@@ -48,6 +49,7 @@ def evolution_curve(
         "benchmark": name,
         "protocol": protocol_version(protocol),
         "model": cm,
+        "hand": hand,
         "config": cfg.to_dict(),
         "mode": cfg.mode,  # also inside the config: kept beside it for the readers of older files
         **({"object_set": object_set} if object_set else {}),
@@ -100,9 +102,13 @@ def stored_curve(
     objects: list[GraspObject],
     protocol=None,
     seeds: list[int] | None = None,
+    hand: str | None = None,
 ) -> dict | None:
-    """A finished curve benchmark in ``out`` run with this configuration on these objects, else None."""
+    """A finished curve benchmark in ``out`` run with this configuration on these objects (and, given
+    ``hand``, with a model of that hand), else None."""
     import json
+
+    from evograsp.hand import DEFAULT_HAND, get_hand
 
     path = Path(out) / f"{name}.json"
     if not path.is_file():
@@ -115,5 +121,7 @@ def stored_curve(
         # a file written before the mode lived in the config says it only beside it
         and data.get("mode", "per-object") == cfg.mode
         and data.get("protocol", "v1") == protocol_version(protocol)
+        # a file written before hands were recorded is the default hand's
+        and (hand is None or data.get("hand", DEFAULT_HAND) == get_hand(hand).name)
     )
     return data if same else None

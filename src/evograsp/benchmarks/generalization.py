@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from evograsp.benchmarks.common import Table, machine, multidex_root, protocol_version, save_result
+from evograsp.benchmarks.common import Table, machine, models_hand, multidex_root, protocol_version, save_result
 from evograsp.console import progress
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.models import GraspModel
@@ -96,6 +96,7 @@ def generalization(
     version = protocol_version(protocol)
     # the grasps judged by the protocol asked for, and by v2 and v1 beside it (their keys: the versions)
     judges = list(dict.fromkeys([version, "v2", "v1"]))
+    hand = models_hand(cm, teacher)  # the generator's grasps are judged as its hand's
     sets = object_sets(root, dexgraspnet_root, heldout, multidex)
     sampler = GraspSampler(GraspModel.from_pretrained(cm), project_steps=project, oversample=oversample)
     results, all_objects = {}, []
@@ -111,7 +112,7 @@ def generalization(
             times.append(time.perf_counter() - t0)
             poses.append(res.poses)
             index.append(torch.full((num,), k, dtype=torch.long))
-        grasps = GraspSet(torch.cat(poses), torch.cat(index), list(refs))
+        grasps = GraspSet(torch.cat(poses), torch.cat(index), list(refs), hand=hand)
         row = {"objects": [r.name for r in refs]}
         for label in judges:
             proto = protocol if label == version else label
@@ -129,6 +130,7 @@ def generalization(
         "protocol": version,
         "judges": judges,
         "model": cm,
+        "hand": hand,
         "config": {
             "num": num,
             "steps": steps,

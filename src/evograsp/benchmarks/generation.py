@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
+from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.plots import plot_methods
 from evograsp.console import progress
 from evograsp.models import GraspModel
@@ -31,11 +31,13 @@ class Row:
 
 
 def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, workers: int | None, protocol=None) -> dict:
-    """Sample ``num`` grasps per object (timed, one object at a time), judge them, aggregate."""
+    """Sample ``num`` grasps per object (timed, one object at a time), judge them (as the grasps of the
+    row's model's hand), aggregate."""
     from evograsp.sim import evaluate_object
 
     # the row's pipeline exactly: the raw network plus only the post-processing the row names
     model = GraspModel.from_pretrained(row.model)
+    hand = model.config.hand
     sampler = GraspSampler.raw(model, refine_steps=row.refine, project_steps=row.project)
     sampler.sample(objects[0], 2, steps=min(row.steps, 2), guided=row.guided, seed=seed)  # warm-up
     times, results = [], []
@@ -44,7 +46,7 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
         t0 = time.perf_counter()
         res = sampler.sample(obj, num, steps=row.steps, guided=row.guided, seed=seed + k)
         times.append(time.perf_counter() - t0)
-        results.append(evaluate_object(obj, res.poses, protocol=protocol, workers=workers, progress=False))
+        results.append(evaluate_object(obj, res.poses, protocol=protocol, workers=workers, progress=False, hand=hand))
     suc6 = np.concatenate([r.suc6 for r in results])
     per_obj = {
         o.name: {
@@ -58,6 +60,7 @@ def measure_row(row: Row, objects: list[GraspObject], num: int, seed: int, worke
     return {
         "name": row.name,
         "model": row.model,
+        "hand": hand,
         "steps": row.steps,
         "guided": row.guided,
         "refine": row.refine,
@@ -113,11 +116,13 @@ def table1(
     protocol=None,
 ) -> dict:
     version = protocol_version(protocol)
+    hand = models_hand(teacher, cm)
     results = run_rows(table1_rows(teacher, cm, teacher_steps), objects, num, seed, workers, "table 1", protocol)
     ref = results[0]["name"]
     data = {
         "benchmark": "table1",
         "protocol": version,
+        "hand": hand,
         "num_objects": len(objects),
         "grasps_per_object": num,
         "rows": results,
@@ -147,10 +152,12 @@ def table2(
         Row("+ PGD + PGS", cm_pgd, steps, True),
         Row(f"+ PGD + PGS + project {P} (beyond the paper)", cm_pgd, steps, True, project=P),
     ]
+    hand = models_hand(cm_plain, cm_pgd)
     results = run_rows(rows, objects, num, seed, workers, "table 2", protocol)
     data = {
         "benchmark": "table2",
         "protocol": protocol_version(protocol),
+        "hand": hand,
         "steps": steps,
         "num_objects": len(objects),
         "grasps_per_object": num,
@@ -179,8 +186,15 @@ def steps_curve(
     protocol=None,
 ) -> dict:
     rows = [Row(f"CM-{k} {'guided' if guided else 'unguided'}", cm, k, guided) for k in steps]
+    hand = models_hand(cm)
     results = run_rows(rows, objects, num, seed, workers, "steps curve", protocol)
-    data = {"benchmark": "steps_curve", "protocol": protocol_version(protocol), "rows": results, "machine": machine()}
+    data = {
+        "benchmark": "steps_curve",
+        "protocol": protocol_version(protocol),
+        "hand": hand,
+        "rows": results,
+        "machine": machine(),
+    }
     title = f"Fig. 7 — sampling steps vs success and time, protocol {protocol_version(protocol)}"
     save_result(out, "steps_curve", data, [_table(title, results, None)])
     plot_steps(results, Path(out) / "steps_curve.png")
@@ -206,11 +220,12 @@ def cross_dataset(
     cm: str, dexgraspnet_root, out: Path, num: int = 32, seed: int = 0, workers=None, steps: int = 4, protocol=None
 ) -> dict:
     """The shipped model on an unseen dataset's objects (the DexGraspNet sample, each scale an object),
-    next to that dataset's own grasps as the reference."""
+    next to that dataset's own grasps as the reference (judged as its own hand's grasps)."""
     from evograsp.data import load_dataset
     from evograsp.objects import load_object
     from evograsp.sim import evaluate_object
 
+    hand = models_hand(cm)
     gs = load_dataset("dexgraspnet", dexgraspnet_root)
     objects = [load_object(o.mesh, o.scale, name=o.name) for o in gs.objects]
     model_rows = run_rows(
@@ -227,7 +242,9 @@ def cross_dataset(
         protocol,
     )
     gt = [
-        evaluate_object(o, gs.poses[gs.indices_of(k)][:num], protocol=protocol, workers=workers, progress=False)
+        evaluate_object(
+            o, gs.poses[gs.indices_of(k)][:num], protocol=protocol, workers=workers, progress=False, hand=gs.hand
+        )
         for k, o in enumerate(objects)
     ]
     gt_row = {
@@ -242,7 +259,9 @@ def cross_dataset(
     data = {
         "benchmark": "cross_dataset",
         "protocol": protocol_version(protocol),
+        "hand": hand,
         "dataset": "dexgraspnet sample",
+        "dataset_hand": gs.hand,
         "objects": [o.name for o in objects],
         "rows": results,
         "machine": machine(),

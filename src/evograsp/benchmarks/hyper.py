@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
+from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.evolution import evolve_objects, mean_curve, sim_source
 from evograsp.benchmarks.plots import plot_hyper
 from evograsp.hpo import EvolveConfig, sim_evaluator
@@ -27,6 +27,7 @@ def hyperparameter_table(
 ) -> dict:
     """Each (K, β, N_ft) of ``grid`` replacing those of ``base``; everything else, the preference source's
     label rule, top k and depth weight and the mode included, is ``base``'s."""
+    hand = models_hand(cm)
     results = []
     for k, beta, n_ft in grid:
         cfg = replace(base, beta=beta, n_ft=n_ft, steps=k)
@@ -57,6 +58,7 @@ def hyperparameter_table(
     data = {
         "benchmark": "hyperparameters",
         "protocol": protocol_version(protocol),
+        "hand": hand,
         "rounds": base.rounds,
         "mode": base.mode,  # also inside the config: kept beside it for the readers of older files
         "objects": [o.name for o in objects],

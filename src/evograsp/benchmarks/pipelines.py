@@ -63,11 +63,17 @@ def measure(
     desc: str = "pipelines",
 ) -> list[dict]:
     """Every pipeline on every object (seed ``seed + k`` for object k, the same for each pipeline),
-    interleaved; judged; one dict per pipeline. ``models``: a pipeline's ``model`` → the network."""
+    interleaved; judged; one dict per pipeline. ``models``: a pipeline's ``model`` → the network (all of
+    one hand, whose grasps they are judged as)."""
+    from evograsp.errors import InputError
     from evograsp.hand import load_hand
     from evograsp.sim import evaluate_object
 
-    hand = load_hand(n_surface=512)  # the samplers' guidance points, loaded once
+    hands = {m.config.hand for m in models.values()}
+    if len(hands) != 1:
+        raise InputError(f"the pipelines compare the models of one hand, got {', '.join(sorted(hands))}")
+    (name,) = hands
+    hand = load_hand(n_surface=512, hand=name)  # the samplers' guidance points, loaded once
     runs = {p.name: GraspSampler(models[p.model], p.config, hand=hand) for p in rows}
     for p in rows:  # warm-up: the timed calls below are steady-state
         runs[p.name].sample(objects[0], 2, steps=min(p.config.steps, 2), seed=seed)
@@ -80,7 +86,7 @@ def measure(
             res = smp.sample(obj, num, seed=seed + k)
             per[p.name]["times"].append(res.seconds)
             per[p.name]["results"].append(
-                evaluate_object(obj, res.poses, protocol=protocol, workers=workers, progress=False)
+                evaluate_object(obj, res.poses, protocol=protocol, workers=workers, progress=False, hand=name)
             )
     out = []
     for p in rows:
@@ -127,6 +133,7 @@ def pipelines(
     data = {
         "benchmark": "pipelines",
         "protocol": version,
+        "hand": models["cm"].config.hand,
         "models": {"cm": cm, "teacher": teacher},
         "objects": [o.name for o in objects],
         "num_objects": len(objects),

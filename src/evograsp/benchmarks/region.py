@@ -8,7 +8,7 @@ from pathlib import Path
 
 import torch
 
-from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
+from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.evolution import evolve_objects, seed_runs, seed_summary, sim_source
 from evograsp.benchmarks.plots import plot_curves
 from evograsp.hpo import EvolveConfig, Region, RegionPreference, sim_evaluator, touches_region
@@ -20,11 +20,12 @@ from evograsp.sampling import GraspSampler
 
 def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int = 64, seed: int = 0) -> Region:
     """A sphere on the object's surface where the starting model's grasps touch it most (so there is
-    something to unlearn): the cloud point with the most hand contacts within ``radius``."""
+    something to unlearn): the cloud point with the most hand contacts within ``radius`` (the model's hand)."""
     from evograsp.hand import load_hand
 
-    res = GraspSampler.raw(GraspModel.from_pretrained(cm)).sample(obj, num, steps=4, guided=True, seed=seed)
-    pts = load_hand().surface_points(res.poses).detach()
+    model = GraspModel.from_pretrained(cm)
+    res = GraspSampler.raw(model).sample(obj, num, steps=4, guided=True, seed=seed)
+    pts = load_hand(hand=model.config.hand).surface_points(res.poses).detach()
     contact = pts[obj.sdf(pts).detach() < CONTACT_TOLERANCE]
     if len(contact) == 0:
         c = obj.points[0]
@@ -47,14 +48,15 @@ def region_benchmark(
     Suc.6); with several ``seeds`` means over seeds, their standard errors and each seed's change.
     Always per object, whatever ``cfg.mode``: each object has a region of its own."""
     cfg = replace(cfg or EvolveConfig(), mode="per-object")
+    hand = models_hand(cm)  # the held-out grasps are judged and touch the region as this hand's
     regions = {o.name: forbidden_region(cm, o) for o in objects}
 
     def evaluator_for(obj):
-        sim = sim_evaluator(protocol, workers=workers)
+        sim = sim_evaluator(protocol, workers=workers, hand=hand)
         region = regions[obj.name]
 
         def evaluate(o, poses):
-            return {**sim(o, poses), "touching": touches_region(o, poses, region).float()}
+            return {**sim(o, poses), "touching": touches_region(o, poses, region, hand=hand).float()}
 
         return evaluate
 
@@ -76,6 +78,7 @@ def region_benchmark(
     data = {
         "benchmark": "region",
         "protocol": protocol_version(protocol),
+        "hand": hand,
         "config": cfg.to_dict(),
         "objects": [o.name for o in objects],
         "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},

@@ -27,6 +27,7 @@ def round_timing(cm: str, obj: GraspObject, out: Path, repeats: int = 3, protoco
     data = {
         "benchmark": "round_timing",
         "protocol": protocol_version(protocol),
+        "hand": ev.hand,
         "object": obj.name,
         "repeats": repeats,
         **split,

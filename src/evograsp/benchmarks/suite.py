@@ -22,7 +22,7 @@ from evograsp.benchmarks import (
     round_timing,
 )
 from evograsp.benchmarks import evolution_objects as object_sets  # run() has an option of that name
-from evograsp.benchmarks.common import machine, multidex_test_objects, portable, protocol_version
+from evograsp.benchmarks.common import machine, models_hand, multidex_test_objects, portable, protocol_version
 from evograsp.console import write_json
 from evograsp.hpo.config import MODES, EvolveConfig
 from evograsp.jsonio import dumps
@@ -109,6 +109,8 @@ def run(
     (:data:`~evograsp.benchmarks.evolution_objects.OBJECT_SETS`; ``evaluation`` by default, ``tuning`` for
     choosing settings, ``multidex`` the six MultiDex test objects of the benchmarks before 2026-12-16)."""
     out = Path(out)
+    # every benchmark compares models of one hand (refused here otherwise, before any runs) and says which
+    hand = models_hand(models.teacher, models.cm, models.cm_plain, models.cm_degraded)
     sz = Sizes.of(quick)
     if rounds is not None:
         sz = replace(sz, rounds=rounds)
@@ -185,7 +187,7 @@ def run(
             # the original model's curve: this run's, a finished one of the same configuration in out, or run now
             base = (
                 done.get("evolution")
-                or evolution_curve.stored_curve(out, "evolution", evo_cfg, evo_objs, protocol, seeds)
+                or evolution_curve.stored_curve(out, "evolution", evo_cfg, evo_objs, protocol, seeds, hand)
                 or evolution_curve.evolution_curve(
                     models.cm,
                     evo_objs,
@@ -240,6 +242,7 @@ def run(
         timings[name] = time.perf_counter() - t0
     summary = {
         "protocol": protocol_version(protocol),
+        "hand": hand,
         "quick": quick,
         "sizes": sz.__dict__,
         "models": portable(models.__dict__),

@@ -36,8 +36,11 @@ def bench(
     dexgraspnet_root: Path | None = typer.Option(
         None, "--dexgraspnet-root", help="DexGraspNet sample for the cross-dataset check"
     ),
-    teacher: Path | None = typer.Option(None, "--teacher", help="teacher model (default: shipped)"),
-    cm: Path | None = typer.Option(None, "--cm", help="consistency model (default: shipped)"),
+    hand: str = typer.Option(
+        "shadow", "--hand", help="the hand benchmarked: shadow, leap or allegro (every model must be that hand's)"
+    ),
+    teacher: Path | None = typer.Option(None, "--teacher", help="teacher model (default: the --hand's shipped one)"),
+    cm: Path | None = typer.Option(None, "--cm", help="consistency model (default: the --hand's shipped one)"),
     cm_plain: Path | None = typer.Option(
         None,
         "--cm-plain",
@@ -159,7 +162,8 @@ def bench(
 ) -> None:
     from evograsp.benchmarks import suite
     from evograsp.errors import InputError
-    from evograsp.models.shipped import shipped_model_path
+    from evograsp.hand import get_hand
+    from evograsp.hpo.hands import hand_model
     from evograsp.paths import check_writable, find_data
     from evograsp.sim import get_protocol
 
@@ -168,6 +172,7 @@ def bench(
     if unknown:
         raise InputError(f"unknown benchmark(s) {unknown}; choose from {', '.join(suite.BENCHMARKS)}")
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
+    hand = get_hand(hand).name  # and an unknown hand
     check_writable(out, "--out", folder=True)
     from evograsp.benchmarks.evolution_objects import OBJECT_SETS
 
@@ -204,14 +209,12 @@ def bench(
         ("--dexgraspnet-root", dexgraspnet_root),
     ):
         _must_exist(option, given)  # here, not once a benchmark has written its first results
-    plain = _extra_model("table2", cm_plain, names)
-    degraded = _extra_model("degraded", cm_degraded, names)
-    models = suite.Models(
-        str(teacher or shipped_model_path("teacher")),
-        str(cm or shipped_model_path("consistency")),
-        str(plain) if plain else None,
-        str(degraded) if degraded else None,
-    )
+    # the hand's models: its shipped ones unless given, a given one of another hand refused in one line
+    teacher = hand_model(teacher, hand, "teacher", "--teacher")
+    cm = hand_model(cm, hand, "consistency", "--cm")
+    plain = _extra_model("table2", cm_plain, names, hand)
+    degraded = _extra_model("degraded", cm_degraded, names, hand)
+    models = suite.Models(str(teacher), str(cm), str(plain) if plain else None, str(degraded) if degraded else None)
     dgn = dexgraspnet_root or find_data("dexgraspnet_sample")
     if dgn is None and "cross_dataset" in names:
         print("cross_dataset skipped: no dexgraspnet_sample (pass --dexgraspnet-root or set EVOGRASP_DATA)")
@@ -284,15 +287,25 @@ def _must_exist(option: str, given: Path | None) -> None:
         raise InputError(f"{option} {given}: no such folder")
 
 
-def _extra_model(benchmark: str, given: Path | None, names: tuple[str, ...]) -> Path | None:
+def _extra_model(benchmark: str, given: Path | None, names: tuple[str, ...], hand: str | None = None) -> Path | None:
     """The extra model of ``benchmark``: the one given, else the default folder when it is there; when
-    it is not and the benchmark was asked for, one line says the benchmark is skipped."""
+    it is not and the benchmark was asked for, one line says the benchmark is skipped. With ``hand``, a
+    given model of another hand is refused (one line) and a default folder of another hand's is skipped."""
+    from evograsp.hpo.hands import check_hand, model_hand
+
     option, folder, what = EXTRA_MODELS[benchmark]
     if given is not None:
+        if hand is not None:
+            check_hand(given, hand, option)
         return given
     default = EXTRA_CHECKPOINTS / folder
     if default.is_dir():
-        return default
+        own = None if hand is None else model_hand(default).name
+        if own == hand:
+            return default
+        if benchmark in names:
+            print(f"{benchmark} skipped: needs {what} of the {hand} hand (pass {option} DIR; {default} is {own}'s)")
+        return None
     if benchmark in names:
         print(f"{benchmark} skipped: needs {what} (pass {option} DIR; {default} is not in the current directory)")
     return None

@@ -37,7 +37,12 @@ def evolve(
     num: int = typer.Option(_D.num, "--num", help="grasps sampled per object per round"),
     preference: str = typer.Option("sim", "--preference", help="sim, human or region:…"),
     store: Path | None = typer.Option(None, "--store", help="labelling store (with --preference human)"),
-    model: Path | None = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
+    hand: str = typer.Option(
+        "shadow", "--hand", help="the hand to evolve: shadow, leap or allegro (--model must be that hand's)"
+    ),
+    model: Path | None = typer.Option(
+        None, "--model", help="consistency model folder (default: the --hand's shipped one)"
+    ),
     beta: float = typer.Option(_D.beta, "--beta"),
     n_ft: int = typer.Option(_D.n_ft, "--n-ft", help="finetuning passes per round"),
     lr: float = typer.Option(_D.lr, "--lr", help="round 1's learning rate (later rounds': --lr-rule)"),
@@ -157,8 +162,8 @@ def evolve(
     from evograsp.errors import InputError
     from evograsp.hpo import evolve_runs, plan_runs, sim_evaluator
     from evograsp.hpo.evolve import table_of
+    from evograsp.hpo.hands import hand_model
     from evograsp.hpo.preferences import parse_preference
-    from evograsp.models.shipped import shipped_model_path
     from evograsp.paths import check_writable
 
     if (mesh is None) == (dataset is None):
@@ -200,11 +205,15 @@ def evolve(
         table=table,
         table_height=table_height,
     )
+    # the hand's model (its shipped one unless given): an unknown hand, or a --model of another hand, is one
+    # line before anything is written
+    base = hand_model(model, hand)
     check_writable(out, "--out", folder=True)
+    # the labels and the held-out judge are the model's hand's (the evolver binds them to it)
     source = parse_preference(preference, store, top_k, labels, depth_weight, table=table_of(cfg))
     evaluator = None if no_eval else sim_evaluator(table=table_of(cfg))
     plans = plan_runs(_objects(mesh, scale, dataset, root, split, objects), cfg.mode, out)
-    results = evolve_runs(model or shipped_model_path(), plans, cfg, lambda plan: source, lambda plan: evaluator)
+    results = evolve_runs(base, plans, cfg, lambda plan: source, lambda plan: evaluator)
     if preference == "human":  # one round per labelled, unused batch of the store, not fresh samples
         if not any(res.records for res in results):
             raise InputError(

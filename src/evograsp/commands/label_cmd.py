@@ -32,11 +32,17 @@ def build_session(
     sim: bool,
     table: bool = _D.table,
     table_height: float | None = _D.table_height,
+    hand: str | None = None,
 ):
-    """The :class:`LabelSession` the options describe (a new run with --mesh, or the store's latest)."""
+    """The :class:`LabelSession` the options describe (a new run with --mesh, or the store's latest).
+
+    ``hand``: whose grasps to label (None: ``model``'s, else the store's, else the default hand); without
+    ``model``, the store's model (carrying on) or the hand's shipped one. A model of another hand than
+    ``hand`` is refused before anything is written."""
     from evograsp.app import LabelSession
     from evograsp.errors import InputError
-    from evograsp.models.shipped import shipped_model_path
+    from evograsp.hand import get_hand
+    from evograsp.hpo.hands import check_hand, hand_model
     from evograsp.objects import load_object
     from evograsp.paths import check_writable
     from evograsp.store import Store
@@ -58,11 +64,13 @@ def build_session(
         table=table,
         table_height=table_height,
     )
-    if model is not None:  # and the model: a foreign folder is refused before the store is created
+    desc = None if hand is None else get_hand(hand)  # an unknown hand: one line, before anything
+    if model is not None:  # and the model: a foreign folder, or another hand's, is refused before the store is created
         from evograsp.models import GraspModel
 
         GraspModel.from_pretrained(model)
-    latest = None
+        if desc is not None:
+            check_hand(model, desc)
     if mesh is None:
         db = Store(store, create=False)
         batches = db.batches()
@@ -70,17 +78,23 @@ def build_session(
             raise InputError(f"{store} holds no batch yet: start with --mesh FILE --store {store}")
         latest = batches[-1]
         obj = db.load_object(latest.object_id)
+        if out is None:
+            if latest.run_dir is None:
+                raise InputError("give --out DIR, the evolve run folder")
+            out = Path(latest.run_dir)
+        base = model or Path(latest.model_path)  # the store's model, whose hand its batches are
+        if desc is not None and model is None:
+            check_hand(base, desc, "the store's model")
     else:
         obj = load_object(mesh, scale)
         out = out or Path("labelling") / obj.name
+        path = Path(store or out / "labels.sqlite")
         check_writable(out, "--out", folder=True)
-        check_writable(store or out / "labels.sqlite", "--store")
-        db = Store(store or out / "labels.sqlite")
-    if out is None:
-        if latest is None or latest.run_dir is None:
-            raise InputError("give --out DIR, the evolve run folder")
-        out = Path(latest.run_dir)
-    base = model or (Path(latest.model_path) if latest is not None else shipped_model_path())
+        check_writable(path, "--store")
+        held = Store(path, create=False).hand if path.is_file() else None  # an existing store's hand
+        # the model given, else the hand's shipped one (the store's hand unless --hand says)
+        base = model or hand_model(None, desc or (get_hand(held) if held else get_hand()))
+        db = Store(path)
     return LabelSession(db, obj, base, cfg, out, sim=sim)
 
 
@@ -90,7 +104,16 @@ def label(
     host: str = typer.Option("127.0.0.1", "--host", help="address to serve on (0.0.0.0: every interface)"),
     port: int = typer.Option(8765, "--port", min=PORTS[0], max=PORTS[1], help="port (0: any free one)"),
     out: Path | None = typer.Option(None, "--out", help="evolve run folder (default: labelling/<object>)"),
-    model: Path | None = typer.Option(None, "--model", help="consistency model folder (default: shipped)"),
+    model: Path | None = typer.Option(
+        None, "--model", help="consistency model folder (default: the --hand's shipped one; must be that hand's)"
+    ),
+    hand: str | None = typer.Option(
+        None,
+        "--hand",
+        help="whose grasps to label: shadow, leap or allegro (default: the --model's, else the --store's, else "
+        "shadow); --model must be that hand's",
+        show_default=False,
+    ),
     num: int = typer.Option(16, "--num", help="grasps per batch"),
     steps: int = typer.Option(_D.steps, "--steps", help="K sampling steps (≥ 2)"),
     scale: float = typer.Option(1.0, "--scale", help="mesh scale (with --mesh)"),
@@ -118,11 +141,27 @@ def label(
 
     check_address(host, port)  # before the session writes its store and first batch
     session = build_session(
-        mesh, store, out, model, num, steps, scale, seed, not no_guidance, beta, lr, n_ft, sim, table, table_height
+        mesh,
+        store,
+        out,
+        model,
+        num,
+        steps,
+        scale,
+        seed,
+        not no_guidance,
+        beta,
+        lr,
+        n_ft,
+        sim,
+        table,
+        table_height,
+        hand,
     )
     server = label_server(session, host, port, quiet=True)
     print(
-        f"labelling {session.obj.name}: batch {session.batch_id} (round {session.store.batch(session.batch_id).round}),"
+        f"labelling {session.obj.name} ({session.hand} hand): batch {session.batch_id}"
+        f" (round {session.store.batch(session.batch_id).round}),"
         f" store {session.store.path}, run {session.run_dir}"
     )
     print(f"open {server.url} (Ctrl-C to stop)", flush=True)

@@ -9,8 +9,8 @@ from pathlib import Path
 from evograsp.console import progress, write_json
 from evograsp.demo.objects import demo_objects
 from evograsp.demo.report import best_and_worst, write_report
+from evograsp.hand import DEFAULT_HAND
 from evograsp.models import GraspModel
-from evograsp.models.shipped import shipped_model_path
 from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
 from evograsp.sim import get_protocol
 
@@ -30,6 +30,8 @@ class DemoConfig:
     oversample: int = SAMPLING.oversample
     seed: int = 0
     workers: int | None = None
+    #: the hand grasping (a registry name): its shipped models unless others are given (of that hand)
+    hand: str = DEFAULT_HAND
 
     @staticmethod
     def quick() -> DemoConfig:
@@ -58,23 +60,26 @@ class DemoConfig:
         ]
 
 
-def _judge(obj, poses, workers):
+def _judge(obj, poses, workers, hand: str = DEFAULT_HAND):
     from evograsp.sim import evaluate_object, get_protocol
 
-    return evaluate_object(obj, poses, protocol=get_protocol(), workers=workers, progress=False)
+    return evaluate_object(obj, poses, protocol=get_protocol(), workers=workers, progress=False, hand=hand)
 
 
 def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_path=None) -> Path:
+    """The demo for ``cfg.hand``: its shipped models unless ``cm_path`` / ``teacher_path`` are given
+    (refused, before anything is written, when they make another hand's grasps)."""
     from evograsp.hand import load_hand
     from evograsp.hpo import EvolveConfig, Evolver, SimPreference, sim_evaluator
+    from evograsp.hpo.hands import hand_model
 
+    cm_path = hand_model(cm_path, cfg.hand, "consistency", "the consistency model")
+    teacher_path = hand_model(teacher_path, cfg.hand, "teacher", "the teacher")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cm_path = Path(cm_path or shipped_model_path("consistency"))
-    teacher_path = Path(teacher_path or shipped_model_path("teacher"))
     objs = demo_objects(list(cfg.objects) if cfg.objects else None)
     nets = {"cm": GraspModel.from_pretrained(cm_path), "teacher": GraspModel.from_pretrained(teacher_path)}
-    hand = load_hand(n_surface=512)
+    hand = load_hand(n_surface=512, hand=cfg.hand)
     pipelines = cfg.pipelines()
     samplers = {name: GraspSampler(nets[model], config, hand=hand) for name, model, config in pipelines}
     default = cfg.sampling().label("CM")  # the grasp command's output, as a user gets it: the 3D views
@@ -91,7 +96,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
             smp = samplers[name]
             smp.objects([obj])  # conditioning once per object, outside the timed call
             res = smp.sample(obj, cfg.grasps, seed=cfg.seed)
-            ev = _judge(obj, res.poses, cfg.workers)
+            ev = _judge(obj, res.poses, cfg.workers, cfg.hand)
             rows.append(
                 {
                     "object": obj.name,
@@ -127,6 +132,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_pa
     ).run()
     summary = {
         "protocol": get_protocol().version,
+        "hand": cfg.hand,
         "config": cfg.__dict__,
         "default": default,
         "results": rows,

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Protocol
 
 import torch
 
+from evograsp.hpo.hands import bound
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
 
@@ -49,16 +51,44 @@ def held_out(
     return out
 
 
-def sim_evaluator(protocol=None, workers: int | None = None, table=None) -> Evaluator:
-    """Held-out evaluator for :class:`~evograsp.hpo.evolve.Evolver`: the shake test's Suc.6 and Suc.1
-    verdicts and Pen. (mm), under ``protocol`` (default: the current one); on ``table`` (a
-    :class:`~evograsp.data.table.Table`) its tabletop variant (v3 → v3-table)."""
-    from evograsp.sim import evaluate_object, get_protocol, tabletop_protocol
+@dataclass(frozen=True)
+class SimEvaluator:
+    """The shake test as a held-out :class:`Evaluator` (made by :func:`sim_evaluator`): Suc.6, Suc.1 and
+    Pen. (mm) of ``hand``'s grasps (None: the model's, bound by the Evolver, :meth:`for_hand`; used alone,
+    the default hand)."""
 
-    protocol = get_protocol(protocol) if table is None else tabletop_protocol(protocol)
+    protocol: object
+    workers: int | None = None
+    table: object = None
+    hand: str | None = None
 
-    def evaluate(obj: GraspObject, poses: torch.Tensor) -> dict:
-        res = evaluate_object(obj, poses, protocol=protocol, workers=workers, progress=False, table=table)
+    def for_hand(self, hand) -> SimEvaluator:
+        """This evaluator judging ``hand``'s grasps (refused if it was made for another hand's)."""
+        return bound(self, hand, "the held-out evaluator")
+
+    def __call__(self, obj: GraspObject, poses: torch.Tensor) -> dict:
+        from evograsp.hand import DEFAULT_HAND
+        from evograsp.sim import evaluate_object
+
+        res = evaluate_object(
+            obj,
+            poses,
+            protocol=self.protocol,
+            workers=self.workers,
+            progress=False,
+            table=self.table,
+            hand=self.hand or DEFAULT_HAND,
+        )
         return {"suc6": res.suc6, "suc1": res.suc1, "pen_mm": res.pen_mm}
 
-    return evaluate
+
+def sim_evaluator(protocol=None, workers: int | None = None, table=None, hand=None) -> SimEvaluator:
+    """Held-out evaluator for :class:`~evograsp.hpo.evolve.Evolver`: the shake test's Suc.6 and Suc.1
+    verdicts and Pen. (mm), under ``protocol`` (default: the current one); on ``table`` (a
+    :class:`~evograsp.data.table.Table`) its tabletop variant (v3 → v3-table). ``hand``: whose grasps it
+    judges (None: the model's, bound by the Evolver)."""
+    from evograsp.hand import get_hand
+    from evograsp.sim import get_protocol, tabletop_protocol
+
+    protocol = get_protocol(protocol) if table is None else tabletop_protocol(protocol)
+    return SimEvaluator(protocol, workers, table, None if hand is None else get_hand(hand).name)

@@ -21,10 +21,12 @@ from evograsp.console import progress
 from evograsp.data.safe_torch import load_pt
 from evograsp.data.table import Table
 from evograsp.errors import InputError
+from evograsp.hand import get_hand
 from evograsp.hpo.batch import Batch
 from evograsp.hpo.config import EvolveConfig
 from evograsp.hpo.evaluation import Evaluator, held_out, sim_evaluator
 from evograsp.hpo.finetune import DepthFn, adapt_lr, finetune
+from evograsp.hpo.hands import bind_hand, model_hand
 from evograsp.hpo.lora import AdaptedModel, load_adapter
 from evograsp.hpo.plots import plot_run_log
 from evograsp.hpo.preferences import Labels
@@ -68,6 +70,10 @@ class Evolver:
     label store whose labelled batches :meth:`learn_from` learns (a
     :class:`~evograsp.hpo.sources.BatchSource`), or None when the caller labels (the labelling app).
     ``evaluator`` judges each round's held-out sample (None: no held-out evaluation).
+
+    The hand is the base model's (:attr:`hand`, recorded with the run's settings): the source and the
+    evaluator are bound to it (:func:`~evograsp.hpo.hands.bind_hand`; one made for another hand is refused
+    before anything is written), and the samplers, the depth measure and the judge all use it.
     """
 
     def __init__(
@@ -80,12 +86,14 @@ class Evolver:
         evaluator: Evaluator | None = None,
     ):
         self.base_path = Path(base_path)
+        #: the hand whose grasps the base model makes (a registry name)
+        self.hand = model_hand(self.base_path).name
         self.objects = objects
-        self.source = source
+        self.source = bind_hand(source, self.hand)
         self.cfg = cfg
         self.folder = RunFolder(out)
         self.out = self.folder.path
-        self.evaluator = evaluator
+        self.evaluator = bind_hand(evaluator, self.hand)
         #: each object's table height (m; ``cfg.table``), checked before anything is written; None: no table
         self.table_heights = table_heights(cfg, objects)
         self.state = {"round": 0, "lr": cfg.lr, "prev_success": None}
@@ -136,6 +144,7 @@ class Evolver:
     def _settings(self) -> dict:
         return {
             "base": str(self.base_path),
+            "hand": self.hand,
             **self.cfg.to_dict(),
             "objects": [o.name for o in self.objects],
             "preference": getattr(self.source, "name", "custom"),
@@ -206,6 +215,7 @@ class Evolver:
         the learning rate; the record says so (``collapse``, ``rolled_back_to``). Its labels are still
         learnt from: they are valid against the fixed reference whatever policy drew them."""
         t0 = time.perf_counter()
+        self._check_hand(res)
         collapse = {}
         if self.collapsed(r, labels.goal_rate, len(labels.labels)):
             back = self.roll_back(r)
@@ -272,6 +282,17 @@ class Evolver:
     def learn_from(self, source: BatchSource, limit: int | None = None) -> list[dict]:
         """One round per batch ``source`` yields (at most ``limit``); returns the rounds' records."""
         return [self.learn_batch(b) for b in source.batches(self.objects, self.base_path, self.out, limit)]
+
+    def _check_hand(self, res: SampleResult) -> None:
+        """Refuse a batch of another hand's grasps (one labelled elsewhere, say): its poses would be read
+        as this hand's joints."""
+        desc = get_hand(self.hand)
+        hand = getattr(res, "hand", None) or desc.name
+        if get_hand(hand).name != desc.name or res.poses.shape[-1] != desc.pose_dim:
+            raise InputError(
+                f"a batch of {hand} grasps ({res.poses.shape[-1]} numbers a pose) cannot train this run's "
+                f"{desc.name} model ({desc.pose_dim})"
+            )
 
     def _judged(self, res: SampleResult) -> torch.Tensor:
         """The judged poses of a batch in model space (what the pull can aim at: ``cfg.pull_to``)."""

@@ -51,6 +51,7 @@ def training_batch(
         0.0,
         b.info.guided,
         {"store_batch": batch_id},
+        hand=b.info.hand,
     )
     if b.sim_suc6 is None:
         return res, Labels(b.labels)
@@ -65,6 +66,11 @@ class StoredPreference:
     def __init__(self, store_path: str | Path, sources: tuple[str, ...] = ("human",)):
         self.store = Store(store_path, create=False)
         self.sources = sources
+
+    def for_hand(self, hand) -> StoredPreference:
+        """This source for a model of ``hand``: refused (one line) when the store holds another hand's grasps."""
+        self.store.check_hand(hand)
+        return self
 
     def pending(self, objects, base_path: str | Path) -> list[tuple[BatchInfo, int]]:
         """(batch, object index) for each open batch of one of ``objects`` sampled from the base model at

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,8 +24,9 @@ import numpy as np
 import torch
 
 from evograsp.errors import InputError
-from evograsp.hand import load_hand
+from evograsp.hand import DEFAULT_HAND, HandDescription, HandModel, get_hand, load_hand
 from evograsp.hpo.config import LABEL_RULES
+from evograsp.hpo.hands import bind_hand, bound
 from evograsp.hpo.labels import NOT_PREFERRED, PREFERRED, UNLABELLED, Labels
 from evograsp.objects import GraspObject
 from evograsp.physics.terms import CONTACT_TOLERANCE
@@ -126,6 +128,9 @@ class SimPreference:
     :func:`graded_scores` (how still they hold the object, the drifts, then depth — never rewarded),
     the ≤ k best are preferred, failures and the batch's lower half of scores are not, the others are
     left out (:func:`graded_preferred`). Either way ``info["score"]`` carries the graded score.
+
+    ``hand``: whose grasps it judges (a registry name). None: the model's, bound by the
+    :class:`~evograsp.hpo.evolve.Evolver` that asks it (:meth:`for_hand`); used alone, the default hand.
     """
 
     name = "sim"
@@ -139,6 +144,7 @@ class SimPreference:
         rule: str | None = None,
         depth_weight: float | None = None,
         table=None,
+        hand: str | HandDescription | None = None,
     ):
         from evograsp.hpo.config import EvolveConfig
         from evograsp.sim import get_protocol, tabletop_protocol
@@ -161,12 +167,23 @@ class SimPreference:
         self.table = table
         self.protocol = get_protocol(protocol) if table is None else tabletop_protocol(protocol)
         self.workers = workers
+        self.hand = None if hand is None else get_hand(hand).name
+
+    def for_hand(self, hand: str | HandDescription) -> SimPreference:
+        """This source judging ``hand``'s grasps (refused if it was made for another hand's)."""
+        return bound(self, hand, "the shake-test preference")
 
     def __call__(self, obj: GraspObject, poses: torch.Tensor) -> Labels:
         from evograsp.sim import evaluate_object
 
         res = evaluate_object(
-            obj, poses, protocol=self.protocol, workers=self.workers, progress=False, table=self.table
+            obj,
+            poses,
+            protocol=self.protocol,
+            workers=self.workers,
+            progress=False,
+            table=self.table,
+            hand=self.hand or DEFAULT_HAND,
         )
         return self.labels_of(res)
 
@@ -216,10 +233,18 @@ class Region:
 
 
 def touches_region(
-    obj: GraspObject, poses: torch.Tensor, region: Region, tol: float = CONTACT_TOLERANCE
+    obj: GraspObject,
+    poses: torch.Tensor,
+    region: Region,
+    tol: float = CONTACT_TOLERANCE,
+    hand: str | HandDescription | HandModel = DEFAULT_HAND,
 ) -> torch.Tensor:
-    """(N,) whether any hand surface point within ``tol`` of (or inside) the object lies in the region."""
-    hand = load_hand()
+    """(N,) whether any surface point of ``hand`` (the poses' hand: a name, a description or a loaded
+    :class:`~evograsp.hand.HandModel`) within ``tol`` of (or inside) the object lies in the region."""
+    if not isinstance(hand, HandModel):
+        hand = load_hand(hand=hand)
+    if poses.ndim != 2 or poses.shape[-1] != hand.pose_dim:
+        raise InputError(f"{hand.name} hand poses have {hand.pose_dim} numbers, got shape {tuple(poses.shape)}")
     with torch.no_grad():
         pts = hand.surface_points(poses)
         near = obj.sdf(pts) < tol
@@ -234,21 +259,34 @@ class RegionPreference:
     preferred and the other such grasps get ``rest`` — by default left out (0), not the base's rule:
     once most grasps avoid the region, marking the good ones beyond the top k not preferred would push
     the policy back towards the region (measured: the touching share fell, then climbed back).
+
+    ``hand``: whose grasps it judges, as :class:`SimPreference`'s (None: the model's, bound by the
+    Evolver with the base's; used alone, the default hand).
     """
 
     name = "region"
 
-    def __init__(self, region: Region, base=None, rest: int = UNLABELLED):
+    def __init__(self, region: Region, base=None, rest: int = UNLABELLED, hand: str | HandDescription | None = None):
         if rest not in (NOT_PREFERRED, UNLABELLED):
             raise InputError(
                 "the grasps that avoid the region outside the top k are either not preferred (-1) or left out (0)"
             )
         self.region = region
-        self.base = base if base is not None else SimPreference()
+        self.base = base if base is not None else SimPreference(hand=hand)
         self.rest = rest
+        self.hand = None if hand is None else get_hand(hand).name
+
+    def for_hand(self, hand: str | HandDescription) -> RegionPreference:
+        """This source and its base judging ``hand``'s grasps (refused if made for another hand's)."""
+        out = bound(self, hand, "the region preference")  # a copy unless it was this hand's already
+        base = bind_hand(self.base, hand)
+        if base is not self.base:
+            out = copy.copy(out) if out is self else out
+            out.base = base
+        return out
 
     def __call__(self, obj: GraspObject, poses: torch.Tensor) -> Labels:
-        touching = touches_region(obj, poses, self.region)
+        touching = touches_region(obj, poses, self.region, hand=self.hand or DEFAULT_HAND)
         base = self.base(obj, poses)
         ok = ~touching if base.success is None else base.success & ~touching
         if isinstance(self.base, SimPreference) and base.success is not None:
@@ -293,7 +331,8 @@ def parse_preference(
 ):
     """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
     within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``).
-    ``table`` (a :class:`~evograsp.data.table.Table`): the shake test runs on it (its tabletop protocol)."""
+    ``table`` (a :class:`~evograsp.data.table.Table`): the shake test runs on it (its tabletop protocol).
+    Whose grasps it judges is the model's: the :class:`~evograsp.hpo.evolve.Evolver` binds it."""
     if store is not None and spec != "human":
         raise InputError(f"--store (a labelling store) is read with --preference human only, not with '{spec}'")
     if spec == "sim":

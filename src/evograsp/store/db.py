@@ -9,6 +9,10 @@ Labels: one row per (grasp, source, labeller). Clicking again replaces that labe
 upsert), so a click is stored exactly once however often a browser retries it; value 0 removes it.
 When several labellers disagree, :meth:`Store.resolved_labels` takes the majority of their votes and a
 tie counts as unlabelled (0), which HPO ignores.
+
+Hands: a store holds one hand's grasps (:attr:`Store.hand`, that of its batches; schema v2 records it per
+batch, and the batches of an older file are the ShadowHand's). A pose is 9 + that hand's joints numbers;
+a batch of another hand is refused (:meth:`Store.check_hand`): its labels would train another model.
 """
 
 from __future__ import annotations
@@ -25,13 +29,13 @@ import numpy as np
 import torch
 
 from evograsp.errors import InputError
+from evograsp.hand.registry import DEFAULT_HAND, HandDescription, get_hand
 from evograsp.jsonio import dumps
 from evograsp.store import schema
 
 SOURCES = ("human", "sim", "rule")
 BATCH_STATUSES = ("open", "closed", "used")
 MAX_LABELLER = 64
-POSE_DIM = 33
 
 
 class StoreError(InputError):
@@ -75,6 +79,13 @@ class BatchInfo:
     run_dir: str | None
     status: str
     created: float
+    #: the hand whose grasps the batch holds (a registry name)
+    hand: str = DEFAULT_HAND
+
+    @property
+    def pose_dim(self) -> int:
+        """Numbers a pose of this batch: translation 3 + rot6d 6 + its hand's joints."""
+        return pose_dim(self.hand)
 
     @property
     def round(self) -> int:
@@ -84,9 +95,10 @@ class BatchInfo:
 
 @dataclass(frozen=True)
 class StoredBatch:
-    """A batch as the store holds it: ``poses`` (N, 33), ``trajectory`` (K+1, N, 33), ``noises`` (K, N, 33),
-    the resolved ``labels`` (N,) in {+1, −1, 0}, and the sim verdicts ``sim_suc6`` (N,) bool and
-    ``sim_pen_mm`` (N,) — None unless every grasp has one."""
+    """A batch as the store holds it: ``poses`` (N, D), ``trajectory`` (K+1, N, D), ``noises`` (K, N, D)
+    with D its hand's pose length (``info.pose_dim``; the ShadowHand's 33), the resolved ``labels`` (N,)
+    in {+1, −1, 0}, and the sim verdicts ``sim_suc6`` (N,) bool and ``sim_pen_mm`` (N,) — None unless
+    every grasp has one."""
 
     info: BatchInfo
     poses: torch.Tensor
@@ -126,6 +138,14 @@ def _from_f32(blob: bytes, shape: tuple[int, ...], what: str) -> torch.Tensor:
     if a.size != int(np.prod(shape)):
         raise StoreError(f"store holds a corrupt {what}: {a.size} values for shape {shape}")
     return torch.from_numpy(a.reshape(shape).copy())
+
+
+def pose_dim(hand: str) -> int:
+    """The pose length of the hand a store names; a name this evograsp does not know is a :class:`StoreError`."""
+    try:
+        return get_hand(hand).pose_dim
+    except InputError:
+        raise StoreError(f"the store holds grasps of a hand this evograsp does not know: {hand!r}") from None
 
 
 def check_labeller(labeller: object) -> str:
@@ -282,14 +302,27 @@ class Store:
         seed: int,
         adapter_path: str | Path | None = None,
         run_dir: str | Path | None = None,
+        hand: str | HandDescription | None = None,
     ) -> int:
         """Store one object's sampled batch (a :class:`~evograsp.sampling.SampleResult`) with its
-        trajectories; returns the batch id. All grasps are written in one transaction."""
+        trajectories; returns the batch id. All grasps are written in one transaction.
+
+        ``hand``: whose grasps they are (default: the sample's ``hand``, else the default hand); the poses
+        must be its length, and a store holding another hand's batches refuses it (:meth:`check_hand`)."""
+        given = getattr(res, "hand", None)  # a SampleResult says whose grasps it holds
+        try:
+            desc = get_hand(hand if hand is not None else given or DEFAULT_HAND)
+            own = None if given is None else get_hand(given)
+        except InputError as e:
+            raise StoreError(str(e)) from None
+        if own is not None and own.name != desc.name:
+            raise StoreError(f"a sample of {own.name} grasps cannot be stored as {desc.name} grasps")
+        dim = desc.pose_dim
         poses, traj, noises = res.poses, res.trajectory, res.noises
         n, k = poses.shape[0], len(res.timesteps)
-        if n == 0 or poses.shape != (n, POSE_DIM):
-            raise StoreError(f"a batch needs poses of shape (N, {POSE_DIM}), got {tuple(poses.shape)}")
-        if traj.shape != (k + 1, n, POSE_DIM) or noises.shape != (k, n, POSE_DIM):
+        if n == 0 or poses.shape != (n, dim):
+            raise StoreError(f"a batch of {desc.name} grasps needs poses of shape (N, {dim}), got {tuple(poses.shape)}")
+        if traj.shape != (k + 1, n, dim) or noises.shape != (k, n, dim):
             raise StoreError(
                 f"trajectory {tuple(traj.shape)} / noises {tuple(noises.shape)} do not match "
                 f"{k} timesteps and {n} grasps"
@@ -300,9 +333,10 @@ class Store:
             if not torch.isfinite(t).all():
                 raise StoreError(f"refusing a batch with non-finite {name}")
         with self.transaction() as con:
+            self._check_hand(con, desc)
             cur = con.execute(
                 "INSERT INTO batches (object_id, num, steps, timesteps, seed, guided, model_path, model_sha256,"
-                " adapter_round, adapter_path, run_dir, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                " adapter_round, adapter_path, run_dir, created, hand) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     object_id,
                     n,
@@ -316,6 +350,7 @@ class Store:
                     None if adapter_path is None else str(adapter_path),
                     None if run_dir is None else str(run_dir),
                     time.time(),
+                    desc.name,
                 ),
             )
             batch_id = int(cur.lastrowid)
@@ -324,6 +359,35 @@ class Store:
                 _grasp_rows(batch_id, poses, traj, noises),
             )
         return batch_id
+
+    # ---- the store's hand -----------------------------------------------------------------------
+    @staticmethod
+    def _hand_of(con: sqlite3.Connection) -> str | None:
+        row = con.execute("SELECT hand FROM batches ORDER BY id LIMIT 1").fetchone()
+        return None if row is None else row[0]
+
+    @property
+    def hand(self) -> str | None:
+        """The hand whose grasps this store holds (that of its batches); None while it holds none."""
+        with self.reading() as con:
+            return self._hand_of(con)
+
+    def _check_hand(self, con: sqlite3.Connection, desc: HandDescription) -> None:
+        held = self._hand_of(con)
+        if held is not None and held != desc.name:
+            raise StoreError(
+                f"{self.path} holds {held} grasps, not {desc.name} ones: label another hand's grasps in a store "
+                "of its own (another --store)"
+            )
+
+    def check_hand(self, hand: str | HandDescription) -> None:
+        """Refuse (one line) ``hand`` when this store holds another hand's batches."""
+        try:
+            desc = get_hand(hand)
+        except InputError as e:
+            raise StoreError(str(e)) from None
+        with self.reading() as con:
+            self._check_hand(con, desc)
 
     def set_verdicts(self, batch_id: int, suc6, pen_mm) -> None:
         """Simulator verdicts of a batch's grasps (in index order): Suc.6 (N,) bool and Pen. (N,) mm."""
@@ -342,7 +406,7 @@ class Store:
 
     _BATCH_COLUMNS = (
         "id, object_id, num, steps, timesteps, seed, guided, model_path, model_sha256, adapter_round,"
-        " adapter_path, run_dir, status, created"
+        " adapter_path, run_dir, status, created, hand"
     )
 
     @staticmethod
@@ -362,13 +426,14 @@ class Store:
             row[11],
             row[12],
             float(row[13]),
+            row[14],
         )
 
     def _batch_row(self, con: sqlite3.Connection, batch_id: int) -> dict:
-        row = con.execute("SELECT id, num, status FROM batches WHERE id = ?", (batch_id,)).fetchone()
+        row = con.execute("SELECT id, num, status, hand FROM batches WHERE id = ?", (batch_id,)).fetchone()
         if row is None:
             raise UnknownGraspError(f"no batch {batch_id} in the store")
-        return {"id": row[0], "num": row[1], "status": row[2]}
+        return {"id": row[0], "num": row[1], "status": row[2], "hand": row[3]}
 
     def batch(self, batch_id: int) -> BatchInfo:
         with self.reading() as con:
@@ -401,11 +466,11 @@ class Store:
         return [GraspInfo(int(r[0]), int(r[1]), None if r[2] is None else bool(r[2]), r[3]) for r in rows]
 
     def poses(self, batch_id: int) -> torch.Tensor:
-        """(N, 33) canonical poses of a batch in index order."""
+        """(N, D) canonical poses of a batch in index order (D: its hand's pose length)."""
         with self.reading() as con:
-            self._batch_row(con, batch_id)
+            dim = pose_dim(self._batch_row(con, batch_id)["hand"])
             rows = con.execute("SELECT pose FROM grasps WHERE batch_id = ? ORDER BY idx", (batch_id,)).fetchall()
-        return torch.stack([_from_f32(r[0], (POSE_DIM,), "pose") for r in rows])
+        return torch.stack([_from_f32(r[0], (dim,), "pose") for r in rows])
 
     # ---- labels ---------------------------------------------------------------------------------
     def set_label(
@@ -538,7 +603,7 @@ class Store:
         grasp has one, its sim verdicts (:func:`evograsp.hpo.human.training_batch` turns it into what
         ``Evolver.learn`` takes)."""
         info = self.batch(batch_id)
-        n, k = info.num, info.steps
+        n, k, dim = info.num, info.steps, info.pose_dim
         with self.reading() as con:
             rows = con.execute(
                 "SELECT idx, pose, trajectory, noises, sim_suc6, sim_pen_mm FROM grasps"
@@ -550,9 +615,9 @@ class Store:
         judged = all(r[4] is not None for r in rows)
         return StoredBatch(
             info,
-            torch.stack([_from_f32(r[1], (POSE_DIM,), "pose") for r in rows]),
-            torch.stack([_from_f32(r[2], (k + 1, POSE_DIM), "trajectory") for r in rows], 1),
-            torch.stack([_from_f32(r[3], (k, POSE_DIM), "noise") for r in rows], 1),
+            torch.stack([_from_f32(r[1], (dim,), "pose") for r in rows]),
+            torch.stack([_from_f32(r[2], (k + 1, dim), "trajectory") for r in rows], 1),
+            torch.stack([_from_f32(r[3], (k, dim), "noise") for r in rows], 1),
             self.resolved_labels(batch_id, sources),
             torch.tensor([bool(r[4]) for r in rows]) if judged else None,
             torch.tensor([float(r[5]) for r in rows]) if judged else None,

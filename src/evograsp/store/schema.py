@@ -74,6 +74,9 @@ MIGRATIONS: list[tuple[str, ...]] = [
         "CREATE INDEX labels_grasp ON labels(grasp_id)",
         "CREATE INDEX batches_object ON batches(object_id, status)",
     ),
+    # v2: every batch records its hand (a registry name; a pose is 9 + that hand's joints). The files
+    # written before v2 hold ShadowHand batches only, the one hand there was.
+    ("ALTER TABLE batches ADD COLUMN hand TEXT NOT NULL DEFAULT 'shadow'",),
 ]
 
 

@@ -49,11 +49,17 @@ def export_model(run: str | Path, out: str | Path, command: str, notes: str = ""
         what = f" ({len(g)} grasps, {len(g.objects)} objects)" if g is not None else ""
         extra += f"\n  + `{'/'.join(Path(f).parts[-3:])}`{what}"
     init = f"\n- **Started from**: `{'/'.join(Path(cfg['init']).parts[-3:])}`" if cfg.get("init") else ""
+    if cfg.get("init_encoder"):
+        init += f"\n- **Object encoder started from**: `{'/'.join(Path(cfg['init_encoder']).parts[-3:])}`"
+    data = f"{cfg['data_format']} `{cfg['split']}` split ({Path(cfg['data_root']).name})"
+    if cfg["data_format"] == "grasps" and Path(cfg["data_root"]).is_file():
+        g = GraspSet.load(cfg["data_root"])
+        data = f"`{'/'.join(Path(cfg['data_root']).parts[-2:])}` ({len(g)} grasps, {len(g.objects)} objects)"
     card = f"""# evograsp {model.config.kind} model
 
+- **Hand**: {model.config.hand} ({model.config.denoiser.pose_dim} numbers a pose)
 - **Kind**: {model.config.kind} ({params:.2f} M parameters, {storage} storage, {size:.1f} MB)
-- **Data**: {cfg["data_format"]} `{cfg["split"]}` split ({Path(cfg["data_root"]).name}); \
-SO(3) augmentation: {cfg["augment"]};
+- **Data**: {data}; SO(3) augmentation: {cfg["augment"]};
   pose noise σ = {cfg["pose_noise"]}{extra}{init}
 - **Training**: {s["steps"]} steps of {batch}, lr {cfg["lr"]}
   (cosine), physics weights SPF {phys["spf"]:g} / ERF {phys["erf"]:g} / SRF {phys["srf"]:g}
