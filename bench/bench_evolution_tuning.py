@@ -4,7 +4,7 @@ MultiDex training objects and procedural training objects, never an evaluation o
     python bench/bench_evolution_tuning.py --out /tmp/tuning --objects 4 --rounds 6 --seeds 0,1 \\
         --config base= --config graded=labels=graded,top_k=8 --config project=project=30
 
-Each ``--config NAME=key=value,...`` overrides :class:`~evograsp.hpo.config.EvolveConfig` fields (the
+Each ``--config NAME=key=value,...`` overrides :class:`~evograsp.evolution.config.EvolveConfig` fields (the
 rest are the defaults); every configuration runs the evolution curve on the same tuning objects and
 seeds and one line per configuration is printed and written to ``<out>/tuning.jsonl``: held-out Suc.6
 gain (mean ± SE over seeds, each seed's), Pen. change, the training batches' success, collapses.
@@ -25,10 +25,10 @@ from pathlib import Path
 
 
 def parse_config(text: str) -> tuple[str, dict]:
-    """``NAME=key=value,...``: the configuration's name and its :class:`~evograsp.hpo.config.EvolveConfig`
+    """``NAME=key=value,...``: the configuration's name and its :class:`~evograsp.evolution.config.EvolveConfig`
     overrides (:func:`evograsp.overrides.parse_overrides`)."""
     from evograsp.errors import InputError
-    from evograsp.hpo.config import EvolveConfig
+    from evograsp.evolution.config import EvolveConfig
     from evograsp.overrides import parse_overrides
 
     name, _, body = text.partition("=")
@@ -63,7 +63,7 @@ def main() -> None:
     from evograsp.benchmarks.evolution_curve import evolution_curve
     from evograsp.benchmarks.evolution_objects import evolution_objects
     from evograsp.benchmarks.region import region_benchmark
-    from evograsp.hpo.config import EvolveConfig
+    from evograsp.evolution.config import EvolveConfig
     from evograsp.models.shipped import shipped_model_path
 
     cm = args.model or str(shipped_model_path("consistency"))

@@ -32,19 +32,19 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand", "objects", "physics", "data"),
     ("models", "schedulers", "sampling"),
     ("training", "sim"),
-    ("hpo", "store", "synth"),
+    ("evolution", "store", "synth"),
     ("app", "view", "demo", "benchmarks"),
     ("commands", "cli"),
 )
 RANK = {package: rank for rank, layer in enumerate(LAYERS) for package in layer}
 #: beside the layers: the judge works on any grasp file, so it knows nothing of how grasps are made;
 #: the viewer draws scenes and knows nothing of evolution or labelling; the store holds plain records
-#: and knows nothing of learning or sampling (hpo turns its batches into training batches)
+#: and knows nothing of learning or sampling (evolution turns its batches into training batches)
 FORBIDDEN = {
     "sim": {"models", "schedulers", "sampling", "training"},
     "training": {"sim"},
-    "view": {"hpo", "store", "app", "sim"},
-    "store": {"hpo", "synth", "training", "sampling", "schedulers", "models"},
+    "view": {"evolution", "store", "app", "sim"},
+    "store": {"evolution", "synth", "training", "sampling", "schedulers", "models"},
 }
 
 
@@ -191,16 +191,21 @@ def test_the_cycle_finder_finds_a_circle_through_a_function_level_import(tmp_pat
     f = tmp_path / "m.py"
     f.write_text(
         "from typing import TYPE_CHECKING\n"
-        "if TYPE_CHECKING:\n    from evograsp.hpo.evolve import Evolver\n"
+        "if TYPE_CHECKING:\n    from evograsp.evolution.evolve import Evolver\n"
         "def g():\n    from evograsp.hand import model\n    from evograsp.hand import load_hand\n"
         "_EXPORTS = {'X': 'evograsp.sim.protocol'}\n"
     )
-    assert module_imports(f) == {"evograsp.hpo.evolve", "evograsp.hand.model", "evograsp.hand", "evograsp.sim.protocol"}
+    assert module_imports(f) == {
+        "evograsp.evolution.evolve",
+        "evograsp.hand.model",
+        "evograsp.hand",
+        "evograsp.sim.protocol",
+    }
 
 
 def test_the_store_imports_nothing_of_learning_or_sampling():
     # the package rule above says so too; this says it file by file, with the names it may not reach
-    learning = re.compile(r"evograsp\.(hpo|synth|training|sampling|schedulers|models)(\.|$)")
+    learning = re.compile(r"evograsp\.(evolution|synth|training|sampling|schedulers|models)(\.|$)")
     wrong = [
         f"{module} imports {imported}"
         for module, path in MODULES.items()

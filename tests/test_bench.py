@@ -13,6 +13,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from evograsp.benchmarks import generation, suite
 from evograsp.cli import main
+from evograsp.evolution.config import EvolveConfig
 from evograsp.objects import load_object
 from tiny import judged, tiny_model, write_meshes
 
@@ -143,7 +144,7 @@ def test_plots_redraw_from_the_result_json(tmp_path):
 def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reused(tmp_path):
     from evograsp.benchmarks.degraded import compare_degraded
     from evograsp.benchmarks.evolution_curve import stored_curve
-    from evograsp.hpo import EvolveConfig
+    from evograsp.evolution import EvolveConfig
     from evograsp.sim import get_protocol
 
     cfg = EvolveConfig(rounds=2)
@@ -170,12 +171,13 @@ def test_degraded_is_judged_against_the_original_line_and_a_stored_curve_is_reus
 def test_quick_evolution_and_degraded_runs_reuse_the_stored_curve(models, objects, tmp_path, monkeypatch):
     monkeypatch.setattr(suite, "multidex_test_objects", lambda root, limit: objects)
     m = suite.Models(str(models / "teacher"), str(models / "cm"), cm_degraded=str(models / "plain"))
-    suite.run(m, tmp_path, quick=True, only=("evolution",), workers=1, evolution_seed=3, evolution_objects="multidex")
+    seed3 = EvolveConfig(seed=3)
+    suite.run(m, tmp_path, seed3, quick=True, only=("evolution",), workers=1, evolution_objects="multidex")
     evo = json.loads((tmp_path / "evolution.json").read_text())
     assert evo["config"]["seed"] == 3 and len(evo["suc6"]) == 3  # round 0 + 2 quick rounds
     log = tmp_path / "evolution" / objects[0].name / "evolve.jsonl"
     stamp = log.stat().st_mtime_ns
-    suite.run(m, tmp_path, quick=True, only=("degraded",), workers=1, evolution_seed=3, evolution_objects="multidex")
+    suite.run(m, tmp_path, seed3, quick=True, only=("degraded",), workers=1, evolution_objects="multidex")
     assert log.stat().st_mtime_ns == stamp  # the original's curve was read back, not run again
     deg = json.loads((tmp_path / "degraded.json").read_text())
     assert deg["original_suc6"] == evo["suc6"] and "ends_above_original_start" in deg
@@ -190,14 +192,11 @@ def test_dataset_mode_evolves_one_adapter_and_reports_each_object(models, tmp_pa
     suite.run(
         m,
         tmp_path,
+        EvolveConfig(mode="dataset", target="endpoint", reference="previous", kl=1.0),
         quick=True,
         only=("evolution",),
         workers=1,
-        evolution_mode="dataset",
         evolution_objects="multidex",
-        evolution_target="endpoint",
-        evolution_reference="previous",
-        evolution_kl=1.0,
     )
     evo = json.loads((tmp_path / "evolution.json").read_text())
     assert evo["mode"] == "dataset" and list(evo["per_object"]) == [o.name for o in objs]
@@ -228,13 +227,10 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
     suite.run(
         m,
         tmp_path,
+        EvolveConfig(reference="previous", kl=1.0, lr_rule="paper", lr=1e-3),
         quick=True,
         only=("region",),
         workers=1,
-        evolution_reference="previous",
-        evolution_kl=1.0,
-        evolution_lr_rule="paper",
-        evolution_lr=1e-3,
         evolution_objects="multidex",
     )
     reg = json.loads((tmp_path / "region.json").read_text())
@@ -253,7 +249,7 @@ def test_region_benchmark_reports_touching_and_success_per_round(models, tmp_pat
 
 def test_hyperparameter_rows_record_the_settings_they_share(models, objects, tmp_path):
     from evograsp.benchmarks.hyper import hyperparameter_table
-    from evograsp.hpo import EvolveConfig
+    from evograsp.evolution import EvolveConfig
 
     base = EvolveConfig(rounds=1, num=4, eval_num=4, pull=0.0, kl=0.5)
     data = hyperparameter_table(str(models / "cm"), objects[:1], tmp_path, base, grid=((2, 0.1, 1),), workers=1)
@@ -273,7 +269,7 @@ def test_the_hyper_benchmark_labels_by_its_configuration_and_records_the_mode_in
 ):
     import evograsp.sim
     from evograsp.benchmarks.hyper import hyperparameter_table
-    from evograsp.hpo import EvolveConfig
+    from evograsp.evolution import EvolveConfig
 
     # a judge under which every grasp holds: a batch's preferred count is then exactly the source's top k
     monkeypatch.setattr(evograsp.sim, "evaluate_object", lambda obj, poses, **kw: judged(len(poses)))
@@ -298,13 +294,10 @@ def test_the_suite_hands_the_evolution_mode_and_label_options_to_the_benchmarks_
     suite.run(
         m,
         tmp_path,
+        EvolveConfig(mode="dataset", labels="top-k", top_k=1, depth_weight=0.3),
         quick=True,
         only=("hyper",),
         workers=1,
-        evolution_mode="dataset",
-        evolution_labels="top-k",
-        evolution_top_k=1,
-        evolution_depth_weight=0.3,
     )
     cfg = got["base"]
     assert (cfg.mode, cfg.labels, cfg.top_k, cfg.depth_weight) == ("dataset", "top-k", 1, 0.3)

@@ -58,7 +58,7 @@ def test_the_sampling_defaults_are_written_once_and_shared_by_library_command_de
 
     from evograsp.commands.grasp_cmd import grasp
     from evograsp.demo.run import DemoConfig
-    from evograsp.hpo import EvolveConfig, Evolver
+    from evograsp.evolution import EvolveConfig, Evolver
     from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
     from tiny import tiny_model
 

@@ -12,8 +12,8 @@ import torch
 import trimesh
 
 from evograsp.errors import InputError
-from evograsp.hpo import EvolveConfig, Evolver
-from evograsp.hpo.preferences import WORST_SCORE, Labels, SimPreference, graded_preferred, graded_scores
+from evograsp.evolution import EvolveConfig, Evolver
+from evograsp.evolution.preferences import WORST_SCORE, Labels, SimPreference, graded_preferred, graded_scores
 from evograsp.objects import object_from_mesh
 from tiny import judged, tiny_model
 

@@ -1,4 +1,4 @@
-"""hpo.runs: which objects share an adapter and where each run's folder is, for the command and the
+"""evolution.runs: which objects share an adapter and where each run's folder is, for the command and the
 benchmarks alike; the mode is a setting, checked with the others."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import torch
 import trimesh
 
 from evograsp.errors import InputError
-from evograsp.hpo import CallablePreference, EvolveConfig, evolve_runs, plan_runs
+from evograsp.evolution import CallablePreference, EvolveConfig, evolve_runs, plan_runs
 from evograsp.objects import object_from_mesh
 from tiny import tiny_model
 

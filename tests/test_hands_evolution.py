@@ -16,8 +16,8 @@ import torch
 
 from evograsp.cli import main
 from evograsp.errors import InputError
+from evograsp.evolution import EvolveConfig, Evolver, SimPreference
 from evograsp.hand import get_hand
-from evograsp.hpo import EvolveConfig, Evolver, SimPreference
 from evograsp.models import GraspModel, ModelConfig
 from evograsp.objects import load_object
 from evograsp.sampling import SampleResult
@@ -75,7 +75,7 @@ def one_line_error(capsys) -> str:
 
 def test_one_evolution_round_on_a_leap_model_samples_judges_and_learns_leap_grasps(leap, tmp_path, monkeypatch):
     import evograsp.sim
-    from evograsp.hpo.batch import Batch
+    from evograsp.evolution.batch import Batch
     from evograsp.jsonio import read_json, read_jsonl
 
     real, judged = evograsp.sim.evaluate_object, []
@@ -100,8 +100,8 @@ def test_one_evolution_round_on_a_leap_model_samples_judges_and_learns_leap_gras
 
 
 def test_the_store_keeps_leap_batches_as_25_number_poses_and_feeds_a_leap_round(leap, tmp_path):
-    from evograsp.hpo.human import StoredPreference, learn_batch, training_batch
-    from evograsp.hpo.lora import weights_digest
+    from evograsp.evolution.human import StoredPreference, learn_batch, training_batch
+    from evograsp.evolution.lora import weights_digest
 
     run = (tmp_path / "run").resolve()
     ev = Evolver(leap.model, [leap.obj], None, EvolveConfig(steps=2, num=NUM), run)
@@ -126,7 +126,7 @@ def test_the_store_keeps_leap_batches_as_25_number_poses_and_feeds_a_leap_round(
 
 
 def test_the_store_refuses_a_batch_of_another_hand_in_one_line(leap, tmp_path, capsys):
-    from evograsp.hpo.human import StoredPreference
+    from evograsp.evolution.human import StoredPreference
 
     store = Store(tmp_path / "s.sqlite")
     oid = store.add_object(leap.obj)

@@ -11,7 +11,7 @@ import torch
 import trimesh
 
 from evograsp.errors import InputError
-from evograsp.hpo import (
+from evograsp.evolution import (
     AdaptedModel,
     CallablePreference,
     EvolveConfig,
@@ -26,8 +26,8 @@ from evograsp.hpo import (
     load_adapter,
     top_k_preferred,
 )
-from evograsp.hpo.evolve import adapt_lr
-from evograsp.hpo.scoring import (
+from evograsp.evolution.evolve import adapt_lr
+from evograsp.evolution.scoring import (
     pull_distance,
     pull_targets,
     reference_estimates,
@@ -301,7 +301,7 @@ def test_region_preference_never_prefers_touching_grasps(obj):
         name = "all"
 
         def __call__(self, o, poses):
-            from evograsp.hpo.preferences import Labels
+            from evograsp.evolution.preferences import Labels
 
             return Labels(torch.ones(len(poses), dtype=torch.long))
 
@@ -321,8 +321,8 @@ def test_region_preference_never_prefers_touching_grasps(obj):
     # with the shake test as the base (top 1 here), a touching grasp is not preferred even when it passes
     # and has the lowest penetration; a passing grasp that avoids the region beyond the top k is left
     # out by default (rest=0), whatever the base's own rule for the rest, or not preferred (rest=-1)
-    from evograsp.hpo import SimPreference
-    from evograsp.hpo.preferences import Labels
+    from evograsp.evolution import SimPreference
+    from evograsp.evolution.preferences import Labels
 
     class AllPass(SimPreference):
         def __call__(self, o, poses):
@@ -347,7 +347,7 @@ def test_region_preference_never_prefers_touching_grasps(obj):
     # touching share too (the round's log reports it)
     from types import SimpleNamespace
 
-    from evograsp.hpo.sources import label_sample
+    from evograsp.evolution.feedback import label_sample
 
     sample = SimpleNamespace(poses=torch.cat([far, far, near, near]), obj_index=torch.tensor([0, 1, 0, 1]))
     joined = label_sample(RegionPreference(box, AllGood()), [obj, obj], sample)
@@ -419,14 +419,14 @@ def test_held_out_seeds_are_fixed_unless_reseeded(base, obj, tmp_path):
 
 
 def test_seeds_never_collide_and_the_held_out_ones_ignore_the_run_seed():
-    from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
+    from evograsp.evolution.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
 
     # the arithmetic this replaced gave run seed 1's round 1 the seed of run seed 0's round 8
     drawn = [seed_for(s, d, r) for s in range(4) for d in Draw for r in range(12)]
     assert len(set(drawn)) == len(drawn) and all(0 <= x < 2**63 for x in drawn)
     # a function of (seed, draw, round) alone: the same in a fresh process, and pinned, since every
     # recorded run's grasps follow from these values
-    code = "from evograsp.hpo.seeds import Draw, seed_for; print(seed_for(3, Draw.PROPOSAL, 2))"
+    code = "from evograsp.evolution.seeds import Draw, seed_for; print(seed_for(3, Draw.PROPOSAL, 2))"
     fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert int(fresh) == seed_for(3, Draw.PROPOSAL, 2) == 6976576523560874081
     assert seed_for(0, Draw.ADAPTER) == 5769891174451087230
@@ -476,7 +476,7 @@ def test_exploration_changes_only_the_training_rounds_sampling(base, obj, tmp_pa
 
 
 def test_adaptive_lr_follows_the_sources_goal(base, obj, tmp_path):
-    from evograsp.hpo.preferences import Labels
+    from evograsp.evolution.preferences import Labels
 
     class Goal:  # every grasp holds; the share meeting the goal rises from round 1 to round 2
         name = "goal"
@@ -506,7 +506,7 @@ def test_command_line_defaults_are_the_settings_and_load_no_torch():
     import sys
 
     code = (
-        "import sys, evograsp.cli, evograsp.hpo.config\n"
+        "import sys, evograsp.cli, evograsp.evolution.config\n"
         "from evograsp.commands import evolve_cmd\n"
         "print('torch' in sys.modules)"
     )
@@ -579,7 +579,7 @@ def test_pull_moves_the_consistency_estimates_towards_the_preferred_grasps(base,
 
 
 def test_pull_to_judged_aims_at_the_projected_poses_and_the_batch_keeps_them(base, obj, tmp_path):
-    from evograsp.hpo.batch import Batch
+    from evograsp.evolution.batch import Batch
 
     pref = CallablePreference(lambda o, p: torch.where(p[:, 0] > p[:, 0].median(), 1, -1))
     cfg = EvolveConfig(
@@ -628,14 +628,14 @@ def drifted_adapter(base) -> AdaptedModel:
 
 def drifted_batch(base, obj):
     """(sample, labelled batch) of 8 unguided 3-step trajectories of a drifted adapter, preferred / not alternating."""
-    from evograsp.hpo.batch import Batch
+    from evograsp.evolution.batch import Batch
 
     res = GraspSampler.raw(drifted_adapter(base).model).sample(obj, 8, steps=3, guided=False, seed=0)
     return res, Batch(res.trajectory, res.obj_index, torch.tensor([1, -1] * 4), list(res.timesteps))
 
 
 def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_path):
-    from evograsp.hpo.finetune import finetune
+    from evograsp.evolution.finetune import finetune
 
     res, batch = drifted_batch(base, obj)
 
@@ -664,7 +664,7 @@ def test_anchor_pulls_a_moving_reference_policy_back_to_the_base(base, obj, tmp_
 def test_depth_tether_pulls_estimates_deeper_than_the_base_back(base, obj):
     """``depth_tether``: an estimate's depth beyond the base network's at the same state is penalised and
     falls; off, nothing moves."""
-    from evograsp.hpo.finetune import finetune
+    from evograsp.evolution.finetune import finetune
 
     res, batch = drifted_batch(base, obj)
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from evograsp.app import LabelSession, label_server
-from evograsp.hpo import EvolveConfig
+from evograsp.evolution import EvolveConfig
 from evograsp.store import Store, schema
 from tiny import tiny_model, write_meshes
 

@@ -402,7 +402,7 @@ def test_a_stale_lock_of_a_killed_process_is_taken_over(held):
 @pytest.fixture(scope="module")
 def one_round(models, tmp_path_factory):
     """A finished one-round evolve run (tiny model, unguided, no held-out evaluation)."""
-    from evograsp.hpo import CallablePreference, EvolveConfig, Evolver
+    from evograsp.evolution import CallablePreference, EvolveConfig, Evolver
     from evograsp.objects import object_from_mesh
 
     obj = object_from_mesh(trimesh.creation.box((0.06, 0.05, 0.08)), "box")
@@ -423,7 +423,7 @@ def _copy(src: Path, dst: Path) -> Path:
 
 
 def test_a_kill_between_a_rounds_rename_and_its_log_append_loses_no_record(one_round, tmp_path):
-    from evograsp.hpo import Evolver
+    from evograsp.evolution import Evolver
 
     base, obj, pref, cfg, out = one_round
     run = _copy(out, tmp_path / "run")
@@ -437,7 +437,7 @@ def test_a_kill_between_a_rounds_rename_and_its_log_append_loses_no_record(one_r
 
 @pytest.mark.parametrize("damage", ["adapter", "state"])
 def test_a_damaged_round_found_on_resume_says_how_to_start_over(one_round, tmp_path, damage):
-    from evograsp.hpo import Evolver
+    from evograsp.evolution import Evolver
 
     base, obj, pref, cfg, out = one_round
     run = _copy(out, tmp_path / "run")
@@ -448,7 +448,7 @@ def test_a_damaged_round_found_on_resume_says_how_to_start_over(one_round, tmp_p
 
 
 def test_a_run_folder_holding_other_settings_is_refused_before_its_first_round(one_round, tmp_path):
-    from evograsp.hpo import EvolveConfig, Evolver
+    from evograsp.evolution import EvolveConfig, Evolver
 
     base, obj, *_ = one_round
     run = tmp_path / "labelling"

@@ -72,7 +72,7 @@ def test_timesteps_run_evenly_down_from_the_noisiest_and_the_walk_ends_clean(kin
 
 @pytest.mark.parametrize("kind", SCHEDULERS)
 def test_given_timesteps_are_walked_as_given_and_anything_but_descending_training_timesteps_is_refused(kind):
-    # diffusers' custom timesteps: how a recorded trajectory's steps are replayed (hpo.scoring)
+    # diffusers' custom timesteps: how a recorded trajectory's steps are replayed (evolution.scoring)
     sch = SCHEDULERS[kind]()
     for given in ([99, 74, 49, 24], torch.tensor([90, 30, 5]), [0]):
         sch.set_timesteps(timesteps=given)

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from evograsp.hpo.human import training_batch
+from evograsp.evolution.human import training_batch
 from evograsp.sampling import SampleResult
 from evograsp.store import BatchClosedError, NewerSchemaError, Store, StoreError, UnknownGraspError, schema
 
@@ -271,7 +271,7 @@ def tiny_run(tmp_path_factory):
 
 
 def _labelled_batch(store: Store, run, evolver, run_dir) -> int:
-    from evograsp.hpo.lora import weights_digest
+    from evograsp.evolution.lora import weights_digest
 
     oid = store.add_object(run.obj)
     res = evolver.propose(evolver.next_round)
@@ -284,8 +284,8 @@ def _labelled_batch(store: Store, run, evolver, run_dir) -> int:
 
 
 def test_learn_batch_records_a_round_and_recover_settles_a_crash(tiny_run, tmp_path):
-    from evograsp.hpo import EvolveConfig, Evolver
-    from evograsp.hpo.human import StoredPreference, learn_batch, recover
+    from evograsp.evolution import EvolveConfig, Evolver
+    from evograsp.evolution.human import StoredPreference, learn_batch, recover
 
     store = Store(tmp_path / "s.sqlite")
     run_dir = (tmp_path / "run").resolve()
@@ -325,7 +325,7 @@ def test_learn_batch_records_a_round_and_recover_settles_a_crash(tiny_run, tmp_p
 @pytest.mark.slow
 def test_evolve_preference_human_learns_the_stores_labelled_batches(tiny_run, tmp_path):
     from evograsp.cli import main
-    from evograsp.hpo import EvolveConfig, Evolver
+    from evograsp.evolution import EvolveConfig, Evolver
 
     db = tmp_path / "s.sqlite"
     store = Store(db)

@@ -9,7 +9,7 @@ One rule for which to raise:
 * :class:`EvograspError` — the user can fix it but it is not their input: the installation or the
   environment (a missing optional package, a shipped file missing).
 * ``ValueError`` and the like are programming errors only: a value no user input can produce
-  (inputs are checked where they enter, :class:`~evograsp.hpo.config.EvolveConfig` for instance).
+  (inputs are checked where they enter, :class:`~evograsp.evolution.config.EvolveConfig` for instance).
   They end in a traceback on purpose.
 """
 

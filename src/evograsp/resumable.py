@@ -4,7 +4,7 @@ and the run resumes there only with the same ones. Any other settings are refuse
 silently into a run of another configuration; the folder's :class:`~evograsp.paths.FolderLock` keeps a
 second process out.
 
-The evolution's run folders (``hpo.run_folder``), the data engine's and the self-improvement rounds'
+The evolution's run folders (``evolution.run_folder``), the data engine's and the self-improvement rounds'
 (``synth``) are kept this way; each names its settings file, what the folder holds and what to do
 when refused.
 """

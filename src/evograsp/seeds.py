@@ -4,7 +4,7 @@ Two derivations, one for each kind of key, and both pinned, since every recorded
 their values:
 
 - :func:`stream_seed` keys by integers (what a seed is for, a round, …): numpy's ``SeedSequence`` hash,
-  so no two keys of one root, nor two roots, share a seed (the evolution's seeds, ``hpo.seeds``);
+  so no two keys of one root, nor two roots, share a seed (the evolution's seeds, ``evolution.seeds``);
 - :func:`named_seed` keys by names (an object, a proposer): a SHA-256 of the root and the names, so a
   seed depends on what it is for and not on the order things are done in (the data engine's proposals).
 """

@@ -1,7 +1,7 @@
 """The labelling session behind the web app: one object, one evolve run folder, one store.
 
 The current batch is the newest open batch of the object sampled in this run folder; Evolve learns one
-HPO round from it (:func:`evograsp.hpo.human.learn_batch`) and samples the next batch with the
+HPO round from it (:func:`evograsp.evolution.human.learn_batch`) and samples the next batch with the
 evolved adapter (``Evolver.propose``). One lock serialises Evolve; labelling goes on concurrently.
 
 The hand is the base model's (:attr:`LabelSession.hand`): its batches are stored, judged (``sim``) and
@@ -14,10 +14,10 @@ import threading
 from pathlib import Path
 
 from evograsp.errors import EvograspError
-from evograsp.hpo import EvolveConfig, Evolver
-from evograsp.hpo.hands import model_hand
-from evograsp.hpo.human import learn_batch, recover, round_dir
-from evograsp.hpo.lora import weights_digest
+from evograsp.evolution import EvolveConfig, Evolver
+from evograsp.evolution.hands import model_hand
+from evograsp.evolution.human import learn_batch, recover, round_dir
+from evograsp.evolution.lora import weights_digest
 from evograsp.store import BatchClosedError, Store
 from evograsp.view.scene import grasp_scene, scene_payload
 

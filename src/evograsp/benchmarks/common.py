@@ -91,7 +91,7 @@ def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Pa
 def models_hand(*models) -> str:
     """The hand whose grasps the models (folders, or None for one a benchmark goes without) make: a
     benchmark compares models of one hand, so models of several are refused (one line)."""
-    from evograsp.hpo.hands import model_hand
+    from evograsp.evolution.hands import model_hand
 
     hands = {str(m): model_hand(m).name for m in models if m is not None}
     if len(set(hands.values())) > 1:

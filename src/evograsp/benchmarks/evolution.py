@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evograsp.hpo import EvolveConfig, SimPreference, evolve_runs, plan_runs
+from evograsp.evolution import EvolveConfig, SimPreference, evolve_runs, plan_runs
 from evograsp.objects import GraspObject
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.evolution import evolve_objects, seed_runs, seed_summary, sim_source
 from evograsp.benchmarks.plots import plot_evolution, plot_seed_curve
-from evograsp.hpo import EvolveConfig, sim_evaluator
+from evograsp.evolution import EvolveConfig, sim_evaluator
 from evograsp.objects import GraspObject
 from evograsp.resumable import read_back
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.evolution import evolve_objects, mean_curve, sim_source
 from evograsp.benchmarks.plots import plot_hyper
-from evograsp.hpo import EvolveConfig, sim_evaluator
+from evograsp.evolution import EvolveConfig, sim_evaluator
 from evograsp.objects import GraspObject
 
 #: (K, β, N_ft): the paper's grid in small

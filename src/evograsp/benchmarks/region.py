@@ -11,7 +11,7 @@ import torch
 from evograsp.benchmarks.common import Table, machine, models_hand, protocol_version, save_result
 from evograsp.benchmarks.evolution import evolve_objects, seed_runs, seed_summary, sim_source
 from evograsp.benchmarks.plots import plot_curves
-from evograsp.hpo import EvolveConfig, Region, RegionPreference, sim_evaluator, touches_region
+from evograsp.evolution import EvolveConfig, Region, RegionPreference, sim_evaluator, touches_region
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.physics.terms import CONTACT_TOLERANCE
@@ -32,7 +32,7 @@ def forbidden_region(cm: str, obj: GraspObject, radius: float = 0.025, num: int 
     else:
         counts = (torch.cdist(obj.points, contact) < radius).sum(-1)
         c = obj.points[int(counts.argmax())]
-    return Region("sphere", tuple(float(x) for x in c), radius)
+    return Region.sphere(c, radius)
 
 
 def region_benchmark(
@@ -81,7 +81,7 @@ def region_benchmark(
         "hand": hand,
         "config": cfg.to_dict(),
         "objects": [o.name for o in objects],
-        "regions": {k: {"centre": v.a, "radius": v.b} for k, v in regions.items()},
+        "regions": {k: {"centre": v.centre, "radius": v.radius} for k, v in regions.items()},
         "touching": touch,
         "suc6": suc,
         "pen_mm": summ["pen_mm"],

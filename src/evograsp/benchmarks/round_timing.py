@@ -9,7 +9,7 @@ import numpy as np
 
 from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
 from evograsp.benchmarks.evolution import sim_source
-from evograsp.hpo import EvolveConfig, Evolver
+from evograsp.evolution import EvolveConfig, Evolver
 from evograsp.objects import GraspObject
 
 

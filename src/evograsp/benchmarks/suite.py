@@ -21,10 +21,10 @@ from evograsp.benchmarks import (
     region,
     round_timing,
 )
-from evograsp.benchmarks import evolution_objects as object_sets  # run() has an option of that name
+from evograsp.benchmarks import evolution_objects as object_sets  # a function of that name is here
 from evograsp.benchmarks.common import machine, models_hand, multidex_test_objects, portable, protocol_version
 from evograsp.console import write_json
-from evograsp.hpo.config import MODES, EvolveConfig
+from evograsp.evolution.config import EvolveConfig
 from evograsp.jsonio import dumps
 
 BENCHMARKS = (
@@ -42,7 +42,6 @@ BENCHMARKS = (
 )
 #: the paper's Fig. 3 / Fig. 6 use 6 MultiDex test objects
 EVOLUTION_OBJECTS = 6
-_D = EvolveConfig()  # the evolution benchmarks' defaults are the settings' own
 
 
 @dataclass(frozen=True)
@@ -73,39 +72,49 @@ class Sizes:
         )
 
 
+@dataclass(frozen=True)
+class _Run:
+    """What every benchmark of one invocation shares: its models, objects, sizes and evolution settings."""
+
+    models: Models
+    out: Path
+    cfg: EvolveConfig  # the evolution benchmarks' settings, with this run's rounds, grasps and held-out grasps
+    sz: Sizes
+    objs: list
+    evo_objs: list
+    hand: str
+    quick: bool
+    workers: int | None
+    protocol: str | None
+    root: Path | None
+    dexgraspnet_root: Path | None
+    seeds: list[int] | None
+    object_set: str
+
+    @property
+    def evo_kw(self) -> dict:
+        return {"workers": self.workers, "protocol": self.protocol, "seeds": self.seeds, "object_set": self.object_set}
+
+
 def run(
     models: Models,
     out: Path,
+    cfg: EvolveConfig | None = None,
     quick: bool = False,
     only: tuple[str, ...] = BENCHMARKS,
     root=None,
     dexgraspnet_root=None,
     workers: int | None = None,
     rounds: int | None = None,
-    evolution_steps: int = _D.steps,
-    evolution_seed: int = _D.seed,
-    evolution_mode: str = MODES[0],
-    evolution_target: str = _D.target,
-    evolution_reference: str = _D.reference,
-    evolution_kl: float = _D.kl,
-    evolution_pull: float = _D.pull,
-    evolution_pull_to: str = _D.pull_to,
-    evolution_depth_weight: float = _D.depth_weight,
-    evolution_anchor: float = _D.anchor,
-    evolution_depth_tether: float = _D.depth_tether,
-    evolution_lr_rule: str = _D.lr_rule,
-    evolution_lr: float = _D.lr,
-    evolution_lr_max: float = _D.lr_max,
     protocol: str | None = None,
-    evolution_eval_every: int = _D.eval_every,
     evolution_seeds: tuple[int, ...] | None = None,
     evolution_objects: str = "evaluation",
-    evolution_labels: str = _D.labels,
-    evolution_top_k: int = _D.top_k,
-    evolution_project: int = _D.project,
 ) -> dict:
-    """``evolution_seeds``: the seeds of the evolution, degraded and region benchmarks (None: the one
-    ``evolution_seed``); ``evolution_objects``: their object set
+    """Run the benchmarks ``only`` into ``out`` and assemble ``results.md``. ``cfg``: the evolution
+    benchmarks' settings (:class:`~evograsp.evolution.config.EvolveConfig`; its mode, labels, top k, … reach
+    every one of them) but for its rounds, grasps and held-out grasps, which are the run's :class:`Sizes`
+    (``rounds``: the rounds instead); ``evolution_seeds``: the seeds of the evolution, degraded and region
+    benchmarks (None: ``cfg.seed``); ``evolution_objects``: their object set
     (:data:`~evograsp.benchmarks.evolution_objects.OBJECT_SETS`; ``evaluation`` by default, ``tuning`` for
     choosing settings, ``multidex`` the six MultiDex test objects of the benchmarks before 2026-12-16)."""
     out = Path(out)
@@ -115,148 +124,159 @@ def run(
     if rounds is not None:
         sz = replace(sz, rounds=rounds)
     objs = multidex_test_objects(root, sz.objects)
-    if evolution_objects == "multidex":  # the benchmarks' set before 2026-12-16: the first MultiDex test objects
-        evo_objs = objs[: min(EVOLUTION_OBJECTS, len(objs))]
-    elif not set(only) & {"evolution", "degraded", "region"}:
-        evo_objs = []  # loaded only for the benchmarks that evolve on them
-    else:
-        evo_objs = object_sets.evolution_objects(
-            evolution_objects, root, dexgraspnet_root, limit=min(EVOLUTION_OBJECTS, sz.objects or EVOLUTION_OBJECTS)
-        )
-    seeds = list(evolution_seeds) if evolution_seeds else None
-    evo_cfg = EvolveConfig(
-        rounds=sz.rounds,
-        num=sz.grasps,
-        eval_num=sz.eval_grasps,
-        steps=evolution_steps,
-        seed=evolution_seed,
-        target=evolution_target,
-        reference=evolution_reference,
-        kl=evolution_kl,
-        pull=evolution_pull,
-        pull_to=evolution_pull_to,
-        depth_weight=evolution_depth_weight,
-        anchor=evolution_anchor,
-        depth_tether=evolution_depth_tether,
-        lr_rule=evolution_lr_rule,
-        lr=evolution_lr,
-        lr_max=evolution_lr_max,
-        eval_every=evolution_eval_every,
-        labels=evolution_labels,
-        top_k=evolution_top_k,
-        project=evolution_project,
-        mode=evolution_mode,
+    ctx = _Run(
+        models=models,
+        out=out,
+        cfg=replace(cfg or EvolveConfig(), rounds=sz.rounds, num=sz.grasps, eval_num=sz.eval_grasps),
+        sz=sz,
+        objs=objs,
+        evo_objs=_evolution_objects(evolution_objects, objs, only, root, dexgraspnet_root, sz),
+        hand=hand,
+        quick=quick,
+        workers=workers,
+        protocol=protocol,
+        root=root,
+        dexgraspnet_root=dexgraspnet_root,
+        seeds=list(evolution_seeds) if evolution_seeds else None,
+        object_set=evolution_objects,
     )
-    evo_kw = {"seeds": seeds, "object_set": evolution_objects}
     done, timings = {}, {}
     for name in only:
         t0 = time.perf_counter()
-        if name in ("table1", "pipelines"):  # the teacher beside the consistency model, the same arguments
-            run = generation.table1 if name == "table1" else pipelines.pipelines
-            done[name] = run(
-                models.teacher,
-                models.cm,
-                objs,
-                out,
-                sz.grasps,
-                workers=workers,
-                teacher_steps=sz.teacher_steps,
-                protocol=protocol,
-            )
-        elif name == "table2" and models.cm_plain:
-            done[name] = generation.table2(
-                models.cm_plain, models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol
-            )
-        elif name == "steps":
-            done[name] = generation.steps_curve(models.cm, objs, out, sz.grasps, workers=workers, protocol=protocol)
-        elif name == "evolution":
-            done[name] = evolution_curve.evolution_curve(
-                models.cm, evo_objs, out, evo_cfg, workers=workers, protocol=protocol, **evo_kw
-            )
-        elif name == "degraded" and models.cm_degraded:
-            done[name] = evolution_curve.evolution_curve(
-                models.cm_degraded,
-                evo_objs,
-                out,
-                evo_cfg,
-                name="degraded",
-                workers=workers,
-                protocol=protocol,
-                **evo_kw,
-            )
-            # the original model's curve: this run's, a finished one of the same configuration in out, or run now
-            base = (
-                done.get("evolution")
-                or evolution_curve.stored_curve(out, "evolution", evo_cfg, evo_objs, protocol, seeds, hand)
-                or evolution_curve.evolution_curve(
-                    models.cm,
-                    evo_objs,
-                    out,
-                    evo_cfg,
-                    workers=workers,
-                    protocol=protocol,
-                    **evo_kw,
-                )
-            )
-            done[name] = degraded.compare_degraded(done[name], base, out)
-        elif name == "region":
-            done[name] = region.region_benchmark(
-                models.cm,
-                evo_objs[:2] if not quick else evo_objs[:1],
-                out,
-                evo_cfg,
-                workers=workers,
-                protocol=protocol,
-                seeds=seeds,
-            )
-        elif name == "hyper":
-            base = replace(evo_cfg, rounds=sz.hyper_rounds)
-            done[name] = hyper.hyperparameter_table(
-                models.cm,
-                hyper_objects(objs, sz.hyper_objects, done, out),
-                out,
-                base,
-                workers=workers,
-                protocol=protocol,
-            )
-        elif name == "round_timing":
-            done[name] = round_timing.round_timing(models.cm, objs[0], out, protocol=protocol)
-        elif name == "cross_dataset" and dexgraspnet_root:
-            done[name] = generation.cross_dataset(
-                models.cm, dexgraspnet_root, out, sz.grasps, workers=workers, protocol=protocol
-            )
-        elif name == "generalization":
-            done[name] = generalization.generalization(
-                models.cm,
-                models.teacher,
-                out,
-                sz.grasps,
-                workers=workers,
-                heldout=3 if quick else generalization.HELDOUT_PROCEDURAL,
-                multidex=sz.objects,
-                root=root,
-                dexgraspnet_root=dexgraspnet_root,
-                protocol=protocol,
-                teacher_timed=1 if quick else generalization.TEACHER_TIMED,
-            )
+        result = _RUNNERS[name](ctx, done)
+        if result is not None:  # None: its model or data is missing
+            done[name] = result
         timings[name] = time.perf_counter() - t0
+    return _summarise(ctx, done, timings)
+
+
+def _evolution_objects(object_set: str, objs: list, only, root, dexgraspnet_root, sz: Sizes) -> list:
+    """The objects of the benchmarks that evolve (evolution, degraded, region): ``object_set``'s."""
+    if object_set == "multidex":  # the benchmarks' set before 2026-12-16: the first MultiDex test objects
+        return objs[: min(EVOLUTION_OBJECTS, len(objs))]
+    if not set(only) & {"evolution", "degraded", "region"}:
+        return []  # loaded only for the benchmarks that evolve on them
+    limit = min(EVOLUTION_OBJECTS, sz.objects or EVOLUTION_OBJECTS)
+    return object_sets.evolution_objects(object_set, root, dexgraspnet_root, limit=limit)
+
+
+def _summarise(ctx: _Run, done: dict, timings: dict) -> dict:
+    """summary.json, a line of runs.jsonl, and results.md of every benchmark in the folder."""
     summary = {
-        "protocol": protocol_version(protocol),
-        "hand": hand,
-        "quick": quick,
-        "sizes": sz.__dict__,
-        "models": portable(models.__dict__),
+        "protocol": protocol_version(ctx.protocol),
+        "hand": ctx.hand,
+        "quick": ctx.quick,
+        "sizes": ctx.sz.__dict__,
+        "models": portable(ctx.models.__dict__),
         "benchmarks": list(done),
         "seconds": timings,
         "machine": machine(),
     }
-    runs = out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
+    runs = ctx.out / "runs.jsonl"  # one line per invocation: which benchmarks, how long, on what
     with runs.open("a") as f:
         f.write(dumps(summary) + "\n")
-    write_json(out / "summary.json", summary)
+    write_json(ctx.out / "summary.json", summary)
     # results.md gathers every benchmark present in the folder, so ``--only`` runs add up
-    assemble(out, list(BENCHMARKS))
+    assemble(ctx.out, list(BENCHMARKS))
     return summary
+
+
+# one function a benchmark: (the run, the results so far) → its result, None when its model or data is missing
+
+
+def _table1(c: _Run, done: dict) -> dict:
+    m, sz = c.models, c.sz
+    kw = {"workers": c.workers, "teacher_steps": sz.teacher_steps, "protocol": c.protocol}
+    return generation.table1(m.teacher, m.cm, c.objs, c.out, sz.grasps, **kw)
+
+
+def _pipelines(c: _Run, done: dict) -> dict:
+    m, sz = c.models, c.sz
+    kw = {"workers": c.workers, "teacher_steps": sz.teacher_steps, "protocol": c.protocol}
+    return pipelines.pipelines(m.teacher, m.cm, c.objs, c.out, sz.grasps, **kw)
+
+
+def _table2(c: _Run, done: dict) -> dict | None:
+    if not c.models.cm_plain:
+        return None
+    kw = {"workers": c.workers, "protocol": c.protocol}
+    return generation.table2(c.models.cm_plain, c.models.cm, c.objs, c.out, c.sz.grasps, **kw)
+
+
+def _steps(c: _Run, done: dict) -> dict:
+    return generation.steps_curve(c.models.cm, c.objs, c.out, c.sz.grasps, workers=c.workers, protocol=c.protocol)
+
+
+def _evolution(c: _Run, done: dict) -> dict:
+    return evolution_curve.evolution_curve(c.models.cm, c.evo_objs, c.out, c.cfg, **c.evo_kw)
+
+
+def _degraded(c: _Run, done: dict) -> dict | None:
+    if not c.models.cm_degraded:
+        return None
+    curve = evolution_curve.evolution_curve(c.models.cm_degraded, c.evo_objs, c.out, c.cfg, name="degraded", **c.evo_kw)
+    # the original model's curve: this run's, a finished one of the same configuration in out, or run now
+    base = (
+        done.get("evolution")
+        or evolution_curve.stored_curve(c.out, "evolution", c.cfg, c.evo_objs, c.protocol, c.seeds, c.hand)
+        or _evolution(c, done)
+    )
+    return degraded.compare_degraded(curve, base, c.out)
+
+
+def _region(c: _Run, done: dict) -> dict:
+    objs = c.evo_objs[:2] if not c.quick else c.evo_objs[:1]
+    kw = {"workers": c.workers, "protocol": c.protocol, "seeds": c.seeds}
+    return region.region_benchmark(c.models.cm, objs, c.out, c.cfg, **kw)
+
+
+def _hyper(c: _Run, done: dict) -> dict:
+    objs = hyper_objects(c.objs, c.sz.hyper_objects, done, c.out)
+    base = replace(c.cfg, rounds=c.sz.hyper_rounds)
+    return hyper.hyperparameter_table(c.models.cm, objs, c.out, base, workers=c.workers, protocol=c.protocol)
+
+
+def _round_timing(c: _Run, done: dict) -> dict:
+    return round_timing.round_timing(c.models.cm, c.objs[0], c.out, protocol=c.protocol)
+
+
+def _cross_dataset(c: _Run, done: dict) -> dict | None:
+    if not c.dexgraspnet_root:
+        return None
+    kw = {"workers": c.workers, "protocol": c.protocol}
+    return generation.cross_dataset(c.models.cm, c.dexgraspnet_root, c.out, c.sz.grasps, **kw)
+
+
+def _generalization(c: _Run, done: dict) -> dict:
+    return generalization.generalization(
+        c.models.cm,
+        c.models.teacher,
+        c.out,
+        c.sz.grasps,
+        workers=c.workers,
+        heldout=3 if c.quick else generalization.HELDOUT_PROCEDURAL,
+        multidex=c.sz.objects,
+        root=c.root,
+        dexgraspnet_root=c.dexgraspnet_root,
+        protocol=c.protocol,
+        teacher_timed=1 if c.quick else generalization.TEACHER_TIMED,
+    )
+
+
+_RUNNERS = {
+    "table1": _table1,
+    "pipelines": _pipelines,
+    "table2": _table2,
+    "steps": _steps,
+    "evolution": _evolution,
+    "degraded": _degraded,
+    "region": _region,
+    "hyper": _hyper,
+    "round_timing": _round_timing,
+    "cross_dataset": _cross_dataset,
+    "generalization": _generalization,
+}
+assert tuple(_RUNNERS) == BENCHMARKS
 
 
 def hyper_objects(objs: list, n: int, done: dict, out: Path) -> list:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from evograsp.hpo.config import MAX_SEED
+from evograsp.evolution.config import MAX_SEED
 
 
 def register(app: typer.Typer) -> None:

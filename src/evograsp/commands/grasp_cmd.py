@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
+from evograsp.evolution.config import MAX_SEED
 from evograsp.hand.registry import DEFAULT_HAND, HAND_NAMES
-from evograsp.hpo.config import MAX_SEED
 from evograsp.sampling.defaults import SAMPLING
 
 _S = SAMPLING  # the option defaults are the library's own (GraspSampler(model), the demo)

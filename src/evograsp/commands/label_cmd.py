@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from evograsp.commands.serving import PORTS, check_address
-from evograsp.hpo.config import EvolveConfig
+from evograsp.evolution.config import EvolveConfig
 
 _D = EvolveConfig()  # the option defaults are the settings' own
 
@@ -41,8 +41,8 @@ def build_session(
     ``hand`` is refused before anything is written."""
     from evograsp.app import LabelSession
     from evograsp.errors import InputError
+    from evograsp.evolution.hands import check_hand, hand_model
     from evograsp.hand import get_hand
-    from evograsp.hpo.hands import check_hand, hand_model
     from evograsp.objects import load_object
     from evograsp.paths import check_writable
     from evograsp.store import Store

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from evograsp.hpo.config import MAX_SEED
+from evograsp.evolution.config import MAX_SEED
 from evograsp.training.config import DISTILL_PHYSICS_SCALE, PRESETS
 
 TEACHER, DISTILL = PRESETS["teacher"], PRESETS["distill"]

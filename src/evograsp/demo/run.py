@@ -69,9 +69,9 @@ def _judge(obj, poses, workers, hand: str = DEFAULT_HAND):
 def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), cm_path=None, teacher_path=None) -> Path:
     """The demo for ``cfg.hand``: its shipped models unless ``cm_path`` / ``teacher_path`` are given
     (refused, before anything is written, when they make another hand's grasps)."""
+    from evograsp.evolution import EvolveConfig, Evolver, SimPreference, sim_evaluator
+    from evograsp.evolution.hands import hand_model
     from evograsp.hand import load_hand
-    from evograsp.hpo import EvolveConfig, Evolver, SimPreference, sim_evaluator
-    from evograsp.hpo.hands import hand_model
 
     cm_path = hand_model(cm_path, cfg.hand, "consistency", "the consistency model")
     teacher_path = hand_model(teacher_path, cfg.hand, "teacher", "the teacher")

@@ -3,7 +3,7 @@
 :data:`SAMPLING` is what every user of the generator gets unless it says otherwise:
 ``GraspSampler(model).sample(obj, n)`` in Python, ``evograsp grasp`` (its option defaults are read from
 it), the demo and the held-out evaluation's settings that evolution does not fix itself
-(:meth:`evograsp.hpo.config.EvolveConfig.eval_sampling`). :meth:`SamplingConfig.raw` is the network's own
+(:meth:`evograsp.evolution.config.EvolveConfig.eval_sampling`). :meth:`SamplingConfig.raw` is the network's own
 output (no projection, no over-sampling): what evolution's training rounds sample, and the speed
 reference of the benchmarks.
 """

@@ -91,7 +91,7 @@ class GraspSampler:
     :meth:`sample`), then the post-processing — the projection out of the object and best-of-k
     over-sampling. ``settings`` override single fields of it (``GraspSampler(model, oversample=1)``).
     :meth:`raw` is the network's own output, without post-processing (the benchmarks' raw rows). Evolution
-    builds its samplers from its own settings (:meth:`~evograsp.hpo.config.EvolveConfig.round_sampling`):
+    builds its samplers from its own settings (:meth:`~evograsp.evolution.config.EvolveConfig.round_sampling`):
     its training rounds never over-sample, since HPO scores the sampled transitions x_{n−1} | x_n and a
     sample selected by its outcome is not one of them.
 

@@ -600,7 +600,7 @@ class Store:
     # ---- a batch as stored -----------------------------------------------------------------------
     def stored_batch(self, batch_id: int, sources: tuple[str, ...] = ("human",)) -> StoredBatch:
         """Everything the store holds of batch ``batch_id``: its sample, its resolved labels and, when every
-        grasp has one, its sim verdicts (:func:`evograsp.hpo.human.training_batch` turns it into what
+        grasp has one, its sim verdicts (:func:`evograsp.evolution.human.training_batch` turns it into what
         ``Evolver.learn`` takes)."""
         info = self.batch(batch_id)
         n, k, dim = info.num, info.steps, info.pose_dim

@@ -7,7 +7,7 @@
   paper's camera-lens example) on top of a base source: grasps touching the region are never preferred.
 * :class:`CallablePreference` — any user function ``(obj, poses) -> labels``.
 * Human labels come from the labelling store (:mod:`evograsp.store`) through
-  :class:`~evograsp.hpo.human.StoredPreference`.
+  :class:`~evograsp.evolution.human.StoredPreference`.
 
 :func:`parse_preference` turns the command line's ``--preference`` into one of them.
 """
@@ -24,10 +24,10 @@ import numpy as np
 import torch
 
 from evograsp.errors import InputError
+from evograsp.evolution.config import LABEL_RULES
+from evograsp.evolution.hands import bind_hand, bound
+from evograsp.evolution.labels import NOT_PREFERRED, PREFERRED, UNLABELLED, Labels
 from evograsp.hand import DEFAULT_HAND, HandDescription, HandModel, get_hand, load_hand
-from evograsp.hpo.config import LABEL_RULES
-from evograsp.hpo.hands import bind_hand, bound
-from evograsp.hpo.labels import NOT_PREFERRED, PREFERRED, UNLABELLED, Labels
 from evograsp.objects import GraspObject
 from evograsp.physics.terms import CONTACT_TOLERANCE
 
@@ -55,7 +55,7 @@ DRIFT_WEIGHT = 0.25
 
 def checked_depth_weight(depth_weight: float | None) -> float:
     """The graded score's depth weight: ``EvolveConfig.depth_weight`` for None, refused below 0."""
-    from evograsp.hpo.config import EvolveConfig
+    from evograsp.evolution.config import EvolveConfig
 
     depth_weight = EvolveConfig.depth_weight if depth_weight is None else depth_weight
     if not depth_weight >= 0:
@@ -122,7 +122,7 @@ def graded_preferred(
 class SimPreference:
     """Labels from the MuJoCo shake test (the default protocol unless given).
 
-    ``top_k`` and ``rule`` default to :class:`~evograsp.hpo.config.EvolveConfig`'s (graded, 8).
+    ``top_k`` and ``rule`` default to :class:`~evograsp.evolution.config.EvolveConfig`'s (graded, 8).
     ``rule="top-k"`` (the anchor): the ≤ k successful grasps with the lowest penetration are preferred,
     the rest not (``rest``). ``rule="graded"``: the successful grasps are ranked by
     :func:`graded_scores` (how still they hold the object, the drifts, then depth — never rewarded),
@@ -130,7 +130,7 @@ class SimPreference:
     left out (:func:`graded_preferred`). Either way ``info["score"]`` carries the graded score.
 
     ``hand``: whose grasps it judges (a registry name). None: the model's, bound by the
-    :class:`~evograsp.hpo.evolve.Evolver` that asks it (:meth:`for_hand`); used alone, the default hand.
+    :class:`~evograsp.evolution.evolve.Evolver` that asks it (:meth:`for_hand`); used alone, the default hand.
     """
 
     name = "sim"
@@ -146,7 +146,7 @@ class SimPreference:
         table=None,
         hand: str | HandDescription | None = None,
     ):
-        from evograsp.hpo.config import EvolveConfig
+        from evograsp.evolution.config import EvolveConfig
         from evograsp.sim import get_protocol, tabletop_protocol
 
         # the rule and k default to the evolution's settings, so every caller labels the same way
@@ -203,16 +203,33 @@ class SimPreference:
 
 @dataclass(frozen=True)
 class Region:
-    """A sphere (centre, radius) or an axis-aligned box (lo, hi) in the object frame, metres."""
+    """A sphere (``centre``, ``radius``) or an axis-aligned box (corners ``lo``, ``hi``) in the object frame,
+    metres: :meth:`sphere` and :meth:`box` make them."""
 
     kind: str
-    a: tuple[float, float, float]
-    b: tuple[float, float, float] | float
+    centre: tuple[float, float, float] | None = None
+    radius: float | None = None
+    lo: tuple[float, float, float] | None = None
+    hi: tuple[float, float, float] | None = None
+
+    def __post_init__(self):
+        sphere = self.centre is not None and self.radius is not None and self.lo is None and self.hi is None
+        box = self.lo is not None and self.hi is not None and self.centre is None and self.radius is None
+        if not ((self.kind == "sphere" and sphere) or (self.kind == "box" and box)):
+            raise InputError("a region is a sphere (centre, radius) or a box (lo, hi)")
+
+    @staticmethod
+    def sphere(centre, radius: float) -> Region:
+        return Region("sphere", centre=tuple(float(x) for x in centre), radius=float(radius))
+
+    @staticmethod
+    def box(lo, hi) -> Region:
+        return Region("box", lo=tuple(float(x) for x in lo), hi=tuple(float(x) for x in hi))
 
     def contains(self, p: torch.Tensor) -> torch.Tensor:
         if self.kind == "sphere":
-            return (p - torch.tensor(self.a, dtype=p.dtype)).norm(dim=-1) <= float(self.b)
-        lo, hi = torch.tensor(self.a, dtype=p.dtype), torch.tensor(self.b, dtype=p.dtype)
+            return (p - torch.tensor(self.centre, dtype=p.dtype)).norm(dim=-1) <= float(self.radius)
+        lo, hi = torch.tensor(self.lo, dtype=p.dtype), torch.tensor(self.hi, dtype=p.dtype)
         return ((p >= lo) & (p <= hi)).all(-1)
 
     @staticmethod
@@ -226,9 +243,9 @@ class Region:
         if not all(math.isfinite(x) for x in v):
             raise InputError(f"region '{spec}': every coordinate and the radius must be finite numbers (metres)")
         if kind == "sphere" and len(v) == 4 and v[3] > 0:
-            return Region("sphere", tuple(v[:3]), v[3])
+            return Region.sphere(v[:3], v[3])
         if kind == "box" and len(v) == 6 and all(v[i] < v[i + 3] for i in range(3)):
-            return Region("box", tuple(v[:3]), tuple(v[3:]))
+            return Region.box(v[:3], v[3:])
         raise InputError(f"region '{spec}': use sphere:x,y,z,r or box:x0,y0,z0,x1,y1,z1 (metres, object frame)")
 
 
@@ -332,7 +349,7 @@ def parse_preference(
     """The source ``spec`` names: ``sim`` (the shake test's top ``top_k``), ``region:…`` (no contact
     within a region, then the shake test) or ``human`` (the labelled batches of the store at ``store``).
     ``table`` (a :class:`~evograsp.data.table.Table`): the shake test runs on it (its tabletop protocol).
-    Whose grasps it judges is the model's: the :class:`~evograsp.hpo.evolve.Evolver` binds it."""
+    Whose grasps it judges is the model's: the :class:`~evograsp.evolution.evolve.Evolver` binds it."""
     if store is not None and spec != "human":
         raise InputError(f"--store (a labelling store) is read with --preference human only, not with '{spec}'")
     if spec == "sim":
@@ -343,7 +360,7 @@ def parse_preference(
     if spec == "human":
         if store is None:
             raise InputError("--preference human reads labels from a labelling store: pass --store DB")
-        from evograsp.hpo.human import StoredPreference
+        from evograsp.evolution.human import StoredPreference
 
         return StoredPreference(store)
     raise InputError(f"unknown preference '{spec}' ({PREFERENCE_SPECS})")

@@ -1,6 +1,6 @@
 """The hand an evolution works on: its model's (``ModelConfig.hand``), never a constant.
 
-The :class:`~evograsp.hpo.evolve.Evolver` reads the hand from its base model's folder and binds to it every
+The :class:`~evograsp.evolution.evolve.Evolver` reads the hand from its base model's folder and binds to it every
 part that judges or measures grasps (:func:`bind_hand`): the shake-test labels, a region's contact test, the
 held-out evaluator and the labelling store each take the hand they are bound to (or refuse, in one line,
 when they were made for another). The commands pick a hand's model with :func:`hand_model`: the hand's

@@ -8,11 +8,11 @@ from collections.abc import Callable
 
 import torch
 
-from evograsp.hpo.batch import Batch
-from evograsp.hpo.config import EvolveConfig
-from evograsp.hpo.lora import AdaptedModel
-from evograsp.hpo.loss import diffusion_dpo_loss, hpo_loss
-from evograsp.hpo.scoring import (
+from evograsp.evolution.batch import Batch
+from evograsp.evolution.config import EvolveConfig
+from evograsp.evolution.lora import AdaptedModel
+from evograsp.evolution.loss import diffusion_dpo_loss, hpo_loss
+from evograsp.evolution.scoring import (
     Estimate,
     pull_distance,
     pull_targets,
@@ -21,7 +21,7 @@ from evograsp.hpo.scoring import (
 )
 
 #: (model-space estimates (N, D), their objects' indices (N,)) → each one's depth in the object, mm (N,),
-#: differentiable in the estimates (see :meth:`evograsp.hpo.evolve.Evolver.depth_measure`)
+#: differentiable in the estimates (see :meth:`evograsp.evolution.evolve.Evolver.depth_measure`)
 DepthFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 

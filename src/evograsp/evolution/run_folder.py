@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from evograsp.errors import InputError
-from evograsp.hpo.batch import Batch
+from evograsp.evolution.batch import Batch
 from evograsp.jsonio import append_jsonl, dumps, read_json, read_jsonl
 from evograsp.paths import atomic_write_text
 from evograsp.resumable import ResumableFolder

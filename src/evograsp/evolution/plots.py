@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evograsp.hpo.run_folder import read_log
+from evograsp.evolution.run_folder import read_log
 from evograsp.plotting import pyplot, save_figure
 
 

@@ -1,11 +1,11 @@
 """The evolve loop: rounds of sample K-step trajectories → label → N_ft finetuning passes over the steps.
 
 :class:`Evolver` runs the rounds of one adapter and keeps its run folder
-(:class:`~evograsp.hpo.run_folder.RunFolder`: settings, ``evolve.jsonl``, one folder per finished round,
+(:class:`~evograsp.evolution.run_folder.RunFolder`: settings, ``evolve.jsonl``, one folder per finished round,
 so a killed run resumes at the next round). The pieces it strings together live beside it: labelling
-(:mod:`evograsp.hpo.sources`), learning (:mod:`evograsp.hpo.finetune`), the held-out evaluation
-(:mod:`evograsp.hpo.evaluation`) and the plot (:mod:`evograsp.hpo.plots`); every seed comes from
-:mod:`evograsp.hpo.seeds`. Several objects or run folders at once: :mod:`evograsp.hpo.runs`.
+(:mod:`evograsp.evolution.feedback`), learning (:mod:`evograsp.evolution.finetune`), the held-out evaluation
+(:mod:`evograsp.evolution.evaluation`) and the plot (:mod:`evograsp.evolution.plots`); every seed comes from
+:mod:`evograsp.evolution.seeds`. Several objects or run folders at once: :mod:`evograsp.evolution.runs`.
 """
 
 from __future__ import annotations
@@ -21,18 +21,18 @@ from evograsp.console import progress
 from evograsp.data.safe_torch import load_pt
 from evograsp.data.table import Table
 from evograsp.errors import InputError
+from evograsp.evolution.batch import Batch
+from evograsp.evolution.config import EvolveConfig
+from evograsp.evolution.evaluation import Evaluator, held_out, sim_evaluator
+from evograsp.evolution.feedback import BatchSource, LabelledBatch, PreferenceSource, label_sample
+from evograsp.evolution.finetune import DepthFn, adapt_lr, finetune
+from evograsp.evolution.hands import bind_hand, model_hand
+from evograsp.evolution.lora import AdaptedModel, load_adapter
+from evograsp.evolution.plots import plot_run_log
+from evograsp.evolution.preferences import Labels
+from evograsp.evolution.run_folder import RunFolder, read_log
+from evograsp.evolution.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
 from evograsp.hand import get_hand
-from evograsp.hpo.batch import Batch
-from evograsp.hpo.config import EvolveConfig
-from evograsp.hpo.evaluation import Evaluator, held_out, sim_evaluator
-from evograsp.hpo.finetune import DepthFn, adapt_lr, finetune
-from evograsp.hpo.hands import bind_hand, model_hand
-from evograsp.hpo.lora import AdaptedModel, load_adapter
-from evograsp.hpo.plots import plot_run_log
-from evograsp.hpo.preferences import Labels
-from evograsp.hpo.run_folder import RunFolder, read_log
-from evograsp.hpo.seeds import HELD_OUT_SEED, Draw, held_out_seed, seed_for
-from evograsp.hpo.sources import BatchSource, LabelledBatch, PreferenceSource, label_sample
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
@@ -51,8 +51,8 @@ def _adapter_state(model: AdaptedModel) -> dict:
 
 def table_of(cfg: EvolveConfig) -> Table | None:
     """The table ``cfg`` puts under every object (``cfg.table``, at ``cfg.table_height``), or None: what a
-    run's sim labels and held-out evaluation are judged on (:func:`~evograsp.hpo.preferences.parse_preference`,
-    :func:`~evograsp.hpo.evaluation.sim_evaluator`)."""
+    run's sim labels and held-out evaluation are judged on (:func:`~evograsp.evolution.preferences.parse_preference`,
+    :func:`~evograsp.evolution.evaluation.sim_evaluator`)."""
     return Table(cfg.table_height) if cfg.table else None
 
 
@@ -66,13 +66,13 @@ def table_heights(cfg: EvolveConfig, objects: list[GraspObject]) -> list[float] 
 class Evolver:
     """Evolves one adapter on a list of objects (one object = per-object mode).
 
-    ``source`` labels each round's sample (a :class:`~evograsp.hpo.sources.PreferenceSource`), or is the
+    ``source`` labels each round's sample (a :class:`~evograsp.evolution.feedback.PreferenceSource`), or is the
     label store whose labelled batches :meth:`learn_from` learns (a
-    :class:`~evograsp.hpo.sources.BatchSource`), or None when the caller labels (the labelling app).
+    :class:`~evograsp.evolution.feedback.BatchSource`), or None when the caller labels (the labelling app).
     ``evaluator`` judges each round's held-out sample (None: no held-out evaluation).
 
     The hand is the base model's (:attr:`hand`, recorded with the run's settings): the source and the
-    evaluator are bound to it (:func:`~evograsp.hpo.hands.bind_hand`; one made for another hand is refused
+    evaluator are bound to it (:func:`~evograsp.evolution.hands.bind_hand`; one made for another hand is refused
     before anything is written), and the samplers, the depth measure and the judge all use it.
     """
 
@@ -96,7 +96,7 @@ class Evolver:
         self.evaluator = bind_hand(evaluator, self.hand)
         #: each object's table height (m; ``cfg.table``), checked before anything is written; None: no table
         self.table_heights = table_heights(cfg, objects)
-        self.state = {"round": 0, "lr": cfg.lr, "prev_success": None}
+        self.state = {"round": 0, "lr": cfg.lr, "prev_goal": None}
         if self.out.is_dir():  # another process's run is refused before anything here is read or written
             self.folder.lock()
         # before anything is written: a folder holding other settings (a run, or a labelling session
@@ -256,12 +256,14 @@ class Evolver:
         record["time_eval_s"] = time.perf_counter() - t2
         # the adaptive learning rate follows the source's goal (its success rate unless it sets one)
         # after a collapse the lowered lr stands and the collapsed rate is not the next round's yardstick
-        prev, first, lr = self.state["prev_success"], self.state.get("first_goal"), self.state["lr"]
+        # "prev_success": the key a run written before the rename holds the same rate under
+        prev = self.state.get("prev_goal", self.state.get("prev_success"))
+        first, lr = self.state.get("first_goal"), self.state["lr"]
         scale = self.state.get("lr_scale", 1.0)
         self.state = {
             "round": r,
             "lr": lr if collapse else adapt_lr(lr, goal, prev, self.cfg, len(labels.labels), scale),
-            "prev_success": prev if collapse or goal is None else goal,
+            "prev_goal": prev if collapse or goal is None else goal,
             "first_goal": goal if first is None else first,
             "lr_scale": scale,
         }

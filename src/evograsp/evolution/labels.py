@@ -1,6 +1,6 @@
 """What a preference source gives a batch: its labels, and where the source knows them each grasp's
 success and goal. A module of its own, with no torch work and no evograsp import, so that the sources,
-the loop and the store's adapter (:mod:`evograsp.hpo.human`) all read it without reading each other."""
+the loop and the store's adapter (:mod:`evograsp.evolution.human`) all read it without reading each other."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 A human labels whole sampled batches (in ``evograsp label``), so the store is a source of labelled
 batches rather than a function of fresh poses: :class:`StoredPreference` yields the labelled batches not
-yet used (a :class:`~evograsp.hpo.sources.BatchSource`), :func:`training_batch` turns a stored batch
+yet used (a :class:`~evograsp.evolution.feedback.BatchSource`), :func:`training_batch` turns a stored batch
 into what ``Evolver.learn`` takes, and :func:`learn_batch` learns one chosen batch (the labelling app).
 This is the adapter between the store, which holds plain records and knows nothing of learning, and
 the loop.
@@ -20,15 +20,15 @@ from pathlib import Path
 
 import torch
 
-from evograsp.hpo.labels import Labels
-from evograsp.hpo.lora import weights_digest
-from evograsp.hpo.run_folder import round_path
-from evograsp.hpo.sources import LabelledBatch
+from evograsp.evolution.feedback import LabelledBatch
+from evograsp.evolution.labels import Labels
+from evograsp.evolution.lora import weights_digest
+from evograsp.evolution.run_folder import round_path
 from evograsp.objects import GraspObject
 from evograsp.sampling import SampleResult
 from evograsp.store.db import BatchInfo, Store, StoreError
 
-#: where :class:`~evograsp.hpo.Evolver` saves round ``r`` of the run in ``run_dir``
+#: where :class:`~evograsp.evolution.Evolver` saves round ``r`` of the run in ``run_dir``
 round_dir = round_path
 
 

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from evograsp.console import progress
-from evograsp.hpo.config import EvolveConfig
-from evograsp.hpo.evaluation import Evaluator
-from evograsp.hpo.evolve import Evolver
-from evograsp.hpo.sources import BatchSource, PreferenceSource
+from evograsp.evolution.config import EvolveConfig
+from evograsp.evolution.evaluation import Evaluator
+from evograsp.evolution.evolve import Evolver
+from evograsp.evolution.feedback import BatchSource, PreferenceSource
 from evograsp.objects import GraspObject
 
 #: the run folder of the one adapter of a dataset-mode run, with ``nested``
@@ -46,8 +46,8 @@ class RunResult:
 
 
 def plan_runs(objects: Sequence[GraspObject], mode: str, out: str | Path, nested: bool = False) -> list[RunPlan]:
-    """The runs that evolve ``objects`` in ``mode`` (one of :data:`~evograsp.hpo.config.MODES`,
-    checked by :class:`~evograsp.hpo.config.EvolveConfig`)."""
+    """The runs that evolve ``objects`` in ``mode`` (one of :data:`~evograsp.evolution.config.MODES`,
+    checked by :class:`~evograsp.evolution.config.EvolveConfig`)."""
     out = Path(out)
     per_object = mode == "per-object"
     groups = [(o,) for o in objects] if per_object else [tuple(objects)]

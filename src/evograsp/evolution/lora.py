@@ -17,7 +17,7 @@ import torch
 from peft import LoraConfig, PeftModel, get_peft_model
 
 from evograsp.errors import InputError
-from evograsp.hpo.config import LoraSettings
+from evograsp.evolution.config import LoraSettings
 from evograsp.jsonio import dumps
 from evograsp.models import GraspModel
 from evograsp.models.grasp_model import WEIGHTS_NAME

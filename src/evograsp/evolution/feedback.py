@@ -1,9 +1,9 @@
 """What an evolution run learns from, as types: a preference source labels fresh samples; a batch
 source (the labelling store) brings batches labelled elsewhere, one :class:`LabelledBatch` per round.
 
-The concrete sources are in :mod:`evograsp.hpo.preferences` (sim, region, any function) and
-:mod:`evograsp.hpo.human` (human labels from the store); these protocols are what the loop
-(:class:`~evograsp.hpo.evolve.Evolver`) relies on. A source never drives the loop: the loop asks it.
+The concrete sources are in :mod:`evograsp.evolution.preferences` (sim, region, any function) and
+:mod:`evograsp.evolution.human` (human labels from the store); these protocols are what the loop
+(:class:`~evograsp.evolution.evolve.Evolver`) relies on. A source never drives the loop: the loop asks it.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import torch
 
-from evograsp.hpo.labels import Labels
+from evograsp.evolution.labels import Labels
 from evograsp.objects import GraspObject
 from evograsp.sampling import SampleResult
 
@@ -27,7 +27,7 @@ def _nothing(*args) -> None:
 @dataclass
 class LabelledBatch:
     """One round's worth of labels from a batch source: the ``sample`` and its ``labels`` as
-    :meth:`~evograsp.hpo.evolve.Evolver.learn` takes them, ``tags`` for the round's record (where the batch
+    :meth:`~evograsp.evolution.evolve.Evolver.learn` takes them, ``tags`` for the round's record (where the batch
     came from), and what the source is told afterwards: ``learnt(round, record)`` once the round is saved,
     ``failed()`` if it was not."""
 

@@ -8,7 +8,7 @@ from typing import Protocol
 
 import torch
 
-from evograsp.hpo.hands import bound
+from evograsp.evolution.hands import bound
 from evograsp.objects import GraspObject
 from evograsp.sampling import GraspSampler
 
@@ -83,7 +83,7 @@ class SimEvaluator:
 
 
 def sim_evaluator(protocol=None, workers: int | None = None, table=None, hand=None) -> SimEvaluator:
-    """Held-out evaluator for :class:`~evograsp.hpo.evolve.Evolver`: the shake test's Suc.6 and Suc.1
+    """Held-out evaluator for :class:`~evograsp.evolution.evolve.Evolver`: the shake test's Suc.6 and Suc.1
     verdicts and Pen. (mm), under ``protocol`` (default: the current one); on ``table`` (a
     :class:`~evograsp.data.table.Table`) its tabletop variant (v3 → v3-table). ``hand``: whose grasps it
     judges (None: the model's, bound by the Evolver)."""

@@ -1,5 +1,6 @@
-"""The evolve loop's settings, with no torch import: the command line reads its option defaults here
-(``EvolveConfig()``), so that ``evograsp --help`` stays fast and the defaults are written once."""
+"""The evolve loop's settings, with no torch import: the command line's options are generated from them
+(each field's default, type and ``metadata["help"]``: :mod:`evograsp.commands.options`), so that
+``evograsp --help`` stays fast and each setting is written once."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from evograsp.errors import InputError
 from evograsp.sampling.defaults import SAMPLING, SamplingConfig
 
 #: what each scored step's Gaussian is evaluated at: the step's next sample x_{n-1} (the paper's HPO), or the
-#: trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0) — see :func:`evograsp.hpo.scoring.transition_terms`
+#: trajectory's final grasp x_0 noised as the step would (√ᾱ_s x_0): see
+#: :func:`evograsp.evolution.scoring.transition_terms`
 TARGETS = ("next", "endpoint")
 #: which policy the log-ratios are taken against: the base network (adapter disabled, the paper's), or
 #: the policy as it was at the start of the round ("previous": the trust region moves with the policy)
@@ -31,7 +33,7 @@ class LoraSettings:
 
 
 #: how the shake test's outcomes become labels (``EvolveConfig.labels``; kept in step with
-#: :data:`evograsp.hpo.preferences.LABEL_RULES`, which this module cannot import without torch)
+#: :data:`evograsp.evolution.preferences.LABEL_RULES`, which this module cannot import without torch)
 LABEL_RULES = ("top-k", "graded")
 #: one adapter per object, or one adapter on all the objects together
 MODES = ("per-object", "dataset")
@@ -47,15 +49,25 @@ class EvolveConfig:
     :class:`~evograsp.errors.InputError` (one line, exit 2 on the command line) before anything is written."""
 
     #: rounds after round 0 (the starting model's held-out evaluation); 0 evaluates the starting model only
-    rounds: int = 10
-    steps: int = 4
-    num: int = 32
-    beta: float = 1.0
-    n_ft: int = 3
+    rounds: int = field(
+        default=10,
+        metadata={
+            "help": (
+                "rounds after round 0 (the starting model's held-out evaluation; 0: that alone); with human labels: "
+                "at most this many labelled batches"
+            )
+        },
+    )
+    steps: int = field(default=4, metadata={"help": "K sampling steps (≥ 2)"})
+    num: int = field(default=32, metadata={"help": "grasps sampled per object per round"})
+    beta: float = field(
+        default=1.0, metadata={"help": "β of the preference loss: the scale of the log-ratios to the reference"}
+    )
+    n_ft: int = field(default=3, metadata={"help": "finetuning passes per round"})
     #: round 1's learning rate; later rounds' follow ``lr_rule``
-    lr: float = 1.5e-3
-    lr_min: float = 1e-5
-    lr_max: float = 1.5e-3
+    lr: float = field(default=1.5e-3, metadata={"help": "round 1's learning rate (later rounds': the lr rule)"})
+    lr_min: float = field(default=1e-5, metadata={"help": "the smallest learning rate the paper's rule gives"})
+    lr_max: float = field(default=1.5e-3, metadata={"help": "the largest learning rate either rule gives"})
     #: how the learning rate moves between rounds (:data:`LR_RULES`): "headroom" — lr_max × the share of
     #: the last labelled batch that missed the goal (the source's goal rate: success, or for a region
     #: preference holding without touching), so the step shrinks as the goal is met and stays large while
@@ -64,21 +76,52 @@ class EvolveConfig:
     #: paper's rule from 3e-4 within [1e-5, 1e-3] before), chosen on tuning objects only: under the paper's
     #: rule the region preference slowed as it began to work — the lr fell just as the grasps began to leave
     #: the region (docs/EVOLUTION.md "Tuning, 2026-12-18 (evening)")
-    lr_rule: str = "headroom"
+    lr_rule: str = field(
+        default="headroom",
+        metadata={
+            "help": (
+                "how the lr moves between rounds: headroom (lr-max × the share of the last batch that missed the "
+                "goal) or paper (×lr-down after a gain, ×lr-up after a loss)"
+            )
+        },
+    )
     #: the paper's rule: ×lr_down when the goal rate improves, ×lr_up when it drops
-    lr_down: float = 0.7
-    lr_up: float = 1.4
+    lr_down: float = field(
+        default=0.7,
+        metadata={"help": "the adaptive lr's factor after a round whose goal rate rose (1: never lower it)"},
+    )
+    lr_up: float = field(default=1.4, metadata={"help": "the adaptive lr's factor after a round whose goal rate fell"})
     #: ... but only for a change beyond this many standard errors of the difference (0: any change)
-    lr_band: float = 1.0
-    loss: str = "hpo"  # or "dpo" (paired Diffusion-DPO)
-    balance: bool = True
-    clip: float | None = 2.0
+    lr_band: float = field(
+        default=1.0,
+        metadata={
+            "help": "the paper's rule changes the lr only for a change beyond this many standard errors (0: any)"
+        },
+    )
+    loss: str = field(
+        default="hpo", metadata={"help": "hpo or dpo (paired Diffusion-DPO)"}
+    )  # or "dpo" (paired Diffusion-DPO)
+    balance: bool = field(
+        default=True,
+        metadata={"help": "weigh the preferred and the non-preferred trajectories equally in the HPO loss"},
+    )
+    clip: float | None = field(default=2.0, metadata={"help": "clamp of each log-ratio to ±this (None: no clip)"})
     #: weight of the KL(πθ ‖ πref) penalty of each scored step: keeps the policy near the reference
-    kl: float = 0.25
-    guided: bool = True
+    kl: float = field(
+        default=0.25, metadata={"help": "weight of the KL penalty that keeps the policy near the reference (0: off)"}
+    )
+    guided: bool = field(default=True, metadata={"help": "physics-guided sampling of the training and held-out grasps"})
     #: what each scored step's Gaussian is evaluated at: "next" (the step's next sample, the paper's HPO)
-    #: or "endpoint" (the trajectory's final grasp; see :func:`evograsp.hpo.scoring.transition_terms`)
-    target: str = "next"
+    #: or "endpoint" (the trajectory's final grasp; see :func:`evograsp.evolution.scoring.transition_terms`)
+    target: str = field(
+        default="next",
+        metadata={
+            "help": (
+                "what each scored step's Gaussian is evaluated at: next (the step's next sample, the paper's HPO) or "
+                "endpoint (the trajectory's final grasp)"
+            )
+        },
+    )
     #: what the log-ratios (and the clip and KL of the trust region) are taken against: "base" (the
     #: network with the adapter disabled, the paper's) or "previous" (the policy at the start of each
     #: round, as it was before that round's finetuning: each round is one trust-region step from the
@@ -86,7 +129,15 @@ class EvolveConfig:
     #: from the base). Either way no second copy of the network: the reference's means are computed
     #: once per round, before the first update. "previous" since 2026-12-17 (with the anchor below, with
     #: the depth tether since 2026-12-18), chosen on tuning objects only (docs/EVOLUTION.md "Tuning, …")
-    reference: str = "previous"
+    reference: str = field(
+        default="previous",
+        metadata={
+            "help": (
+                "what the log-ratios are taken against: base (the network with the adapter disabled, the paper's) or "
+                "previous (the policy at the start of each round)"
+            )
+        },
+    )
     #: weight of a KL(πθ ‖ π_base) penalty to the base network (adapter disabled) besides the KL to the
     #: reference: with the moving reference ("previous") each round is one trust-region step from the
     #: last and nothing holds the policy near the base, so it can wander (measured on tuning objects:
@@ -95,7 +146,15 @@ class EvolveConfig:
     #: gained +28 points with Pen. +0.07 mm, against +24 with Pen. +1.85 mm unanchored and +17 with the
     #: base reference); 0 since 2026-12-18, when the depth tether below took its place: what drifted
     #: was depth, and the tether holds depth alone (docs/EVOLUTION.md "Tuning, 2026-12-18")
-    anchor: float = 0.0
+    anchor: float = field(
+        default=0.0,
+        metadata={
+            "help": (
+                "weight of a KL penalty to the base network besides the one to the reference (with the previous "
+                "reference: a tether that keeps the moving policy near the base; 0: off)"
+            )
+        },
+    )
     #: weight of the depth tether (0: off): each scored step's consistency estimate f_θ(x_n) is penalised,
     #: per mm, for penetrating the object deeper than the base network's estimate at the same state
     #: (hinge: max(0, depth_θ − depth_base), the hand's deepest surface point, the guidance's 512
@@ -106,7 +165,15 @@ class EvolveConfig:
     #: (with the pull 0.5 on the judged poses and no anchor: the degraded model +31.8 points, Pen. +0.13 mm,
     #: against +25.3, +0.1 mm with the anchor 0.25 of 2026-12-17; the shipped model +7.0 points with
     #: Pen. −0.06 mm, against +5.5 / +7.8 with +0.08 / +0.06 mm)
-    depth_tether: float = 1.0
+    depth_tether: float = field(
+        default=1.0,
+        metadata={
+            "help": (
+                "weight (per mm) of the penalty on each step's estimate for going deeper into the object than the "
+                "base network's estimate at the same state (0: off)"
+            )
+        },
+    )
     #: weight of the pull (0: off, the paper's HPO): each scored step's consistency estimate f_θ(x_n) of a
     #: labelled trajectory is pulled (squared distance, model space) towards a final grasp — its own if
     #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
@@ -115,60 +182,142 @@ class EvolveConfig:
     #: 0.2 until 2026-12-18 (the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds
     #: with it, +3.0 with the paper's loss alone, docs/journal/results-v1-v2.md); 0.5 since, with the depth tether
     #: (tuning objects only: docs/EVOLUTION.md "Tuning, 2026-12-18")
-    pull: float = 0.5
+    pull: float = field(
+        default=0.5,
+        metadata={
+            "help": (
+                "weight of the pull of each step's consistency estimate towards a preferred grasp (its own, or the "
+                "nearest one for a non-preferred trajectory; 0: off, the paper's loss alone)"
+            )
+        },
+    )
     #: the pull's targets (:data:`PULL_TARGETS`): the preferred trajectories' final samples, or the poses
     #: the judge saw (after the projection: what a user gets from ``evograsp grasp``): "judged" since
     #: 2026-12-18 — the labels were given to those poses, not to the raw samples
-    pull_to: str = "judged"
+    pull_to: str = field(
+        default="judged",
+        metadata={
+            "help": (
+                "what the pull aims at: sample (the preferred trajectories' final samples) or judged (the poses the "
+                "judge saw, after the projection)"
+            )
+        },
+    )
     #: guidance strength λ of the training rounds' sampling (None: the same as the held-out sampling).
     #: Fully guided steps (λ = 1) replace the noise by the physics descent step, so a sample's deviation
     #: from the step's mean is set by its state, not drawn: the transitions then carry almost no
     #: information on what was preferred. λ < 1 keeps √(1−λ²) of the noise as exploration.
-    explore: float | None = None
-    seed: int = 0
+    explore: float | None = field(
+        default=None,
+        metadata={
+            "help": (
+                "guidance strength λ (0–1) of the training rounds' sampling; λ < 1 keeps part of each step's noise as"
+                " exploration (default: as the held-out sampling)"
+            )
+        },
+    )
+    seed: int = field(
+        default=0,
+        metadata={
+            "help": (
+                "seed of the training samples, the adapter and its dropout (0 … 2^63 − 1; the held-out sample is the "
+                "same whatever it is)"
+            )
+        },
+    )
     #: also finetune on the labelled batches of up to this many earlier rounds: the log-ratio is taken
     #: against the fixed reference, so an old round's labels stay valid (DPO is off-policy)
-    replay: int = 9
-    eval_num: int = 32
+    replay: int = field(
+        default=9,
+        metadata={"help": "also finetune on the labelled batches of this many earlier rounds (0: this round's only)"},
+    )
+    eval_num: int = field(
+        default=32, metadata={"help": "held-out grasps per object each round (the same seeds every round)"}
+    )
     #: held-out seeds: the same ones every round (False: round-to-round changes are the model's, not the
     #: draw's) or new ones each round (True); never a training seed either way
-    eval_reseed: bool = False
+    eval_reseed: bool = field(
+        default=False, metadata={"help": "new held-out seeds each round (default: the same ones every round)"}
+    )
     #: held-out evaluation at round 0, every ``eval_every`` rounds and the last round (1: every round)
-    eval_every: int = 1
-    lora: LoraSettings = field(default_factory=LoraSettings)
-    #: how the shake test's outcomes become labels (:class:`~evograsp.hpo.preferences.SimPreference`):
+    eval_every: int = field(
+        default=1, metadata={"help": "held-out evaluation at round 0, every N rounds and the last", "min": 1}
+    )
+    lora: LoraSettings = field(default_factory=LoraSettings, metadata={"help": "the adapter's rank, α and dropout"})
+    #: how the shake test's outcomes become labels (:class:`~evograsp.evolution.preferences.SimPreference`):
     #: "top-k" (the anchor: the ≤ top_k successful grasps of least depth preferred, all others not) or
     #: "graded" (successful grasps ranked by the graded score of v2's measurements, the ≤ top_k best
     #: preferred, failures and the batch's lower half not, the rest left out). Graded with top_k 8 since
     #: 2026-12-15, chosen on tuning objects only (docs/EVOLUTION.md "Honest selection")
-    labels: str = "graded"
+    labels: str = field(
+        default="graded",
+        metadata={
+            "help": (
+                "how shake-test outcomes become labels: top-k (the anchor: least depth among the successes) or graded"
+                " (successes ranked by v2's displacement, rotation and drift; depth never rewarded)"
+            )
+        },
+    )
     #: the most grasps preferred per object and batch (the anchor's: 5)
-    top_k: int = 8
+    top_k: int = field(default=8, metadata={"help": "at most this many grasps preferred per object and batch"})
     #: the graded score's penalty for depth: this × the depth as a share of the judge's admissible bound
-    #: (:func:`~evograsp.hpo.preferences.graded_scores`); depth only ever lowers a score
-    depth_weight: float = 0.1
+    #: (:func:`~evograsp.evolution.preferences.graded_scores`); depth only ever lowers a score
+    depth_weight: float = field(
+        default=0.1,
+        metadata={"help": "graded labels: how much a grasp's depth (as a share of the judge's bound) lowers its score"},
+    )
     #: projection steps out of the object (``GraspSampler(project_steps=…)``) applied to the poses that
     #: are labelled and judged held-out; the scored transitions are the raw sampled ones either way (0:
     #: judge the raw samples, the behaviour before 2026-12-15). 30, the ``grasp`` command's default when it
     #: was chosen; that default (:data:`~evograsp.sampling.defaults.SAMPLING`) moved to 20 steps with 3×
     #: over-sampling since, and evolution keeps 30 without over-sampling so that its recorded numbers stay
     #: comparable (:meth:`eval_sampling`)
-    project: int = 30
+    project: int = field(
+        default=30,
+        metadata={
+            "help": (
+                "projection steps out of the object of the labelled and held-out grasps (what `grasp` outputs; the "
+                "scored transitions stay the raw samples; 0: judge the raw samples)"
+            ),
+            "min": 0,
+        },
+    )
     #: collapse of the training batches: a round whose batch's goal rate falls more than this many
     #: standard errors of the difference below the first round's (the starting model's sample) rolls the
     #: adapter back to the one before the last update, resets Adam and multiplies the lr by
     #: ``collapse_lr`` (0: never)
-    collapse_band: float = 2.0
-    collapse_lr: float = 0.5
+    collapse_band: float = field(
+        default=2.0,
+        metadata={
+            "help": (
+                "roll the adapter back and lower the lr when a training batch's goal rate falls this many standard "
+                "errors below the first round's (0: never)"
+            )
+        },
+    )
+    collapse_lr: float = field(default=0.5, metadata={"help": "the lr's factor after such a roll-back"})
     #: how a set of objects is evolved: one adapter per object ("per-object") or one adapter on all of them
-    #: ("dataset"); see :func:`evograsp.hpo.runs.plan_runs`. One object: the same either way.
-    mode: str = MODES[0]
+    #: ("dataset"); see :func:`evograsp.evolution.runs.plan_runs`. One object: the same either way.
+    mode: str = field(
+        default=MODES[0], metadata={"help": "per-object (one adapter each) or dataset (one adapter on all the objects)"}
+    )
     #: a table under every object (normal +z of its frame, :class:`~evograsp.data.table.Table`): the
     #: training and held-out samples keep the hand above it (``GraspSampler.sample(table=…)``) and the shake
     #: test that labels them is the protocol's tabletop variant (v3 → v3-table: rest on it, lift 10 cm)
-    table: bool = False
+    table: bool = field(
+        default=False,
+        metadata={
+            "help": (
+                "a table under every object (normal +z of its frame): the samples keep the hand above it and the "
+                "shake test that labels and evaluates them is the protocol's tabletop variant (v3-table: lift 10 cm)"
+            )
+        },
+    )
     #: with ``table``: its height in the object frame, m (None: each object's lowest vertex)
-    table_height: float | None = None
+    table_height: float | None = field(
+        default=None,
+        metadata={"help": "with the table: its height in the object frame, m (default: each mesh's lowest vertex)"},
+    )
 
     def __post_init__(self):
         if self.rounds < 0:

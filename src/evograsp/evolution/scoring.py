@@ -7,9 +7,9 @@ from typing import NamedTuple
 
 import torch
 
-from evograsp.hpo.config import TARGETS
-from evograsp.hpo.lora import AdaptedModel
-from evograsp.hpo.loss import gaussian_kl, gaussian_log_ratio
+from evograsp.evolution.config import TARGETS
+from evograsp.evolution.lora import AdaptedModel
+from evograsp.evolution.loss import gaussian_kl, gaussian_log_ratio
 from evograsp.schedulers import ConsistencyScheduler
 
 
