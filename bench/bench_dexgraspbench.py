@@ -53,7 +53,7 @@ def kappa(a: np.ndarray, b: np.ndarray) -> float:
     return float("nan") if pe >= 1.0 else (po - pe) / (1.0 - pe)
 
 
-def run_dgb(dgb_root: Path, python: str, save_dir: Path, grasp_dir: Path, workers: int) -> dict:
+def run_dgb(dgb_root: Path, python: str, save_dir: Path, grasp_dir: Path, workers: int, hand: str = "shadow") -> dict:
     """DexGraspBench's task=eval then task=stat; → their wall times and stat's log lines."""
     out = {}
     for task in ("eval", "stat"):
@@ -61,7 +61,7 @@ def run_dgb(dgb_root: Path, python: str, save_dir: Path, grasp_dir: Path, worker
             python,
             "src/main.py",
             f"task={task}",
-            "hand=shadow",
+            f"hand={hand}",
             "exp_name=evograsp",
             f"save_dir={save_dir}",
             f"grasp_dir={grasp_dir}",
@@ -148,6 +148,7 @@ def main(argv: list[str] | None = None) -> None:
         help="protocol (or NAME:field=value,...) whose pre-grasp and squeeze the export writes",
     )
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--hand", default="shadow", help="shadow, leap or allegro (DexGraspBench's hand=<name>)")
     ap.add_argument("--run-dir", type=Path, default=None, help="default: <dgb-root>/output/evograsp_runs")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -181,9 +182,11 @@ def main(argv: list[str] | None = None) -> None:
             export_dexgraspbench(data, grasp_dir, get_protocol(args.waypoints))
         waypoints = json.loads((grasp_dir / "index.json").read_text())["waypoints"]
     run.mkdir(parents=True, exist_ok=True)
-    timing = run_dgb(dgb_root, python, run, grasp_dir, args.workers)
+    index = grasp_dir / "index.json"
+    dgb_hand = json.loads(index.read_text()).get("dexgraspbench_hand", args.hand) if index.is_file() else args.hand
+    timing = run_dgb(dgb_root, python, run, grasp_dir, args.workers, dgb_hand)
 
-    grasps = load_dexgraspbench(grasp_dir)
+    grasps = load_dexgraspbench(grasp_dir, hand=args.hand)
     files = grasps.info["files"]
     theirs, their_pen = dgb_verdicts(grasp_dir, run / "evaluation", files)
     objects = [grasps.objects[int(k)].name for k in grasps.object_index]

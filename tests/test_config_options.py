@@ -119,13 +119,16 @@ def test_generated_options_keep_their_spellings_and_build_the_config():
         config_options(Plain, ("n",))
 
 
-def test_the_commands_options_import_no_torch():
+def test_the_generated_options_import_no_torch():
     import subprocess
 
     code = (
-        "import sys, typer.main, evograsp.cli\n"
-        "evograsp.cli._register()\n"
-        "typer.main.get_command(evograsp.cli.app)\n"
+        "import sys, typer, typer.main\n"
+        "from evograsp.commands import bench_cmd, evolve_cmd\n"
+        "app = typer.Typer()\n"
+        "evolve_cmd.register(app)\n"
+        "bench_cmd.register(app)\n"
+        "typer.main.get_command(app)\n"
         "print('torch' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
@@ -201,3 +204,19 @@ def test_evolve_mode_and_top_k_options_are_the_recorded_and_used_config(tmp_path
     assert (cfg["mode"], cfg["top_k"], cfg["labels"], cfg["guided"]) == ("dataset", 1, "top-k", False)
     rounds = _round_records(tmp_path / "run")
     assert rounds and all(r["preferred"] == 1 for r in rounds)
+
+
+def test_every_commands_help_loads_neither_torch_nor_mujoco():
+    """``evograsp --help`` and every command's option defaults are read without the heavy libraries: a
+    command imports them inside its body, once it runs."""
+    import subprocess
+
+    code = (
+        "import sys, typer.main\n"
+        "from evograsp import cli\n"
+        "cli._register()\n"
+        "typer.main.get_command(cli.app)\n"
+        "print('torch' in sys.modules, 'mujoco' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]

@@ -1,6 +1,6 @@
 """Side-by-side tables of two result folders (e.g. protocol v1 and v2), generated from their JSON.
 
-    python -m evograsp.benchmarks.compare bench/results_v1 bench/results [--seeds DIR ...] [--out FILE]
+    python -m evograsp.benchmarks.compare bench/archive/v1 bench/results [--seeds DIR ...] [--out FILE]
 
 Every figure printed comes from a ``<name>.json`` in one of the folders, so a table in the docs can be
 regenerated and checked rather than transcribed. ``--seeds`` adds folders holding more seeds of the

@@ -7,7 +7,6 @@ from pathlib import Path
 import typer
 
 from evograsp.evolution.config import MAX_SEED
-from evograsp.hand.registry import DEFAULT_HAND, HAND_NAMES
 from evograsp.sampling.defaults import SAMPLING
 
 _S = SAMPLING  # the option defaults are the library's own (GraspSampler(model), the demo)
@@ -29,7 +28,7 @@ def grasp(
     ),
     no_guidance: bool = typer.Option(not _S.guided, "--no-guidance", help="real-time mode: no physics guidance"),
     hand: str = typer.Option(
-        DEFAULT_HAND, "--hand", help=f"the hand to grasp with: {', '.join(HAND_NAMES)} (--model must be that hand's)"
+        "shadow", "--hand", help="the hand to grasp with: shadow, leap or allegro (--model must be that hand's)"
     ),
     model: Path | None = typer.Option(
         None, "--model", help="model folder (default: the --hand's shipped consistency model)"
