@@ -120,3 +120,16 @@ def test_sampling_encodes_each_object_once_however_many_grasps_and_steps():
     result = GraspSampler.raw(model).sample(objs, 5, steps=4, guided=True, seed=0)
     assert len(result.poses) == 10
     assert sum(encoded) == 2 and denoised == [10] * 4
+
+
+def test_every_hand_ships_a_teacher_and_a_consistency_model_of_that_hand():
+    from evograsp.hand.registry import HAND_NAMES, get_hand
+    from evograsp.models.shipped import SHIPPED, shipped_model_path
+
+    for hand in HAND_NAMES:
+        for kind in SHIPPED:
+            path = shipped_model_path(kind, hand=hand)
+            model = GraspModel.from_pretrained(path)
+            assert (model.config.hand, model.config.kind) == (hand, kind)
+            assert model.config.denoiser.pose_dim == get_hand(hand).pose_dim
+            assert f"**Hand**: {hand}" in (path / "MODEL_CARD.md").read_text()

@@ -52,9 +52,11 @@ def export_model(run: str | Path, out: str | Path, command: str, notes: str = ""
     if cfg.get("init_encoder"):
         init += f"\n- **Object encoder started from**: `{'/'.join(Path(cfg['init_encoder']).parts[-3:])}`"
     data = f"{cfg['data_format']} `{cfg['split']}` split ({Path(cfg['data_root']).name})"
-    if cfg["data_format"] == "grasps" and Path(cfg["data_root"]).is_file():
-        g = GraspSet.load(cfg["data_root"])
-        data = f"`{'/'.join(Path(cfg['data_root']).parts[-2:])}` ({len(g)} grasps, {len(g.objects)} objects)"
+    if cfg["data_format"] == "grasps":  # a grasp file (e.g. data synth's): its name, and its size if it is here
+        g = GraspSet.load(cfg["data_root"]) if Path(cfg["data_root"]).is_file() else None
+        data = f"`{'/'.join(Path(cfg['data_root']).parts[-2:])}`" + (
+            f" ({len(g)} {g.hand} grasps, {len(g.objects)} objects)" if g is not None else ""
+        )
     card = f"""# evograsp {model.config.kind} model
 
 - **Hand**: {model.config.hand} ({model.config.denoiser.pose_dim} numbers a pose)
