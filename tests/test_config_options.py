@@ -220,3 +220,16 @@ def test_every_commands_help_loads_neither_torch_nor_mujoco():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_data_synth_option_defaults_are_the_data_engines_settings():
+    import typer.main
+
+    from evograsp.commands.data_cmd import data_app
+    from evograsp.synth.config import SynthConfig
+
+    params = {p.name: p.default for p in typer.main.get_command(data_app).commands["synth"].params}
+    cfg = SynthConfig()
+    for name in ("num", "steps", "optimizer_steps", "seed", "hand"):
+        assert params[name] == getattr(cfg, name), name
+    assert tuple(params["proposer"]) == cfg.proposers

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from evograsp.synth.config import SYNTH_DEFAULTS as _SYNTH  # data synth's option defaults: the engine's own
+
 data_app = typer.Typer(help="Benchmark datasets: check and convert.", no_args_is_help=True)
 
 FORMAT_HELP = (
@@ -103,17 +105,19 @@ def synth(
     procedural: int = typer.Option(0, "--procedural", min=0, help="also N built-in procedural training objects"),
     procedural_start: int = typer.Option(0, "--procedural-start", min=0, help="index of the first procedural object"),
     scale: float = typer.Option(1.0, "--scale", help="factor from the --meshes' units to metres"),
-    num: int = typer.Option(32, "--num", min=1, help="grasps proposed per object and proposer"),
-    proposer: list[str] = typer.Option(["model"], "--proposer", help="model and/or optimizer (repeat the option)"),
+    num: int = typer.Option(_SYNTH.num, "--num", min=1, help="grasps proposed per object and proposer"),
+    proposer: list[str] = typer.Option(
+        list(_SYNTH.proposers), "--proposer", help="model and/or optimizer (repeat the option)"
+    ),
     model: Path | None = typer.Option(
         None, "--model", help="model folder of the model proposer, a --hand model (default: that hand's shipped one)"
     ),
-    steps: int = typer.Option(4, "--steps", min=1, help="sampling steps of the model proposer"),
+    steps: int = typer.Option(_SYNTH.steps, "--steps", min=1, help="sampling steps of the model proposer"),
     project: int | None = typer.Option(None, "--project", min=0, help="projection steps out of the object"),
-    optimizer_steps: int = typer.Option(200, "--optimizer-steps", min=1),
-    hand: str = typer.Option("shadow", "--hand", help="the hand whose grasps are made: shadow, leap or allegro"),
+    optimizer_steps: int = typer.Option(_SYNTH.optimizer_steps, "--optimizer-steps", min=1),
+    hand: str = typer.Option(_SYNTH.hand, "--hand", help="the hand whose grasps are made: shadow, leap or allegro"),
     protocol: str | None = typer.Option(None, "--protocol", help="protocol of the judge (default: the current one)"),
-    seed: int = typer.Option(0, "--seed", min=0),
+    seed: int = typer.Option(_SYNTH.seed, "--seed", min=0),
     workers: int | None = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
     backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
     fresh: bool = typer.Option(False, "--fresh", help="discard what --out holds and start over"),

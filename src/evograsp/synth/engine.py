@@ -33,55 +33,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from evograsp.bounds import MAX_DRAWS, check_number
 from evograsp.console import progress
 from evograsp.data.format import GraspSet, ObjectRef
 from evograsp.errors import InputError
-from evograsp.hand.registry import DEFAULT_HAND
-from evograsp.jsonio import JsonConfig, read_json, write_json
+from evograsp.jsonio import read_json, write_json
 from evograsp.resumable import ResumableFolder
-from evograsp.sampling.defaults import DEFAULT_PROJECT_STEPS
 from evograsp.seeds import named_seed
+from evograsp.synth.config import SynthConfig
 from evograsp.synth.sources import SynthObject, evaluation_object
 
-PROPOSERS = ("model", "optimizer")
 CONFIG_FILE = "synth_config.json"
 GRASPS_FILE = "grasps.safetensors"
 #: verdicts stored per proposal (``extra.<name>``), from the judge's per-grasp arrays
 VERDICTS = ("suc6", "suc1", "admissible", "pen_mm", "pregrasp_pen_mm", "squeeze_drift_mm", "approach_drift_mm")
-
-
-@dataclass(frozen=True)
-class SynthConfig(JsonConfig):
-    #: grasps proposed per object and proposer
-    num: int = 32
-    proposers: tuple[str, ...] = ("model",)
-    #: model folder of the ``model`` proposer ("" = the hand's shipped consistency model); a model of ``hand``
-    model: str = ""
-    steps: int = 4
-    project_steps: int = DEFAULT_PROJECT_STEPS
-    optimizer_steps: int = 200
-    #: protocol version of the judge ("" = the default)
-    protocol: str = ""
-    seed: int = 0
-    #: the hand whose grasps are made (a registry name); the model proposer's model must be this hand's
-    hand: str = DEFAULT_HAND
-
-    def __post_init__(self):
-        object.__setattr__(self, "proposers", tuple(self.proposers))
-        if self.num < 1:
-            raise InputError(f"--num must be at least 1, got {self.num}")
-        check_number(self.num, "--num", low=1, high=MAX_DRAWS, integer=True, why=" (grasps that fit in memory)")
-        bad = [p for p in self.proposers if p not in PROPOSERS]
-        if bad or not self.proposers:
-            raise InputError(f"--proposer must be one of {', '.join(PROPOSERS)}, got {', '.join(bad) or 'none'}")
-        if len(set(self.proposers)) != len(self.proposers):
-            raise InputError("each --proposer once")
-        if self.steps < 1 or self.project_steps < 0 or self.optimizer_steps < 1:
-            raise InputError("--steps and --optimizer-steps must be positive, --project ≥ 0")
-        from evograsp.hand.registry import get_hand
-
-        get_hand(self.hand)  # an unknown hand is one line here, before anything is written
 
 
 def proposer_model(cfg: SynthConfig):
