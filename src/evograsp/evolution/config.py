@@ -72,10 +72,9 @@ class EvolveConfig:
     #: the last labelled batch that missed the goal (the source's goal rate: success, or for a region
     #: preference holding without touching), so the step shrinks as the goal is met and stays large while
     #: most of the batch misses it; "paper" — the paper's rule: ×lr_down when the goal rate improved, ×lr_up
-    #: when it dropped (within ``lr_band``: no change). "headroom" with lr 1.5e-3 since 2026-12-18 (the
-    #: paper's rule from 3e-4 within [1e-5, 1e-3] before), chosen on tuning objects only: under the paper's
-    #: rule the region preference slowed as it began to work — the lr fell just as the grasps began to leave
-    #: the region (docs/EVOLUTION.md "Tuning, 2026-12-18 (evening)")
+    #: when it dropped (within ``lr_band``: no change). The paper's rule lowers the lr after every gain, so a
+    #: preference that needs a long way to go (a region to leave) slows just as it begins to work; headroom
+    #: keeps the step large while the goal is mostly missed (how it was chosen: docs/journal/evolution-tuning.md)
     lr_rule: str = field(
         default="headroom",
         metadata={
@@ -127,8 +126,8 @@ class EvolveConfig:
     #: round, as it was before that round's finetuning: each round is one trust-region step from the
     #: last, so the policy can keep moving round after round instead of settling at a fixed distance
     #: from the base). Either way no second copy of the network: the reference's means are computed
-    #: once per round, before the first update. "previous" since 2026-12-17 (with the anchor below, with
-    #: the depth tether since 2026-12-18), chosen on tuning objects only (docs/EVOLUTION.md "Tuning, …")
+    #: once per round, before the first update. The moving policy needs a tether to the base: the depth
+    #: tether below (or the anchor) (how it was chosen: docs/journal/evolution-tuning.md)
     reference: str = field(
         default="previous",
         metadata={
@@ -140,12 +139,10 @@ class EvolveConfig:
     )
     #: weight of a KL(πθ ‖ π_base) penalty to the base network (adapter disabled) besides the KL to the
     #: reference: with the moving reference ("previous") each round is one trust-region step from the
-    #: last and nothing holds the policy near the base, so it can wander (measured on tuning objects:
-    #: the training batches' depth rose round after round); the anchor is that tether (0: none; with
-    #: the base reference it adds to ``kl``). 0.25 from 2026-12-17 (tuning objects: the degraded model
-    #: gained +28 points with Pen. +0.07 mm, against +24 with Pen. +1.85 mm unanchored and +17 with the
-    #: base reference); 0 since 2026-12-18, when the depth tether below took its place: what drifted
-    #: was depth, and the tether holds depth alone (docs/EVOLUTION.md "Tuning, 2026-12-18")
+    #: last and nothing holds the policy near the base, so it can wander (in depth, with the shake-test
+    #: labels); the anchor is a tether that holds the whole policy near the base (0: none; with the base
+    #: reference it adds to ``kl``). Off by default: the depth tether below holds depth alone and leaves
+    #: the policy free to move elsewhere (how it was chosen: docs/journal/evolution-tuning.md)
     anchor: float = field(
         default=0.0,
         metadata={
@@ -159,12 +156,9 @@ class EvolveConfig:
     #: per mm, for penetrating the object deeper than the base network's estimate at the same state
     #: (hinge: max(0, depth_θ − depth_base), the hand's deepest surface point, the guidance's 512
     #: points). The anchor holds the whole policy near the base; the tether holds only depth there, the
-    #: drift the anchor was measured to stop (docs/EVOLUTION.md), and leaves the policy free to move
-    #: elsewhere — away from a forbidden region, say. Depth is never rewarded: a shallower estimate than
-    #: the base's costs nothing and gains nothing. 1 since 2026-12-18, chosen on tuning objects only
-    #: (with the pull 0.5 on the judged poses and no anchor: the degraded model +31.8 points, Pen. +0.13 mm,
-    #: against +25.3, +0.1 mm with the anchor 0.25 of 2026-12-17; the shipped model +7.0 points with
-    #: Pen. −0.06 mm, against +5.5 / +7.8 with +0.08 / +0.06 mm)
+    #: drift of a policy free to move, and leaves it free to move elsewhere — away from a forbidden region,
+    #: say. Depth is never rewarded: a shallower estimate than the base's costs nothing and gains nothing
+    #: (how it was chosen: docs/journal/evolution-tuning.md)
     depth_tether: float = field(
         default=1.0,
         metadata={
@@ -178,10 +172,8 @@ class EvolveConfig:
     #: labelled trajectory is pulled (squared distance, model space) towards a final grasp — its own if
     #: preferred, the nearest preferred one of the same object if not. The HPO gradient moves a step's
     #: mean only along the offset that step took, and pushes non-preferred grasps away from where they
-    #: went without saying where to go instead; the pull gives them a direction: the nearest success.
-    #: 0.2 until 2026-12-18 (the evolution benchmark's held-out Suc.6 gained +7.8 points over three seeds
-    #: with it, +3.0 with the paper's loss alone, docs/journal/results-v1-v2.md); 0.5 since, with the depth tether
-    #: (tuning objects only: docs/EVOLUTION.md "Tuning, 2026-12-18")
+    #: went without saying where to go instead; the pull gives them a direction: the nearest success
+    #: (how it was chosen: docs/journal/evolution-tuning.md)
     pull: float = field(
         default=0.5,
         metadata={
@@ -192,8 +184,8 @@ class EvolveConfig:
         },
     )
     #: the pull's targets (:data:`PULL_TARGETS`): the preferred trajectories' final samples, or the poses
-    #: the judge saw (after the projection: what a user gets from ``evograsp grasp``): "judged" since
-    #: 2026-12-18 — the labels were given to those poses, not to the raw samples
+    #: the judge saw (after the projection out of the object, ``project``): "judged" by default — the
+    #: labels were given to those poses, not to the raw samples
     pull_to: str = field(
         default="judged",
         metadata={
@@ -247,8 +239,8 @@ class EvolveConfig:
     #: how the shake test's outcomes become labels (:class:`~evograsp.evolution.preferences.SimPreference`):
     #: "top-k" (the anchor: the ≤ top_k successful grasps of least depth preferred, all others not) or
     #: "graded" (successful grasps ranked by the graded score of v2's measurements, the ≤ top_k best
-    #: preferred, failures and the batch's lower half not, the rest left out). Graded with top_k 8 since
-    #: 2026-12-15, chosen on tuning objects only (docs/EVOLUTION.md "Honest selection")
+    #: preferred, failures and the batch's lower half not, the rest left out)
+    #: (how it was chosen: docs/journal/evolution-tuning.md)
     labels: str = field(
         default="graded",
         metadata={
@@ -268,10 +260,9 @@ class EvolveConfig:
     )
     #: projection steps out of the object (``GraspSampler(project_steps=…)``) applied to the poses that
     #: are labelled and judged held-out; the scored transitions are the raw sampled ones either way (0:
-    #: judge the raw samples, the behaviour before 2026-12-15). 30, the ``grasp`` command's default when it
-    #: was chosen; that default (:data:`~evograsp.sampling.defaults.SAMPLING`) moved to 20 steps with 3×
-    #: over-sampling since, and evolution keeps 30 without over-sampling so that its recorded numbers stay
-    #: comparable (:meth:`eval_sampling`)
+    #: judge the raw samples). Not the ``grasp`` command's post-processing
+    #: (:data:`~evograsp.sampling.defaults.SAMPLING`: 20 steps, best of 3): evolution judges every grasp
+    #: drawn, projected 30 steps, so that its recorded numbers stay comparable (:meth:`eval_sampling`)
     project: int = field(
         default=30,
         metadata={
