@@ -15,7 +15,7 @@ from evograsp.data import GraspSet
 from evograsp.hand import load_hand
 from evograsp.models import GraspModel
 from evograsp.models.shipped import shipped_model_path
-from tiny import tiny_config, tiny_model
+from tiny import one_line_error, tiny_config, tiny_model
 
 
 @pytest.fixture(scope="module")
@@ -23,12 +23,6 @@ def mug(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("grasp_cli") / "can.stl"
     trimesh.creation.cylinder(radius=0.033, height=0.11, sections=32).export(path)
     return path
-
-
-def one_line_error(capsys) -> str:
-    err = capsys.readouterr().err.strip()
-    assert err and "\n" not in err and "Traceback" not in err
-    return err
 
 
 def test_shipped_models_load_and_are_what_their_cards_say():

@@ -18,35 +18,19 @@ from evograsp.cli import main
 from evograsp.errors import InputError
 from evograsp.evolution import EvolveConfig, Evolver, SimPreference
 from evograsp.hand import get_hand
-from evograsp.models import GraspModel, ModelConfig
+from evograsp.models import GraspModel
 from evograsp.objects import load_object
 from evograsp.sampling import SampleResult
 from evograsp.store import Store, StoreError, schema
-from tiny import tiny_model, write_meshes
+from tiny import one_line_error, tiny_model, write_meshes
 
 LEAP = get_hand("leap")
-#: the widths of tests/tiny.py's models, for a LEAP model
-SMALL_ENCODER = dict(
-    level1_centres=32,
-    level1_neighbours=8,
-    level1_width=16,
-    num_tokens=8,
-    level2_neighbours=4,
-    level2_width=16,
-    width=32,
-    self_attention_layers=1,
-    heads=2,
-)
-SMALL_DENOISER = dict(width=32, blocks=2, heads=2, mlp_ratio=2, time_embedding=16)
 NUM = 4
 
 
 def tiny_leap_model(kind: str = "consistency", seed: int = 0) -> GraspModel:
     """tests/tiny.py's tiny model, for the LEAP hand (25-number poses)."""
-    torch.manual_seed(seed)
-    m = GraspModel(ModelConfig.for_hand("leap", kind=kind, encoder=SMALL_ENCODER, denoiser=SMALL_DENOISER))
-    torch.nn.init.normal_(m.denoiser.out.weight, std=0.02)  # zero-init output would make every test trivial
-    return m
+    return tiny_model(kind, seed, hand="leap")
 
 
 @pytest.fixture(scope="module")
@@ -65,12 +49,6 @@ def shadow_sample(n: int = 3, k: int = 2) -> SampleResult:
     """A ShadowHand batch (33-number poses) as a sampler returns it."""
     traj = torch.randn(k + 1, n, 33)
     return SampleResult(traj[-1], torch.zeros(n, dtype=torch.long), traj, torch.randn(k, n, 33), [9, 5], 0.1, True)
-
-
-def one_line_error(capsys) -> str:
-    err = capsys.readouterr().err.strip()
-    assert err and err.count("\n") == 0, err
-    return err
 
 
 def test_one_evolution_round_on_a_leap_model_samples_judges_and_learns_leap_grasps(leap, tmp_path, monkeypatch):

@@ -13,25 +13,19 @@ from evograsp.cli import main
 from evograsp.data import GraspSet
 from evograsp.errors import InputError
 from evograsp.hand import get_hand, load_hand
-from evograsp.models import GraspModel, ModelConfig
+from evograsp.models import GraspModel
 from evograsp.objects import object_from_mesh
 from evograsp.sampling import GraspSampler
 from evograsp.synth.engine import SynthConfig, synthesize
 from evograsp.synth.sources import procedural_objects
-from tiny import tiny_config
+from tiny import one_line_error, tiny_model
 
 LEAP = get_hand("leap")
 
 
 def tiny_hand_model(hand: str, kind: str = "consistency", seed: int = 0) -> GraspModel:
     """A tiny untrained model of ``hand`` (tests/tiny.py's architecture, sized for that hand's poses)."""
-    small = tiny_config(kind).to_dict()
-    denoiser = {k: v for k, v in small["denoiser"].items() if k != "pose_dim"}  # the hand's, from for_hand
-    cfg = ModelConfig.for_hand(hand, kind=kind, encoder=small["encoder"], denoiser=denoiser)
-    torch.manual_seed(seed)
-    model = GraspModel(cfg)
-    torch.nn.init.normal_(model.denoiser.out.weight, std=0.02)  # zero-init output would make every test trivial
-    return model
+    return tiny_model(kind, seed, hand=hand)
 
 
 @pytest.fixture(scope="module")
@@ -44,12 +38,6 @@ def can(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("hands_generation") / "can.stl"
     trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24).export(path)
     return path
-
-
-def one_line_error(capsys) -> str:
-    err = capsys.readouterr().err.strip()
-    assert err and "\n" not in err and "Traceback" not in err
-    return err
 
 
 def test_a_leap_model_samples_leap_poses_projected_and_ranked_with_the_leap_hand(leap_model):

@@ -21,6 +21,7 @@ from evograsp.objects import load_object
 from evograsp.pose import make_pose, quat_to_matrix
 from evograsp.sim import PROTOCOL_V3, PROTOCOL_V3_TABLE, evaluate_object, get_protocol, tabletop_protocol
 from evograsp.sim.pregrasp import staged_waypoints
+from tiny import one_line_error
 
 #: two grasps of the can below drawn by `evograsp grasp --table` (seed 0): the first lifts it; the second
 #: holds against v3's six pushes in free space but lets the can slide out when it has to carry its weight up
@@ -37,12 +38,6 @@ def can(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("table") / "can.stl"
     trimesh.creation.cylinder(radius=0.033, height=0.11, sections=32).export(path)
     return path
-
-
-def one_line_error(capsys) -> str:
-    err = capsys.readouterr().err.strip()
-    assert err and "\n" not in err and "Traceback" not in err
-    return err
 
 
 def test_a_table_defaults_to_the_lowest_vertex_and_refuses_one_inside_the_object(can):

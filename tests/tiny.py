@@ -12,31 +12,30 @@ import trimesh
 from evograsp.data import GraspSet, ObjectRef
 from evograsp.hand import load_hand
 from evograsp.models import GraspModel, ModelConfig
-from evograsp.models.config import DenoiserConfig, EncoderConfig
 from evograsp.pose import make_pose, random_rotations
 
-
-def tiny_config(kind: str = "teacher") -> ModelConfig:
-    return ModelConfig(
-        kind=kind,
-        encoder=EncoderConfig(
-            level1_centres=32,
-            level1_neighbours=8,
-            level1_width=16,
-            num_tokens=8,
-            level2_neighbours=4,
-            level2_width=16,
-            width=32,
-            self_attention_layers=1,
-            heads=2,
-        ),
-        denoiser=DenoiserConfig(width=32, blocks=2, heads=2, mlp_ratio=2, time_embedding=16),
-    )
+#: the tiny models' widths (any hand's: the pose length comes from the hand)
+TINY_ENCODER = dict(
+    level1_centres=32,
+    level1_neighbours=8,
+    level1_width=16,
+    num_tokens=8,
+    level2_neighbours=4,
+    level2_width=16,
+    width=32,
+    self_attention_layers=1,
+    heads=2,
+)
+TINY_DENOISER = dict(width=32, blocks=2, heads=2, mlp_ratio=2, time_embedding=16)
 
 
-def tiny_model(kind: str = "teacher", seed: int = 0) -> GraspModel:
+def tiny_config(kind: str = "teacher", hand: str = "shadow") -> ModelConfig:
+    return ModelConfig.for_hand(hand, kind=kind, encoder=TINY_ENCODER, denoiser=TINY_DENOISER)
+
+
+def tiny_model(kind: str = "teacher", seed: int = 0, hand: str = "shadow") -> GraspModel:
     torch.manual_seed(seed)
-    m = GraspModel(tiny_config(kind))
+    m = GraspModel(tiny_config(kind, hand))
     torch.nn.init.normal_(m.denoiser.out.weight, std=0.02)  # zero-init output would make every test trivial
     return m
 
@@ -92,3 +91,10 @@ def judged(n: int, **over) -> SimpleNamespace:
     for k, v in over.items():
         res[k] = np.asarray(v)
     return SimpleNamespace(**res)
+
+
+def one_line_error(capsys) -> str:
+    """The command's stderr, asserted to be one line with no traceback (how bad input is refused)."""
+    err = capsys.readouterr().err.strip()
+    assert err and "\n" not in err and "Traceback" not in err, err
+    return err
