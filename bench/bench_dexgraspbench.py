@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> None:
     run = (args.run_dir or dgb_root / "output" / "evograsp_runs").resolve() / label
     if args.dgb_grasps:
         grasp_dir = args.dgb_grasps.resolve()
-        waypoints = "the grasps' own"
+        waypoints, dgb_hand = "the grasps' own", args.hand
     else:
         grasp_dir = run / "graspdata"
         if not (grasp_dir / "index.json").is_file():
@@ -180,10 +180,9 @@ def main(argv: list[str] | None = None) -> None:
             if args.limit:
                 data = data.first_per_object(args.limit)
             export_dexgraspbench(data, grasp_dir, get_protocol(args.waypoints))
-        waypoints = json.loads((grasp_dir / "index.json").read_text())["waypoints"]
+        index = json.loads((grasp_dir / "index.json").read_text())
+        waypoints, dgb_hand = index["waypoints"], index.get("dexgraspbench_hand", args.hand)
     run.mkdir(parents=True, exist_ok=True)
-    index = grasp_dir / "index.json"
-    dgb_hand = json.loads(index.read_text()).get("dexgraspbench_hand", args.hand) if index.is_file() else args.hand
     timing = run_dgb(dgb_root, python, run, grasp_dir, args.workers, dgb_hand)
 
     grasps = load_dexgraspbench(grasp_dir, hand=args.hand)

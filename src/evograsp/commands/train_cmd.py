@@ -156,16 +156,16 @@ def teacher(
     hand: Hand = "shadow",
 ) -> None:
     """Train the DDPM teacher (noise loss + physics terms)."""
-    from evograsp.models.config import EncoderConfig, ModelConfig, ScheduleConfig
+    from evograsp.models.config import ModelConfig
     from evograsp.training import PhysicsWeights
 
     _check_learning_rate(lr)
     _check_architecture(width, encoder_width, beta_schedule)
     model = ModelConfig.for_hand(
         hand,
-        encoder=EncoderConfig(width=encoder_width).__dict__,
+        encoder={"width": encoder_width},
         denoiser={"width": width, "blocks": blocks},
-        schedule=ScheduleConfig(beta_schedule=beta_schedule).__dict__,
+        schedule={"beta_schedule": beta_schedule},
     )
     _train(
         threads,
