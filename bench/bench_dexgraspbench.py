@@ -20,7 +20,9 @@ What runs, per grasp source:
 2. DexGraspBench's ``task=eval`` (its defaults, ``hand=shadow``) and ``task=stat`` run in its checkout, their
    output in ``<run-dir>/<label>/`` (``task=eval`` skips grasps it has already judged: a rerun resumes).
 3. The grasp folder is read back (``evograsp data convert --format dexgraspbench``) and judged by each of
-   ``--protocols``, so both judges see the same three waypoints of every grasp.
+   ``--protocols``, so both judges see the same three waypoints of every grasp; an object the export wrote
+   (``graspdata/_objects``) is judged as the source set's object, whose convex pieces the export wrote (read
+   back, its ``mesh/coacd.obj`` would be decomposed again into other pieces than DexGraspBench's).
 4. Per object and in all: each judge's success rate, DexGraspBench's success, verdict agreement and
    Cohen's κ, penetration by both measures; every grasp's verdicts in the JSON (default
    ``bench/results/dexgraspbench_<label>.json``).
@@ -93,6 +95,25 @@ def dgb_verdicts(grasp_dir: Path, eval_dir: Path, files: list[str]) -> tuple[np.
     return ok, pen
 
 
+def source_objects(objects: list, grasp_dir: Path, sources: list) -> list:
+    """The objects of a grasp folder read back (``load_dexgraspbench``), those the export wrote itself (under
+    ``<grasp_dir>/_objects/``, from the convex pieces our judge simulates) replaced by the source sets' own: read
+    back from ``mesh/coacd.obj`` they would be decomposed again into other pieces than the ones DexGraspBench
+    collides (``urdf/meshes``), so both judges would not meet the same object."""
+    written = (grasp_dir / "_objects").resolve()
+    by_folder = {}
+    for src in sources:
+        for ref in src.objects:
+            by_folder.setdefault("".join(c if c.isalnum() or c in "-_." else "_" for c in ref.name), ref)
+    out = []
+    for ref in objects:
+        mesh = Path(ref.mesh).resolve() if ref.mesh else None
+        folder = mesh.parent.parent if mesh is not None else None
+        src = by_folder.get(folder.name) if folder is not None and folder.parent == written else None
+        out.append(src if src is not None and abs(ref.scale - 1.0) < 1e-9 else ref)
+    return out
+
+
 def report(paths: list[Path]) -> str:
     """Markdown tables of stored results (docs/RESULTS.md): one row per run and judge, then per object."""
     lines = [
@@ -158,6 +179,7 @@ def main(argv: list[str] | None = None) -> None:
     from evograsp.data.dexgraspbench import load_dexgraspbench
     from evograsp.data.format import GraspSet
     from evograsp.data.merge import concat_sets
+    from evograsp.hand import get_hand
     from evograsp.sim import evaluate_set
     from evograsp.sim.export import export_dexgraspbench
     from evograsp.sim.protocol import protocol_variant as get_protocol
@@ -186,6 +208,8 @@ def main(argv: list[str] | None = None) -> None:
     timing = run_dgb(dgb_root, python, run, grasp_dir, args.workers, dgb_hand)
 
     grasps = load_dexgraspbench(grasp_dir, hand=args.hand)
+    if args.grasps:
+        grasps.objects = source_objects(grasps.objects, grasp_dir, [GraspSet.load(p) for p in args.grasps])
     files = grasps.info["files"]
     theirs, their_pen = dgb_verdicts(grasp_dir, run / "evaluation", files)
     objects = [grasps.objects[int(k)].name for k in grasps.object_index]
@@ -243,7 +267,8 @@ def main(argv: list[str] | None = None) -> None:
         "source": [p.name for p in args.grasps] if args.grasps else "DexGraspBench grasp folder " + grasp_dir.name,
         "waypoints": waypoints,
         "dexgraspbench": {"commit": _commit(dgb_root), **timing},
-        "protocols": {n: get_protocol(n).to_json() for n in args.protocols},
+        # each as it judges this hand (its own servo and mount constants, where it has them: Protocol.for_hand)
+        "protocols": {n: get_protocol(n).for_hand(get_hand(args.hand)).to_json() for n in args.protocols},
         "table": table,
         "grasps": [
             {

@@ -207,7 +207,7 @@ def main(argv=None) -> int:
                         f"{row['grasps_per_cpu_s'] or 0:.1f} g/cpu-s")  # fmt: skip
                 print(line, flush=True)
                 table.append(line)
-    data = {"benchmark": "protocol", "hand": hand, "grasps": [str(f) for f in args.grasps], "protocols": {k: v.to_json() for k, v in protocols.items()}, "rows": rows,
+    data = {"benchmark": "protocol", "hand": hand, "grasps": [str(f) for f in args.grasps], "protocols": {k: v.for_hand(get_hand(hand)).to_json() for k, v in protocols.items()}, "rows": rows,
             "per_object": args.per_object, "dexgraspnet_per_scale": args.dexgraspnet, "machine": machine()}  # fmt: skip
     write_json(args.out, data)
     print(f"wrote {args.out}")

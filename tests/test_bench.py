@@ -345,3 +345,15 @@ def test_generalization_judges_each_set_with_both_judges_and_times_the_teacher(m
     assert t["speedup"] == pytest.approx(t["teacher_time_per_object_s"] / t["cm_time_per_object_s"])
     md = (tmp_path / "generalization.md").read_text()
     assert "unseen (mean of sets)" in md and "speed-up" in md
+
+
+def test_the_evolution_curve_matches_records_by_round_not_by_their_place_in_the_log():
+    from evograsp.benchmarks.evolution import mean_curve
+
+    def log(values):
+        return [{"round": r, "eval_suc6": v} for r, v in enumerate(values)]
+
+    ordered = {"a": log([0.1, None, 0.5]), "b": log([0.3, None, 0.7])}
+    resumed = {"a": [ordered["a"][0], ordered["a"][2], ordered["a"][1]], "b": ordered["b"]}  # round 2 logged early
+    assert mean_curve(resumed, "eval_suc6")[2] == pytest.approx(0.6)
+    assert mean_curve(resumed, "eval_suc6")[::2] == mean_curve(ordered, "eval_suc6")[::2]

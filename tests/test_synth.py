@@ -133,6 +133,21 @@ def test_training_reads_synthesised_files_beside_the_dataset(tmp_path):
         load_dataset("grasps", tmp_path / "g.safetensors", split="train")
 
 
+def test_merged_grasp_sets_keep_their_hand_and_two_hands_are_refused(tmp_path):
+    from evograsp.data.format import ObjectRef
+    from evograsp.data.merge import concat_sets
+    from evograsp.hand import get_hand
+
+    dim = get_hand("allegro").pose_dim
+    ref = [ObjectRef("b", str(tmp_path / "b.stl"))]
+    one, two = (GraspSet(torch.zeros(n, dim), torch.zeros(n, dtype=torch.long), ref, hand="allegro") for n in (2, 3))
+    both = concat_sets([one, two])  # an Allegro training run with --extra-data reads its files through this
+    assert both.hand == "allegro" and both.poses.shape == (5, dim)
+    shadow = GraspSet(torch.zeros(1, 33), torch.zeros(1, dtype=torch.long), ref)
+    with pytest.raises(InputError, match="different hands"):
+        concat_sets([one, shadow])
+
+
 @pytest.mark.slow
 def test_self_improvement_rounds_synthesise_train_evaluate_and_resume(tmp_path):
     from evograsp.synth.improve import ImproveConfig, self_improve

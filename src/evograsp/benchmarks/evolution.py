@@ -64,11 +64,13 @@ def evolve_objects(
 
 
 def mean_curve(logs: dict[str, list[dict]], key: str) -> list[float]:
-    """Per round, the mean over objects of ``key``; NaN for a round without it (eval_every > 1)."""
-    rounds = min(len(v) for v in logs.values())
+    """Per round, the mean over objects of ``key``; NaN for a round without it (eval_every > 1). Records
+    are matched by their ``round``, not their place in the log: a resumed run's log need not be in order."""
+    by_round = [{rec.get("round", i): rec for i, rec in enumerate(v)} for v in logs.values()]
+    rounds = min(len(v) for v in by_round)
     out = []
     for r in range(rounds):
-        vals = [logs[o][r][key] for o in logs if logs[o][r].get(key) is not None]
+        vals = [log[r][key] for log in by_round if r in log and log[r].get(key) is not None]
         out.append(float(np.mean(vals)) if vals else float("nan"))
     return out
 

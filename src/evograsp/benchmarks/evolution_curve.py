@@ -70,16 +70,23 @@ def evolution_curve(
         "per_seed": summ["per_seed"],
         "machine": machine(),
     }
-    rows = [[r, suc[r], summ["suc6_se"][r], pen[r], summ["pen_mm_se"][r]] for r in range(len(suc))]
-    gains = ", ".join(f"seed {s}: {g:+.3f}" for s, g in zip(summ["seeds"], summ["suc6_change_per_seed"]))
+    write_curve(out, name, data)
+    return data
+
+
+def write_curve(out: Path, name: str, data: dict) -> None:
+    """``<name>.json``, ``<name>.md`` and the two plots of an evolution result ``data``."""
+    suc, pen = data["suc6"], data["pen_mm"]
+    rows = [[r, suc[r], data["suc6_se"][r], pen[r], data["pen_mm_se"][r]] for r in range(len(suc))]
+    gains = ", ".join(f"seed {s}: {g:+.3f}" for s, g in zip(data["seeds"], data["suc6_gain_per_seed"]))
     save_result(
         out,
         name,
         data,
         [
             Table(
-                f"{name}: held-out Suc.6 and Pen. per round (mean over {len(objects)} objects and "
-                f"{len(summ['seeds'])} seed(s), ± standard error over seeds)",
+                f"{name}: held-out Suc.6 and Pen. per round (mean over {len(data['objects'])} objects and "
+                f"{len(data['seeds'])} seed(s), ± standard error over seeds)",
                 ["round", "Suc.6", "± SE", "Pen. (mm)", "± SE"],
                 rows,
             ),
@@ -92,7 +99,6 @@ def evolution_curve(
     )
     plot_evolution(data, Path(out) / f"{name}.png")
     plot_seed_curve(data, Path(out) / f"{name}_seeds.png")
-    return data
 
 
 def stored_curve(

@@ -1,7 +1,8 @@
 """``evograsp bench``: every benchmark of the paper's result structure, full or ``--quick``.
 
 Writes ``<out>/<name>.json`` + ``<name>.md`` (+ plots) per benchmark and ``<out>/results.md``
-assembling them; docs/RESULTS.md is that file plus the commands, machine and the paper's numbers.
+assembling them; docs/RESULTS.md is generated from the folder's JSON by :mod:`evograsp.benchmarks.report`
+(``evograsp bench --report docs/RESULTS.md``).
 """
 
 from __future__ import annotations

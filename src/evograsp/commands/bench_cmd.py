@@ -74,6 +74,14 @@ _CM_DEGRADED = typer.Option(
     help="CM of the degraded teacher (Fig. 6; default: "
     "bench/checkpoints/cm_degraded of the current directory, if there)",
 )
+_REPORT = typer.Option(
+    None,
+    "--report",
+    help="also write the results page (e.g. docs/RESULTS.md) from the --out folder's JSON: current numbers "
+    "only, each target met or missed as computed from them",
+    show_default=False,
+)
+_REPORT_ONLY = typer.Option(False, "--report-only", help="write --report from the JSON already there; run nothing")
 _WORKERS = typer.Option(None, "--workers", min=1, help="simulation processes (default: cores)")
 _PROTOCOL = typer.Option(
     None,
@@ -123,6 +131,8 @@ def bench(
     evolution_seed: int | None = _SEED,
     evolution_seeds: str | None = _SEEDS,
     evolution_objects: str = _OBJECT_SET,
+    report: Path | None = _REPORT,
+    report_only: bool = _REPORT_ONLY,
     cfg: EvolveConfig = None,  # the evolution benchmarks' settings, from the options of BENCH_FIELDS
 ) -> None:
     from evograsp.benchmarks import suite
@@ -130,10 +140,13 @@ def bench(
     from evograsp.paths import check_writable, find_data
     from evograsp.sim import get_protocol
 
+    if report_only:
+        return _write_report(out, report, required=True)
     names = _benchmarks(only)
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
     hand = get_hand(hand).name  # and an unknown hand
     check_writable(out, "--out", folder=True)
+    _ = report and check_writable(report, "--report")  # before hours of benchmarks, not after
     seeds = _seeds(evolution_seeds, evolution_seed, quick)
     _check_object_set(evolution_objects)
     for s in seeds:  # each seed is checked where the settings live, before any benchmark starts
@@ -156,11 +169,33 @@ def bench(
         evolution_seeds=tuple(seeds),
         evolution_objects=evolution_objects,
     )
+    _finish(out, names, summary["benchmarks"], report)
+
+
+def _finish(out: Path, names: tuple[str, ...], done: list[str], report: Path | None) -> None:
+    """Print the results, say what was skipped, and write the results page if asked."""
     print((out / "results.md").read_text())
-    skipped = [n for n in names if n not in summary["benchmarks"]]
+    skipped = [n for n in names if n not in done]
     if skipped:
         print(f"skipped (model or data missing): {', '.join(skipped)}")
     print(f"results in {out}")
+    _write_report(out, report)
+
+
+def _write_report(out: Path, report: Path | None, required: bool = False) -> None:
+    """Write the results page ``report`` from ``out``'s JSON (:mod:`evograsp.benchmarks.report`)."""
+    from evograsp.benchmarks import report as page
+    from evograsp.errors import InputError
+    from evograsp.paths import check_writable
+
+    if report is None:
+        if required:
+            raise InputError("--report-only needs --report PATH: the page to write")
+        return
+    if not out.is_dir():
+        raise InputError(f"--out {out}: no such folder of results")
+    check_writable(report, "--report")
+    print(f"wrote {page.write(out, report)}")
 
 
 def _benchmarks(only: str | None) -> tuple[str, ...]:

@@ -15,6 +15,9 @@ def concat_sets(sets: list[GraspSet]) -> GraspSet:
         raise InputError("no grasp sets to merge")
     if len(sets) == 1:
         return sets[0]
+    hands = sorted({s.hand for s in sets})
+    if len(hands) > 1:
+        raise InputError(f"grasp sets of different hands cannot be merged: {', '.join(hands)}")
     poses, index, objects, offset = [], [], [], 0
     for s in sets:
         poses.append(s.poses)
@@ -24,4 +27,4 @@ def concat_sets(sets: list[GraspSet]) -> GraspSet:
     common = set.intersection(*(set(s.extras) for s in sets))
     extras = {k: torch.cat([s.extras[k] for s in sets]) for k in sorted(common)}
     info = {"merged": [s.info for s in sets]}
-    return GraspSet(torch.cat(poses), torch.cat(index), objects, extras, info)
+    return GraspSet(torch.cat(poses), torch.cat(index), objects, extras, info, hand=hands[0])

@@ -2,7 +2,7 @@
 (:mod:`evograsp.hand.registry`): the canonical ShadowHand (the default, :mod:`evograsp.hand.shadow`), LEAP
 and Allegro; :func:`load_hand` builds any of them (kinematics, joint limits, point sets) the same way."""
 
-from evograsp.hand.description import HandDescription, PointRules
+from evograsp.hand.description import HandDescription, HandDynamics, PointRules
 from evograsp.hand.model import MJCF_JOINT_NAMES, HandModel, HandPoints, build_hand, load_hand
 from evograsp.hand.registry import DEFAULT_HAND, HAND_NAMES, get_hand
 
@@ -11,6 +11,7 @@ __all__ = [
     "HAND_NAMES",
     "MJCF_JOINT_NAMES",
     "HandDescription",
+    "HandDynamics",
     "HandModel",
     "HandPoints",
     "PointRules",

@@ -79,6 +79,46 @@ class PointRules:
 GENERIC_POINTS = PointRules()
 
 
+@dataclass(frozen=True)
+class HandDynamics:
+    """A hand's own servo, joint and mount constants, as its benchmark simulates it (e.g. the gains in
+    DexGraspBench's hand file and where its mocap weld holds it): a protocol that judges each hand with its own
+    (``Protocol.hand_dynamics``, v3) takes every value set here instead of its own; None keeps the protocol's.
+    SI units (N·m/rad, N·m·s/rad, N·m, kg·m², s, m)."""
+
+    kp: float | None = None  # the position servo's stiffness
+    kv: float | None = None  # its velocity gain (the protocol's default: none)
+    #: False: the servo's force is unlimited (no ``forcerange``); True: limited to ±``force_limit``
+    force_limited: bool | None = None
+    force_limit: float | None = None
+    #: True: a servo target past its joint's range is clamped to the range (a ``ctrlrange`` as the joint's)
+    ctrl_limited: bool | None = None
+    joint_damping: float | None = None
+    joint_armature: float | None = None
+    joint_frictionloss: float | None = None
+    #: True: the hand is held by a weld to its mocap target (a mount that gives a little), not moved rigidly
+    welded_root: bool | None = None
+    root_weld_timeconst: float | None = None  # s, the weld's stiffness (MuJoCo solref time constant)
+    #: m, root frame: the point the weld holds the hand at (its benchmark's hand frame; the root's origin: None)
+    root_mount: tuple[float, float, float] | None = None
+    #: where the values come from (docs/EVAL.md lists each)
+    source: str = ""
+
+    def __post_init__(self):
+        for f in ("kp", "force_limit"):
+            v = getattr(self, f)
+            if v is not None and not v > 0:
+                raise InputError(f"hand dynamics: {f} must be positive or None, got {v}")
+        for f in ("kv", "joint_damping", "joint_armature", "joint_frictionloss"):
+            v = getattr(self, f)
+            if v is not None and not v >= 0:
+                raise InputError(f"hand dynamics: {f} must be non-negative or None, got {v}")
+        if self.root_weld_timeconst is not None and not self.root_weld_timeconst > 0:
+            raise InputError(f"hand dynamics: root_weld_timeconst must be positive, got {self.root_weld_timeconst}")
+        if self.root_mount is not None and len(self.root_mount) != 3:
+            raise InputError("hand dynamics: root_mount must be 3 numbers")
+
+
 def closing_velocity(model, data, desc: HandDescription, tree: KinematicTree, body, local) -> np.ndarray:
     """Body-frame velocity (N, 3) of each point when every flexion joint closes at 1 rad/s, at the open hand."""
     data.qpos[:] = desc.open_joints
@@ -113,7 +153,9 @@ class HandDescription:
     * the palm's outward normal in the root frame (the approach direction of the pre-grasp),
     * its flexion joints, the sign that closes each, and the open configuration a pre-grasp opens them to,
     * its fingertip bodies, and how many leading joints are a wrist (driven by a stiffer servo),
-    * the rules its point sets and fingers follow (:class:`PointRules`; the generic ones by default).
+    * the rules its point sets and fingers follow (:class:`PointRules`; the generic ones by default),
+    * its own servo and joint constants, where it is simulated with other ones than the protocol's
+      (:class:`HandDynamics`; None: the protocol's).
 
     A registered description pickles by name (:mod:`evograsp.hand.registry` registers that), so its xml
     builder need not be picklable.
@@ -139,6 +181,9 @@ class HandDescription:
     #: a point in the root frame where the hand's grasps close: a generation model's translation anchor
     #: (None: :func:`evograsp.models.config.grasp_centre` computes one from the fingertips)
     grasp_anchor: tuple[float, float, float] | None = None
+    #: its own servo and joint constants, which a protocol with ``hand_dynamics`` (v3) judges it with
+    #: (None: the protocol's; :class:`HandDynamics`)
+    dynamics: HandDynamics | None = None
 
     def __post_init__(self):
         n = len(self.mjcf_joint_names)
@@ -169,6 +214,8 @@ class HandDescription:
             raise InputError(f"hand {self.name}: point_rules must be a PointRules")
         if self.grasp_anchor is not None and len(self.grasp_anchor) != 3:
             raise InputError(f"hand {self.name}: grasp_anchor must be 3 numbers")
+        if self.dynamics is not None and not isinstance(self.dynamics, HandDynamics):
+            raise InputError(f"hand {self.name}: dynamics must be a HandDynamics")
 
     @property
     def num_joints(self) -> int:

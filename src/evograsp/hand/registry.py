@@ -20,7 +20,7 @@ from pathlib import Path
 
 from evograsp.errors import InputError
 from evograsp.hand import shadow
-from evograsp.hand.description import HandDescription
+from evograsp.hand.description import HandDescription, HandDynamics
 
 __all__ = ["DEFAULT_HAND", "HAND_NAMES", "MENAGERIE", "HandDescription", "get_hand", "menagerie_xml"]
 
@@ -68,6 +68,26 @@ _LEAP_JOINTS = tuple(f"{f}_{j}" for f in ("if", "mf", "rf") for j in ("mcp", "ro
 _LEAP_FLEXION = tuple(i for i, n in enumerate(_LEAP_JOINTS) if n.split("_")[1] in ("mcp", "pip", "dip", "cmc", "ipl"))
 
 
+#: LEAP as DexGraspBench simulates it (docs/EVAL.md, "Per hand"): its hand file (assets/hand/leap/right_hand.xml)
+#: is Menagerie's, whose defaults drive each joint with a position servo of kp 3, kv 0.01 and no force limit, its
+#: target within the joint's range, the joint damped 0.03 with dry friction 0.001 and no armature; the hand hangs
+#: on a weld to its mocap target (MuJoCo's default solref, 0.02 s) at the file's world frame, which puts the palm
+#: 0.1 m away (src/util/hand_util.py MjHO._add_hand): 0.1 m along +z of our palm frame
+_LEAP_DYNAMICS = HandDynamics(
+    kp=3.0,
+    kv=0.01,
+    force_limited=False,
+    ctrl_limited=True,
+    joint_damping=0.03,
+    joint_armature=0.0,
+    joint_frictionloss=0.001,
+    welded_root=True,
+    root_weld_timeconst=0.02,
+    root_mount=(0.0, 0.0, 0.1),
+    source="DexGraspBench assets/hand/leap/right_hand.xml (Menagerie's <default>), src/util/hand_util.py _add_hand",
+)
+
+
 def _leap() -> HandDescription:
     return HandDescription(
         name="leap",
@@ -81,6 +101,7 @@ def _leap() -> HandDescription:
         closing_sign=(1.0,) * len(_LEAP_FLEXION),
         open_joints=(0.0,) * len(_LEAP_JOINTS),
         fingertip_bodies=("if_ds", "mf_ds", "rf_ds", "th_ds"),
+        dynamics=_LEAP_DYNAMICS,
     )
 
 

@@ -71,7 +71,9 @@ class ObjectResult:
     #: (N,) MuJoCo's deepest hand-object contact (mm) at the grasp and at the pre-grasp (execution "staged")
     contact_pen_mm: np.ndarray = None
     pregrasp_contact_mm: np.ndarray = None
-    blocked: np.ndarray = None  # (N,) bool, the pre-grasp overlapped the object past the protocol's bound
+    blocked: np.ndarray = None  # (N,) bool, the pre-grasp overlapped the object (or itself) past the bound
+    #: (N,) MuJoCo's deepest contact between two of the hand's own geoms at the pre-grasp (mm; execution "staged")
+    pregrasp_self_mm: np.ndarray = None
     #: (N,) mm, how far the hand's lowest surface point went under the table over the pre-grasp, grasp and
     #: squeeze (tabletop protocols; None otherwise)
     table_pen_mm: np.ndarray | None = None
@@ -100,7 +102,11 @@ class ObjectResult:
             elif not self.valid[i]:
                 out.append("invalid pose")
             elif self.blocked is not None and self.blocked[i]:
-                out.append(f"pre-grasp inside the object ({self.pregrasp_contact_mm[i]:.1f} mm)")
+                bound = p.max_pregrasp_contact_depth
+                if self.pregrasp_self_mm is None or (bound is not None and self.pregrasp_contact_mm[i] > bound * 1e3):
+                    out.append(f"pre-grasp inside the object ({self.pregrasp_contact_mm[i]:.1f} mm)")
+                else:
+                    out.append(f"pre-grasp inside itself ({self.pregrasp_self_mm[i]:.1f} mm)")
             elif self.unstable[i]:
                 out.append("unstable simulation")
             elif not self.squeeze_held[i]:
@@ -457,6 +463,7 @@ def _assemble(prep: _Prepared, batch: ShakeBatch, seconds: float, protocol: Prot
         pregrasp_pen_mm=prep.pre_pen,
         contact_pen_mm=batch.grasp_depth * 1e3,
         pregrasp_contact_mm=batch.pregrasp_depth * 1e3,
+        pregrasp_self_mm=batch.pregrasp_self_depth * 1e3,
         blocked=batch.blocked,
         table_pen_mm=table_pen if protocol.tabletop else None,
         table=prep.table,
@@ -488,8 +495,8 @@ def _run(
     hand: str | HandDescription = DEFAULT_HAND,
     table: Table | None = None,
 ) -> SetResult:
-    protocol = _with_table(protocol, table)
     desc = get_hand(hand)
+    protocol = _with_table(protocol, table).for_hand(desc)  # the hand's own servo constants, where it has them
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
@@ -601,7 +608,7 @@ def waypoint_table_depth(
     """(N,) mm: how far each grasp's ``hand`` (its surface points, forearm included) goes under a table at
     ``height`` over the waypoints ``protocol`` (staged; default the current one) executes — the pre-grasp,
     the grasp and the squeeze of its rule, as :func:`_prepare` makes them; NaN for an invalid pose."""
-    protocol = get_protocol(protocol)
+    protocol = get_protocol(protocol).for_hand(get_hand(hand))
     if protocol.execution != "staged":
         raise InputError(f"protocol {protocol.version} has no staged waypoints to keep above a table")
     hand = load_hand(protocol.hand_points, protocol.hand_points_seed, torch.float64, hand=get_hand(hand))

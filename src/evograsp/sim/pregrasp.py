@@ -57,7 +57,8 @@ def staged_waypoints(hand: HandModel, poses: torch.Tensor, distance, protocol) -
     execution in three waypoints (protocol ``execution="staged"``; what ``evograsp export`` writes):
 
     * squeeze: each finger joint with a hand surface point within ``squeeze_distance`` of the object is
-      moved ``squeeze_torque / kp`` rad the way that presses those points into it (:mod:`~evograsp.sim.squeeze`):
+      moved ``squeeze_torque / kp`` rad (``kp``: the hand's own where it has one, ``Protocol.for_hand``) the way
+      that presses those points into it (:mod:`~evograsp.sim.squeeze`):
       a blocked finger then presses with the squeeze torque;
     * pre-grasp: the root backed off ``pregrasp_distance`` against the palm normal and each flexion joint
       opened by its share ``pregrasp_open``, at most ``pregrasp_open_max`` rad (:func:`pregrasp`).
@@ -65,7 +66,7 @@ def staged_waypoints(hand: HandModel, poses: torch.Tensor, distance, protocol) -
     ``distance``: the object's signed distance function (an SDF grid)."""
     from evograsp.sim.squeeze import squeeze_targets
 
-    p = protocol
+    p = protocol.for_hand(hand.description)  # the squeeze offset follows the hand's own servo gain
     pos, q = pregrasp(hand, poses, p.pregrasp_distance, p.pregrasp_open, p.pregrasp_open_max)
     pre = torch.cat([pos, poses[:, 3:9], q], 1)
     sq = poses.clone()

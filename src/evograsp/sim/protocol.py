@@ -27,6 +27,23 @@ EXECUTIONS = ("place", "approach", "staged")
 INTEGRATORS = ("euler", "implicitfast")
 
 
+#: each field of a hand's own dynamics (:class:`~evograsp.hand.description.HandDynamics`) → the protocol field
+#: it replaces (:meth:`Protocol.for_hand`)
+HAND_DYNAMICS_FIELDS = {
+    "kp": "kp",
+    "kv": "kv",
+    "force_limited": "servo_force_limited",
+    "force_limit": "force_limit",
+    "ctrl_limited": "servo_ctrl_limited",
+    "joint_damping": "joint_damping",
+    "joint_armature": "joint_armature",
+    "joint_frictionloss": "joint_frictionloss",
+    "welded_root": "welded_root",
+    "root_weld_timeconst": "root_weld_timeconst",
+    "root_mount": "root_mount",
+}
+
+
 @dataclass(frozen=True)
 class Protocol:
     """One version of the shake test (SI units: m, s, kg, rad, N, N·m)."""
@@ -60,7 +77,9 @@ class Protocol:
     angular_damping: float = 100.0  # s⁻¹
     # --- hand servos (one position actuator per joint) ----------------------------------------
     kp: float = 5.0  # N·m/rad
+    kv: float = 0.0  # N·m·s/rad, the servo's velocity gain (0: none)
     force_limit: float = 3.0  # N·m
+    servo_force_limited: bool = True  # False: the servos' force is unlimited (force_limit unused)
     #: the two wrist joints' servo (None: as the fingers'): a wrist driven by an arm holds far more
     #: than a finger joint, and a weak one lets the fingers' reaction turn the whole hand away
     wrist_kp: float | None = None  # N·m/rad
@@ -76,6 +95,10 @@ class Protocol:
     joint_damping: float = 0.1  # N·m·s/rad
     joint_armature: float = 0.001  # kg·m²
     joint_frictionloss: float = 0.001  # N·m, dry friction of each joint
+    #: True: a hand whose description brings its own servo and joint constants (``HandDescription.dynamics``:
+    #: its benchmark's gains) is simulated with those instead of the servo and joint fields above
+    #: (:meth:`for_hand`); a hand without them takes these
+    hand_dynamics: bool = False
     # --- hand points (penetration metric and squeeze rule) ------------------------------------
     hand_points: int = 2048  # fixed surface points of the canonical hand ...
     hand_points_seed: int = 0  # ... sampled with this seed
@@ -105,6 +128,9 @@ class Protocol:
     #: m; a grasp whose pre-grasp hand overlaps the object deeper than this (MuJoCo contact depth on the
     #: convex pieces) fails before it starts. None: not tested
     max_pregrasp_contact_depth: float | None = None
+    #: m; the same bound on the hand's overlap with itself at the pre-grasp (MuJoCo's deepest contact between
+    #: two of its geoms; a hand model without self-collisions never meets it). None: not tested
+    max_pregrasp_self_depth: float | None = None
     # --- squeeze ------------------------------------------------------------------------------
     squeeze_distance: float = 0.005  # a finger link with a surface point this close to the object squeezes
     squeeze_step: float = 0.5  # rad, one signed gradient step of each such finger joint
@@ -152,8 +178,14 @@ class Protocol:
     #: the pre-grasp, the grasp or the squeeze fails whatever the simulation says (a robot's hand cannot).
     #: None: not tested
     max_table_penetration: float | None = None
+    #: True: the hand root is a free body welded to its mocap target (a mount that gives a little under load, as
+    #: DexGraspBench's), not the mocap body itself; a tabletop test always welds it
+    welded_root: bool = False
     #: how stiffly the welded hand root follows its target (MuJoCo weld solref time constant, s)
     root_weld_timeconst: float = 0.01
+    #: m, root frame: where the welded hand is mounted (the free body the weld holds is a frame at this point,
+    #: the hand's root fixed to it); the origin: the root itself
+    root_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         if not self.version:
@@ -165,6 +197,8 @@ class Protocol:
             raise InputError(f"protocol {self.version}: timestep {self.timestep} s is too coarse (≤ 0.01 s)")
         if self.execution not in EXECUTIONS:
             raise InputError(f"protocol {self.version}: execution must be one of {', '.join(EXECUTIONS)}")
+        if not self.kv >= 0:
+            raise InputError(f"protocol {self.version}: kv must be non-negative, got {self.kv}")
         if self.integrator not in INTEGRATORS:
             raise InputError(f"protocol {self.version}: integrator must be one of {', '.join(INTEGRATORS)}")
         if not self.stage_time > 0 or self.stage_substeps < 1:
@@ -184,6 +218,7 @@ class Protocol:
             "max_squeeze_drift",
             "max_pregrasp_penetration",
             "max_pregrasp_contact_depth",
+            "max_pregrasp_self_depth",
             "max_contact_depth",
             "max_table_penetration",
         ):
@@ -205,6 +240,23 @@ class Protocol:
 
     def steps(self, seconds: float) -> int:
         return max(1, round(seconds / self.timestep))
+
+    def for_hand(self, desc) -> Protocol:
+        """The protocol a hand is judged with: with ``hand_dynamics``, the servo and joint constants its
+        description sets (``desc.dynamics``, a :class:`~evograsp.hand.description.HandDynamics`) replace this
+        protocol's; otherwise, or for a hand that sets none, this protocol itself. The version stays: a
+        result compares with another of the same version and the same hand."""
+        dyn = getattr(desc, "dynamics", None)
+        if not self.hand_dynamics or dyn is None:
+            return self
+        changes = {}
+        for name, field in HAND_DYNAMICS_FIELDS.items():
+            v = getattr(dyn, name)
+            if v is not None:
+                v = tuple(float(x) for x in v) if isinstance(v, tuple) else v
+                if v != getattr(self, field):
+                    changes[field] = v
+        return dataclasses.replace(self, **changes) if changes else self
 
     def with_(self, **changes) -> Protocol:
         """A variant (e.g. another timestep for a convergence study); give it a new ``version``."""
@@ -290,6 +342,8 @@ PROTOCOL_DEXGRASPBENCH = Protocol(
     stage_time=0.4,  # hand_util.py control_hand_with_interp: 10 jumps × 10 steps × 4 ms
     stage_substeps=10,
     max_pregrasp_contact_depth=0.01,  # eval.yaml simulation_metrics.max_pene
+    max_pregrasp_self_depth=0.01,  # base.py _eval_simulate_under_extforce: the same bound on hand-hand contacts
+    hand_dynamics=True,  # each hand with its own file's gains (assets/hand/<hand>/right_hand.xml)
     # the waypoints of a grasp that brings none of its own: evograsp's rule, chosen on DexGraspBench's own
     # example objects (docs/EVAL.md, "Protocol dexgraspbench")
     pregrasp_distance=0.005,

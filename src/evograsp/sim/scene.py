@@ -6,7 +6,9 @@ by recompiling. This module needs only numpy and mujoco, so worker processes sta
 * Hand: a hand's simulation MJCF (the canonical ``canonical_hand_xml(visual_meshes=False)`` by default,
   any registered hand's ``HandDescription.xml()``) with its collision geoms; its root (``robot0:forearm``
   for the ShadowHand) is a mocap body put at the grasp pose; one position servo per joint (gain ``kp``,
-  force limit ±``force_limit``, target range = joint range; the wrist's joints take the wrist servo).
+  velocity gain ``kv``, force limit ±``force_limit`` unless unlimited, target range = joint range; the
+  wrist's joints take the wrist servo). The protocol given is the one the hand is judged with
+  (``Protocol.for_hand``: its own servo constants where it has them).
 * Object: one free body made of the convex pieces (MuJoCo collides the convex hull of each mesh geom,
   so a non-convex object must be decomposed); mass from ``density`` before compiling (or
   ``fixed_mass``); the body frame is aligned with the principal axes of inertia (``alignfree``) so that
@@ -21,6 +23,7 @@ by recompiling. This module needs only numpy and mujoco, so worker processes sta
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import mujoco
@@ -29,6 +32,7 @@ import numpy as np
 from evograsp.sim.protocol import Protocol
 
 HAND_ROOT = "robot0:forearm"  # the ShadowHand's root (another hand names its own)
+MOUNT_BODY = "hand_mount"  # the frame a mounted hand's root is fixed to (protocol ``root_mount``)
 OBJECT_BODY = "object"
 OBJECT_ORIGIN_SITE = "object_origin"
 #: the first joints in the ShadowHand's order are the wrist's (WRJ2, WRJ1)
@@ -56,6 +60,25 @@ class Scene:
     ctrl_map: np.ndarray | None = None
     table: float | None = None  # m, the plane's height in the object frame (None: no table)
     root_qadr: int | None = None  # qpos address of the welded hand root's free joint (tabletop), else None
+    #: m, root frame: where a welded hand is mounted (its free body and weld's frame); None: at the root
+    mount: np.ndarray | None = None
+
+    def mount_pose(self, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pose of the body the mocap target holds for a hand root at (pos, quat): the root's own, or
+        its mount's (the mount point of the root frame, same orientation)."""
+        if self.mount is None:
+            return pos, quat
+        out = np.empty(3)
+        mujoco.mju_rotVecQuat(out, self.mount, np.asarray(quat, dtype=np.float64))
+        return pos + out, quat
+
+    def root_pose(self, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The inverse of :meth:`mount_pose`: the hand root's pose for a mocap target at (pos, quat)."""
+        if self.mount is None:
+            return pos, quat
+        out = np.empty(3)
+        mujoco.mju_rotVecQuat(out, self.mount, np.asarray(quat, dtype=np.float64))
+        return pos - out, quat
 
 
 def _options(spec: mujoco.MjSpec, p: Protocol) -> None:
@@ -94,6 +117,11 @@ def build_scene(
     p = protocol
     if p.tabletop != (table is not None):
         raise ValueError(f"protocol {p.version} {'needs' if p.tabletop else 'has no'} table height")
+    hand_root = root_body
+    mount = None
+    if (p.tabletop or p.welded_root) and any(p.root_mount):
+        mount = np.asarray(p.root_mount, dtype=np.float64)
+        hand_xml, root_body = _mounted(hand_xml, root_body, mount), MOUNT_BODY
     spec = mujoco.MjSpec.from_string(hand_xml)
     _options(spec, p)
     spec.compiler.alignfree = True
@@ -144,14 +172,20 @@ def build_scene(
             row[k] = 1.0
             lo, hi = j.range
         rows.append(row)
-        a.set_to_position(kp=kp)
+        if p.kv > 0:
+            a.set_to_position(kp=kp, kv=p.kv)
+        else:
+            a.set_to_position(kp=kp)
         if p.servo_ctrl_limited:
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             a.ctrlrange = [lo, hi]
         else:
             a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        a.forcerange = [-limit, limit]
+        if p.servo_force_limited or (wrist and p.wrist_force_limit is not None):
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            a.forcerange = [-limit, limit]
+        else:
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
     body = spec.worldbody.add_body(name=OBJECT_BODY)
     body.add_freejoint(name="object_free")
@@ -177,6 +211,7 @@ def build_scene(
         plane.size = [0.0, 0.0, 0.01]  # infinite
         plane.friction, plane.condim = friction, p.condim
         plane.contype, plane.conaffinity = 1, 1  # the hand's geoms (contype 1) and the object's both touch it
+    if p.tabletop or p.welded_root:
         root = spec.body(root_body)
         root.mocap = False
         root_free = root.add_freejoint(name="hand_root_free")
@@ -187,6 +222,7 @@ def build_scene(
         # anchor, relative pose (none: the root sits on its target), torque scale
         weld.data = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
         weld.solref = [p.root_weld_timeconst, 1.0]
+    if p.tabletop:
         for b in spec.bodies:
             b.gravcomp = 1.0  # before compiling: MuJoCo compensates gravity only if some body asks for it
 
@@ -205,7 +241,7 @@ def build_scene(
     model.dof_damping[dof + 3 : dof + 6] = p.angular_damping * model.body_inertia[obj]
     model.dof_armature[dof : dof + 6] = 0.0
 
-    hand_root = model.body(root_body).id
+    hand_root = model.body(hand_root).id
     hand_bodies = np.zeros(model.nbody, dtype=bool)
     for b in range(model.nbody):
         r = b
@@ -232,4 +268,22 @@ def build_scene(
         ctrl_map=np.stack(rows) if rows else np.zeros((0, n)),
         table=table,
         root_qadr=int(model.jnt_qposadr[model.joint(root_free.name).id]) if root_free is not None else None,
+        mount=mount,
     )
+
+
+def _mounted(hand_xml: str, root_body: str, point: np.ndarray) -> str:
+    """The hand MJCF with its root fixed to a new top-level body (:data:`MOUNT_BODY`, a mocap body at the
+    origin like the root it replaces) at ``point`` of the root frame: the body a welded root's free joint and
+    weld then hold, as a hand mounted there is held."""
+    tree = ET.fromstring(hand_xml)
+    world = tree.find("worldbody")
+    root = world.find(f"./body[@name='{root_body}']") if world is not None else None
+    if root is None:
+        raise ValueError(f"the hand MJCF has no top-level body '{root_body}' to mount")
+    world.remove(root)
+    root.attrib.pop("mocap", None)
+    root.set("pos", " ".join(repr(float(-x)) for x in point))
+    frame = ET.SubElement(world, "body", name=MOUNT_BODY, mocap="true")
+    frame.append(root)
+    return ET.tostring(tree, encoding="unicode")

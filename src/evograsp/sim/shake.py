@@ -62,7 +62,10 @@ class ShakeBatch:
     #: (execution "staged"; NaN otherwise)
     pregrasp_depth: np.ndarray
     grasp_depth: np.ndarray
-    blocked: np.ndarray  # (K,) bool, the pre-grasp overlapped the object past the protocol's bound
+    blocked: np.ndarray  # (K,) bool, the pre-grasp overlapped the object (or the hand itself) past the bound
+    #: (K,) m, MuJoCo's deepest contact between two of the hand's own geoms at the pre-grasp (execution
+    #: "staged"; NaN otherwise)
+    pregrasp_self_depth: np.ndarray = None
 
     @staticmethod
     def empty(k: int) -> ShakeBatch:
@@ -78,6 +81,7 @@ class ShakeBatch:
             np.full(k, np.nan),
             np.full(k, np.nan),
             np.zeros(k, bool),
+            np.full(k, np.nan),
         )
 
 
@@ -256,9 +260,21 @@ def contact_depth(scene: Scene) -> float:
     return deepest
 
 
+def self_contact_depth(scene: Scene) -> float:
+    """m: the deepest overlap of two of the hand's own geoms in the current state (0: none; a hand model
+    whose geoms do not collide with each other never has one)."""
+    m, d = scene.model, scene.data
+    deepest = 0.0
+    for c in d.contact[: d.ncon]:
+        if scene.hand_bodies[m.geom_bodyid[c.geom1]] and scene.hand_bodies[m.geom_bodyid[c.geom2]]:
+            deepest = max(deepest, -float(c.dist))
+    return deepest
+
+
 def _place(scene: Scene, pos: np.ndarray, quat: np.ndarray, q: np.ndarray) -> None:
     m, d = scene.model, scene.data
     mujoco.mj_resetData(m, d)
+    pos, quat = scene.mount_pose(pos, quat)
     d.mocap_pos[0], d.mocap_quat[0] = pos, quat
     if scene.root_qadr is not None:  # a welded root starts on its target
         a = scene.root_qadr
@@ -283,17 +299,20 @@ def _stage(scene: Scene, a: tuple, b: tuple, jumps: int, steps: int) -> None:
     """Move root and servo targets from waypoint ``a`` to ``b`` (pos, quat, q) in ``jumps`` equal jumps,
     ``steps`` simulation steps after each (DexGraspBench's ``control_hand_with_interp``)."""
     m, d = scene.model, scene.data
+    a0, a1 = scene.mount_pose(a[0], a[1])  # the mocap target moves the mount, where the hand has one
+    b0, b1 = scene.mount_pose(b[0], b[1])
     for j in range(1, jumps + 1):
         s = j / jumps
-        d.mocap_pos[0] = a[0] + s * (b[0] - a[0])
-        d.mocap_quat[0] = _slerp(a[1], b[1], s)
+        d.mocap_pos[0] = a0 + s * (b0 - a0)
+        d.mocap_quat[0] = _slerp(a1, b1, s)
         _set_ctrl(scene, a[2] + s * (b[2] - a[2]))
         mujoco.mj_step(m, d, nstep=steps)
 
 
 def shake_staged(scene: Scene, pre: tuple, grasp: tuple, squeeze: tuple) -> ShakeBatch:
     """Run K grasps given as three waypoints each, (pos (K, 3), quat (K, 4), q (K, J)): the hand starts at
-    the pre-grasp (which must not overlap the object deeper than ``max_pregrasp_contact_depth``), is driven
+    the pre-grasp (which must not overlap the object deeper than ``max_pregrasp_contact_depth``, nor itself
+    deeper than ``max_pregrasp_self_depth``), is driven
     to the grasp, then to the squeeze, in two linear stages; then each direction's push runs from the same
     post-squeeze state (the execution is deterministic, so this equals re-executing it per direction)."""
     m, p = scene.model, scene.protocol
@@ -309,7 +328,11 @@ def shake_staged(scene: Scene, pre: tuple, grasp: tuple, squeeze: tuple) -> Shak
         out.grasp_depth[i] = contact_depth(scene)
         _place(scene, *w_pre)
         out.pregrasp_depth[i] = contact_depth(scene)
+        out.pregrasp_self_depth[i] = self_contact_depth(scene)
         if p.max_pregrasp_contact_depth is not None and out.pregrasp_depth[i] > p.max_pregrasp_contact_depth:
+            out.blocked[i] = True
+            continue
+        if p.max_pregrasp_self_depth is not None and out.pregrasp_self_depth[i] > p.max_pregrasp_self_depth:
             out.blocked[i] = True
             continue
         start_pos, start_quat = _origin(scene), _quat(scene)
@@ -355,7 +378,7 @@ def _lift(scene: Scene, out: ShakeBatch, i: int, grasp: tuple, squeeze: tuple, s
         return
     # planned: the object at rest at the origin seen from the grasp's root; now: seen from the lifted target
     plan = _in_hand(grasp[0], grasp[1], *start)
-    now = _in_hand(d.mocap_pos[0].copy(), d.mocap_quat[0].copy(), _origin(scene), _quat(scene))
+    now = _in_hand(*scene.root_pose(d.mocap_pos[0].copy(), d.mocap_quat[0].copy()), _origin(scene), _quat(scene))
     out.displacement[i] = float(np.linalg.norm(now[0] - plan[0]))
     out.rotation[i] = _angle(plan[1], now[1])
     ok = out.displacement[i, 0] < p.max_displacement
