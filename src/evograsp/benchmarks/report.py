@@ -404,7 +404,11 @@ def _pipeline_targets(folder: Path) -> list[Target]:
             t32 = default["time_per_object_s"] * 32 / d["grasps_per_object"]
             out.append(
                 Target(
-                    28, "default pipeline ≤ 0.15 s for 32 grasps (idle cores)", f"{t32:.3f} s", t32 <= 0.15, "pipelines"
+                    28,
+                    "default pipeline ≤ 0.15 s for 32 grasps (on 2 idle cores; here the run's own time)",
+                    f"{t32:.3f} s",
+                    t32 <= 0.15,
+                    "pipelines",
                 )
             )
         if default and teacher and default.get("diversity") is not None and teacher.get("diversity") is not None:
