@@ -484,8 +484,9 @@ def hands_section(folder: Path) -> list[str]:
     lines = ["## Every hand: data, evolution (issue 29)", ""]
     if engines:
         lines += [
-            "Each hand's shipped models learnt from its own data-engine grasps, judged by v3 when made (model",
-            "cards in `src/evograsp/checkpoints/<hand>/`). JSON: `data_engine_<hand>.json`, each run with its command.",
+            "Each hand's shipped models learnt from its own data-engine grasps (the runs marked), judged by v3",
+            "when made (model cards in `src/evograsp/checkpoints/<hand>/`). JSON: `data_engine_<hand>.json`, each",
+            "run with its command.",
             "",
         ]
         table = []
@@ -494,9 +495,10 @@ def hands_section(folder: Path) -> list[str]:
                 c = run["config"]
                 for prop, p in run["proposers"].items():
                     row = [d["hand"], run["objects"], c["num"], c["seed"], prop, p["proposed"], p["kept"]]
-                    table.append([*row, _f(p["success_rate"]), _f(run["kept_per_cpu_s"], 2)])
+                    shipped = "yes" if run.get("trained_shipped_models") else "no"
+                    table.append([*row, _f(p["success_rate"]), _f(run["kept_per_cpu_s"], 2), shipped])
         cols = ["hand", "objects", "proposals an object", "seed", "proposer", "proposed", "kept", "kept / proposed"]
-        lines += _table([*cols, "kept per CPU-s"], table) + [""]
+        lines += _table([*cols, "kept per CPU-s", "the shipped models' data"], table) + [""]
     if evo and evo.get("protocol") == CURRENT_PROTOCOL:
         s, p = evo["suc6"], evo["pen_mm"]
         n = evo["config"]["eval_num"] * len(evo["objects"])
