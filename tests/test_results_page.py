@@ -5,6 +5,7 @@ earlier protocol are listed, never reported as current."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -48,7 +49,9 @@ def test_the_committed_results_page_is_the_one_bench_results_generates():
 def test_the_results_page_is_under_300_lines_and_names_no_machine_path():
     page = (REPO / "docs" / "RESULTS.md").read_text()
     assert len(page.splitlines()) < 300
-    assert "/work/" not in page and "/home/" not in page and "/root/" not in page
+    # an absolute path: a "/" that no word, dot or slash precedes, then a name and another "/"
+    assert not re.findall(r"(?<![\w.:/])/[A-Za-z_][\w.-]*/", page)
+    assert str(REPO) not in page and str(Path.home()) not in page
 
 
 def test_a_target_is_met_or_missed_as_the_numbers_say(tmp_path):

@@ -18,12 +18,12 @@ from pathlib import Path
 from evograsp.console import format_table
 
 
-def _load(folder: Path, name: str) -> dict | None:
+def load_result(folder: Path, name: str) -> dict | None:
     path = Path(folder) / f"{name}.json"
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def _f(x, digits: int = 3) -> str:
+def fmt(x, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "–"
     return f"{x:.{digits}f}"
@@ -46,13 +46,13 @@ def rows_table(name: str, a: dict | None, b: dict | None, la: str, lb: str) -> s
         out.append(
             [
                 n,
-                _f(x.get("suc6")),
-                _f(y.get("suc6")),
-                _f(y.get("suc1")),
-                _f(x.get("pen_mm"), 2),
-                _f(y.get("pen_mm"), 2),
-                _f(y.get("diversity")),
-                _f(y.get("time_per_object_s")),
+                fmt(x.get("suc6")),
+                fmt(y.get("suc6")),
+                fmt(y.get("suc1")),
+                fmt(x.get("pen_mm"), 2),
+                fmt(y.get("pen_mm"), 2),
+                fmt(y.get("diversity")),
+                fmt(y.get("time_per_object_s")),
             ]
         )
     cols = [
@@ -78,7 +78,7 @@ def evolution_table(a: dict | None, b: dict | None, la: str, lb: str, seeds: lis
     for label, d in ((la, a), (lb, b)):
         if d:
             s0, s1, g, dp = _gain(d)
-            lines.append([f"{label} seed {d.get('config', {}).get('seed', 0)}", _f(s0), _f(s1), _f(g), _f(dp, 2)])
+            lines.append([f"{label} seed {d.get('config', {}).get('seed', 0)}", fmt(s0), fmt(s1), fmt(g), fmt(dp, 2)])
     runs = [d for d in [b, *seeds] if d]
     if len(runs) > 1:
         gains = [_gain(d)[2] for d in runs]
@@ -86,7 +86,7 @@ def evolution_table(a: dict | None, b: dict | None, la: str, lb: str, seeds: lis
         se = (sum((x - mean) ** 2 for x in gains) / (len(gains) - 1)) ** 0.5 / len(gains) ** 0.5
         for d in seeds:
             s0, s1, g, dp = _gain(d)
-            lines.append([f"{lb} seed {d.get('config', {}).get('seed', '?')}", _f(s0), _f(s1), _f(g), _f(dp, 2)])
+            lines.append([f"{lb} seed {d.get('config', {}).get('seed', '?')}", fmt(s0), fmt(s1), fmt(g), fmt(dp, 2)])
         lines.append([f"{lb} mean of {len(runs)} seeds ± s.e.", "", "", f"{mean:+.3f} ± {se:.3f}", ""])
     if not lines:
         return ""
@@ -102,9 +102,9 @@ def degraded_region_timing(a: dict, b: dict, la: str, lb: str) -> str:
             rows.append(
                 [
                     label,
-                    _f(d["suc6"][0]),
-                    _f(d["suc6"][-1]),
-                    _f(d.get("original_start")),
+                    fmt(d["suc6"][0]),
+                    fmt(d["suc6"][-1]),
+                    fmt(d.get("original_start")),
                     "yes" if d.get("ends_above_original_start") else "no",
                 ]
             )
@@ -117,11 +117,11 @@ def degraded_region_timing(a: dict, b: dict, la: str, lb: str) -> str:
             rows.append(
                 [
                     label,
-                    _f(d["touching"][0]),
-                    _f(d["touching"][-1]),
-                    _f(-d["touching_drop_relative"]),
-                    _f(d["suc6"][0]),
-                    _f(d["suc6_change"]),
+                    fmt(d["touching"][0]),
+                    fmt(d["touching"][-1]),
+                    fmt(-d["touching_drop_relative"]),
+                    fmt(d["suc6"][0]),
+                    fmt(d["suc6_change"]),
                 ]
             )
     if rows:
@@ -134,7 +134,7 @@ def degraded_region_timing(a: dict, b: dict, la: str, lb: str) -> str:
                 [
                     label,
                     *(
-                        _f(d[k], 2)
+                        fmt(d[k], 2)
                         for k in ("time_sampling_s", "time_labelling_s", "time_finetuning_s", "time_round_s")
                     ),
                 ]
@@ -147,8 +147,8 @@ def degraded_region_timing(a: dict, b: dict, la: str, lb: str) -> str:
 
 def compare(first: Path, second: Path, seeds: list[Path] = ()) -> str:
     names = ("table1", "table2", "steps_curve", "cross_dataset", "evolution", "degraded", "region", "round_timing")
-    a = {n: _load(first, n) for n in names}
-    b = {n: _load(second, n) for n in names}
+    a = {n: load_result(first, n) for n in names}
+    b = {n: load_result(second, n) for n in names}
     la = next((_protocol(d, "") for d in a.values() if d and "protocol" in d), "") or "v1"
     lb = next((_protocol(d, "") for d in b.values() if d and "protocol" in d), "") or Path(second).name
     titles = {
@@ -158,9 +158,8 @@ def compare(first: Path, second: Path, seeds: list[Path] = ()) -> str:
         "cross_dataset": "cross-dataset (DexGraspNet sample, unseen)",
     }
     parts = [rows_table(t, a[n], b[n], la, lb) for n, t in titles.items()]
-    parts.append(
-        evolution_table(a["evolution"], b["evolution"], la, lb, [d for s in seeds if (d := _load(s, "evolution"))])
-    )
+    more = [d for s in seeds if (d := load_result(s, "evolution"))]
+    parts.append(evolution_table(a["evolution"], b["evolution"], la, lb, more))
     parts.append(degraded_region_timing(a, b, la, lb))
     return "\n\n".join(p for p in parts if p) + "\n"
 

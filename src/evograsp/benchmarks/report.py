@@ -17,6 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from evograsp.benchmarks.compare import fmt as _f
+from evograsp.benchmarks.compare import load_result as _load
 from evograsp.console import format_table
 
 #: the protocol the page reports (the default judge); JSON judged by another one is listed as not rerun
@@ -26,20 +28,14 @@ JOURNAL = "docs/journal/results-notes.md"
 ARCHIVE = "docs/journal/results-v1-v2.md"
 
 
-def _load(folder: Path, name: str) -> dict | None:
-    path = folder / f"{name}.json"
-    return json.loads(path.read_text()) if path.is_file() else None
-
-
-def _f(x, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "–"
-    return f"{x:.{digits}f}"
-
-
 def _se(p: float, n: int) -> float:
     """The binomial standard error of a success rate ``p`` over ``n`` grasps."""
     return math.sqrt(max(p * (1 - p), 0.0) / n) if n else float("nan")
+
+
+def _rate_at_depth(row: dict, n: int) -> str:
+    """ "Suc.6 ± its SE at Pen. mm" of a pipeline row judged over ``n`` grasps."""
+    return f"{row['suc6']:.3f} ± {_se(row['suc6'], n):.3f} at {row['pen_mm']:.2f} mm"
 
 
 def _table(columns, rows) -> list[str]:
@@ -376,7 +372,7 @@ def _pipeline_targets(folder: Path) -> list[Target]:
                 Target(
                     28,
                     "raw CM-4 Suc.6 ≥ 0.60 at Pen. ≤ 3 mm on unseen meshes",
-                    f"{raw['suc6']:.3f} ± {_se(raw['suc6'], n):.3f} at {raw['pen_mm']:.2f} mm",
+                    _rate_at_depth(raw, n),
                     raw["suc6"] >= 0.60 and raw["pen_mm"] <= 3.0,
                     "pipelines",
                 )
@@ -395,7 +391,7 @@ def _pipeline_targets(folder: Path) -> list[Target]:
                 Target(
                     28,
                     "default pipeline Suc.6 ≥ 0.85 at Pen. ≤ 2 mm",
-                    f"{default['suc6']:.3f} ± {_se(default['suc6'], n):.3f} at {default['pen_mm']:.2f} mm",
+                    _rate_at_depth(default, n),
                     default["suc6"] >= 0.85 and default["pen_mm"] <= 2.0,
                     "pipelines",
                 )
@@ -435,7 +431,7 @@ def _pipeline_targets(folder: Path) -> list[Target]:
                 Target(
                     29,
                     f"{hand}: `grasp --hand {hand}` defaults Suc.6 ≥ 0.75 at Pen. ≤ 3 mm",
-                    f"{default['suc6']:.3f} ± {_se(default['suc6'], n):.3f} at {default['pen_mm']:.2f} mm",
+                    _rate_at_depth(default, n),
                     default["suc6"] >= 0.75 and default["pen_mm"] <= 3.0,
                     f"pipelines_{hand}",
                 )

@@ -146,7 +146,8 @@ def bench(
     protocol = get_protocol(protocol).version  # an unknown version fails here, before any benchmark
     hand = get_hand(hand).name  # and an unknown hand
     check_writable(out, "--out", folder=True)
-    _ = report and check_writable(report, "--report")  # before hours of benchmarks, not after
+    if report is not None:
+        check_writable(report, "--report")  # before hours of benchmarks, not after
     seeds = _seeds(evolution_seeds, evolution_seed, quick)
     _check_object_set(evolution_objects)
     for s in seeds:  # each seed is checked where the settings live, before any benchmark starts

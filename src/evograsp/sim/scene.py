@@ -66,19 +66,18 @@ class Scene:
     def mount_pose(self, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The pose of the body the mocap target holds for a hand root at (pos, quat): the root's own, or
         its mount's (the mount point of the root frame, same orientation)."""
-        if self.mount is None:
-            return pos, quat
-        out = np.empty(3)
-        mujoco.mju_rotVecQuat(out, self.mount, np.asarray(quat, dtype=np.float64))
-        return pos + out, quat
+        return pos + self._mount_offset(quat), quat
 
     def root_pose(self, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The inverse of :meth:`mount_pose`: the hand root's pose for a mocap target at (pos, quat)."""
-        if self.mount is None:
-            return pos, quat
-        out = np.empty(3)
-        mujoco.mju_rotVecQuat(out, self.mount, np.asarray(quat, dtype=np.float64))
-        return pos - out, quat
+        return pos - self._mount_offset(quat), quat
+
+    def _mount_offset(self, quat: np.ndarray) -> np.ndarray:
+        """The mount point in the world frame, relative to the root, for a root turned by ``quat``."""
+        out = np.zeros(3)
+        if self.mount is not None:
+            mujoco.mju_rotVecQuat(out, self.mount, np.asarray(quat, dtype=np.float64))
+        return out
 
 
 def _options(spec: mujoco.MjSpec, p: Protocol) -> None:

@@ -249,26 +249,27 @@ def _set_ctrl(scene: Scene, q: np.ndarray) -> None:
     scene.data.ctrl[:] = scene.ctrl_map @ q
 
 
-def contact_depth(scene: Scene) -> float:
-    """m: the deepest overlap of a hand geom with the object in the current state (0: none)."""
+def _deepest(scene: Scene, between) -> float:
+    """m: the deepest overlap among the current contacts whose two bodies satisfy ``between(b1, b2)`` (0: none)."""
     m, d = scene.model, scene.data
     deepest = 0.0
     for c in d.contact[: d.ncon]:
-        b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-        if (b1 == scene.obj_body and scene.hand_bodies[b2]) or (b2 == scene.obj_body and scene.hand_bodies[b1]):
+        if between(m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]):
             deepest = max(deepest, -float(c.dist))
     return deepest
+
+
+def contact_depth(scene: Scene) -> float:
+    """m: the deepest overlap of a hand geom with the object in the current state (0: none)."""
+    hand, obj = scene.hand_bodies, scene.obj_body
+    return _deepest(scene, lambda b1, b2: (b1 == obj and hand[b2]) or (b2 == obj and hand[b1]))
 
 
 def self_contact_depth(scene: Scene) -> float:
     """m: the deepest overlap of two of the hand's own geoms in the current state (0: none; a hand model
     whose geoms do not collide with each other never has one)."""
-    m, d = scene.model, scene.data
-    deepest = 0.0
-    for c in d.contact[: d.ncon]:
-        if scene.hand_bodies[m.geom_bodyid[c.geom1]] and scene.hand_bodies[m.geom_bodyid[c.geom2]]:
-            deepest = max(deepest, -float(c.dist))
-    return deepest
+    hand = scene.hand_bodies
+    return _deepest(scene, lambda b1, b2: hand[b1] and hand[b2])
 
 
 def _place(scene: Scene, pos: np.ndarray, quat: np.ndarray, q: np.ndarray) -> None:
