@@ -129,6 +129,32 @@ def test_surface_points_lie_on_the_collision_geometry():
     assert (((local[forearm] - centre) * normal[forearm]).sum(1) > 0).mean() > 0.95
 
 
+def test_axis_spheres_stand_for_the_capsules_and_the_uncovered_points_for_the_rest(hand64):
+    # every sphere lies on a capsule's axis with the capsule's radius, and spans it end to end
+    capsules = [g for g in hand64.geoms if g.type == CAPSULE]
+    centres, radii, bodies = hand64.spheres.local.numpy(), hand64.sphere_radius.numpy(), hand64.spheres.body.numpy()
+    assert len(centres) == len(radii) > 0
+    on_some_axis = np.zeros(len(centres), bool)
+    for g in capsules:
+        a, b = g.to_body(np.array([[0, 0, -g.size[1]], [0, 0, g.size[1]]]))
+        t = np.clip(((centres - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)
+        on_axis = (np.linalg.norm(centres - (a + t[:, None] * (b - a)), axis=1) < 1e-9) & (bodies == g.body)
+        assert on_axis.sum() >= 2 and np.allclose(radii[on_axis], g.size[0])
+        span = np.linalg.norm(centres[on_axis][:, None] - centres[on_axis][None], axis=-1).max()
+        assert span == pytest.approx(2 * g.size[1])
+        on_some_axis |= on_axis
+    assert on_some_axis.all()
+    # the uncovered points are the surface points off every capsule: on the boxes and the forearm's mesh
+    s, u = hand64.surface, hand64.uncovered
+    d_capsule = np.full(len(u), np.inf)
+    for g in capsules:
+        sel = u.body.numpy() == g.body
+        d_capsule[sel] = np.minimum(d_capsule[sel], _distance_to_geom_surface(g, u.local.numpy()[sel]))
+    assert (d_capsule > 1e-4).all()
+    assert 0 < len(u) < len(s)
+    assert set(u.body.tolist()) == {g.body for g in hand64.geoms if g.type != CAPSULE}
+
+
 def test_surface_sampling_is_deterministic_and_seeded():
     a = build_hand(n_surface=512, seed=0)  # bypass the cache: sample again
     b = load_hand(512, 0)

@@ -1,10 +1,13 @@
 """The judge per hand: v3 simulates a hand with its own servo, joint and mount constants where its description
-brings them (LEAP: DexGraspBench's), the ShadowHand with v3's own, unchanged; the pre-grasp gate also refuses
-a hand that overlaps itself (docs/EVAL.md, "Per hand")."""
+brings them (LEAP and Allegro: DexGraspBench's), the ShadowHand with v3's own, unchanged; the pre-grasp gate also
+refuses a hand that overlaps itself (docs/EVAL.md, "Per hand")."""
 
 from __future__ import annotations
 
 import dataclasses
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -21,6 +24,13 @@ from evograsp.sim.protocol import PROTOCOL_V2, PROTOCOL_V3, PROTOCOL_V3_TABLE, g
 from evograsp.sim.scene import MOUNT_BODY, build_scene
 
 IDENTITY_6D = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+#: a DexGraspBench checkout (its hand files: the constants checked against them)
+DGB_ROOT = os.environ.get("EVOGRASP_DGB_ROOT")
+#: the protocol fields a hand's own dynamics may replace
+DYNAMICS_FIELDS = {
+    "kp", "kv", "servo_force_limited", "servo_ctrl_limited", "joint_damping", "joint_armature",
+    "joint_frictionloss", "welded_root", "root_weld_timeconst", "root_mount",
+}  # fmt: skip
 
 
 def _box(size=0.02, z=0.5):
@@ -44,13 +54,64 @@ def test_v3_judges_leap_with_dexgraspbench_s_leap_constants():
     assert (p.welded_root, p.root_weld_timeconst, p.root_mount) == (True, 0.02, (0.0, 0.0, 0.1))
     assert p.max_pregrasp_self_depth == 0.01 and p.max_pregrasp_contact_depth == 0.01
     # everything else is v3's
-    same = {f.name for f in dataclasses.fields(p)} - {
-        "kp", "kv", "servo_force_limited", "servo_ctrl_limited", "joint_damping", "joint_armature",
-        "joint_frictionloss", "welded_root", "root_weld_timeconst", "root_mount",
-    }  # fmt: skip
+    same = {f.name for f in dataclasses.fields(p)} - DYNAMICS_FIELDS
     assert all(getattr(p, f) == getattr(PROTOCOL_V3, f) for f in same)
     # the squeeze of v3's rule presses LEAP's blocked fingers with v3's torque at its own gain
     assert p.squeeze_offset == pytest.approx(PROTOCOL_V3.squeeze_torque / 3.0)
+
+
+def test_v3_judges_allegro_with_dexgraspbench_s_allegro_constants():
+    p = get_protocol("v3").for_hand(get_hand("allegro"))
+    assert p.version == "v3"
+    # DexGraspBench's assets/hand/allegro/right_hand.xml (its <default>) and src/util/hand_util.py's mount
+    assert (p.kp, p.kv, p.servo_force_limited, p.servo_ctrl_limited) == (5.0, 0.0, False, True)
+    assert (p.joint_damping, p.joint_armature, p.joint_frictionloss) == (0.1, 0.0, 0.0)
+    assert (p.welded_root, p.root_weld_timeconst, p.root_mount) == (True, 0.02, (0.0, 0.0, 0.0))
+    same = {f.name for f in dataclasses.fields(p)} - DYNAMICS_FIELDS
+    assert all(getattr(p, f) == getattr(PROTOCOL_V3, f) for f in same)
+    # its kp is v3's: the squeeze of v3's rule is the ShadowHand's offset, and the exported waypoints are unchanged
+    assert p.squeeze_offset == PROTOCOL_V3.squeeze_offset == pytest.approx(0.1)
+
+
+def _their_allegro() -> mujoco.MjModel:
+    """DexGraspBench's Allegro hand file as MuJoCo compiles it, its visual meshes (which carry no servo, joint or
+    placement constant) left out, so the check needs only the file."""
+    root = ET.parse(Path(DGB_ROOT) / "assets/hand/allegro/right_hand.xml").getroot()
+    root.find("compiler").attrib.pop("meshdir", None)
+    for asset in root.iter("asset"):
+        for m in asset.findall("mesh"):
+            asset.remove(m)
+    for parent in root.iter():
+        for g in parent.findall("geom"):
+            if "visual" in g.get("class", "") or g.get("mesh"):
+                parent.remove(g)
+    for d in root.iter("default"):
+        for g in d.findall("geom"):
+            g.attrib.pop("mass", None)
+            if g.attrib.pop("mesh", None) is not None or g.get("type") == "mesh":
+                g.set("type", "box")
+                g.set("size", "0.001 0.001 0.001")
+    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+
+
+@pytest.mark.skipif(not DGB_ROOT, reason="EVOGRASP_DGB_ROOT (a DexGraspBench checkout) unset")
+def test_allegro_s_constants_are_those_of_dexgraspbench_s_own_allegro_file():
+    theirs = _their_allegro()
+    p = PROTOCOL_V3.for_hand(get_hand("allegro"))
+    names = get_hand("allegro").mjcf_joint_names
+    jids = [theirs.joint(n).id for n in names]
+    assert [theirs.joint(theirs.actuator_trnid[a, 0]).name for a in range(theirs.nu)] == list(names)
+    np.testing.assert_allclose(theirs.actuator_gainprm[:, 0], p.kp)
+    np.testing.assert_allclose(theirs.actuator_biasprm[:, 2], -p.kv)
+    assert not theirs.actuator_forcelimited.any() and not p.servo_force_limited
+    assert theirs.actuator_ctrllimited.all() and p.servo_ctrl_limited
+    np.testing.assert_allclose(theirs.actuator_ctrlrange, theirs.jnt_range[jids])
+    dofs = theirs.jnt_dofadr[jids]
+    np.testing.assert_allclose(theirs.dof_damping[dofs], p.joint_damping)
+    np.testing.assert_allclose(theirs.dof_armature[dofs], p.joint_armature)
+    np.testing.assert_allclose(theirs.dof_frictionloss[dofs], p.joint_frictionloss)
+    # its weld holds the file's world frame, where the palm sits (turned, not moved): our palm frame's origin
+    np.testing.assert_allclose(theirs.body_pos[theirs.body("palm").id], p.root_mount, atol=0)
 
 
 def test_the_shadowhand_s_v3_is_v3_itself_and_unchanged():
@@ -67,7 +128,8 @@ def test_the_shadowhand_s_v3_is_v3_itself_and_unchanged():
 
 
 def test_a_hand_without_its_own_constants_or_a_protocol_without_hand_dynamics_keeps_the_protocol_s():
-    assert PROTOCOL_V3.for_hand(get_hand("allegro")) is PROTOCOL_V3
+    bare = dataclasses.replace(get_hand("allegro"), dynamics=None)
+    assert PROTOCOL_V3.for_hand(bare) is PROTOCOL_V3
     assert not PROTOCOL_V2.hand_dynamics and PROTOCOL_V2.for_hand(get_hand("leap")) is PROTOCOL_V2
     with pytest.raises(InputError, match="kp"):
         HandDynamics(kp=0.0)
@@ -102,6 +164,30 @@ def test_the_leap_scene_has_its_servos_and_hangs_on_a_weld_at_its_mount():
     np.testing.assert_allclose(d.mocap_pos[0], np.array([0.01, -0.02, 0.03]) + behind, atol=1e-12)
     pos, _ = sc.root_pose(*sc.mount_pose(np.array([0.1, 0.2, 0.3]), quat))
     np.testing.assert_allclose(pos, [0.1, 0.2, 0.3], atol=1e-12)
+
+
+def test_the_allegro_scene_has_its_servos_and_hangs_on_a_weld_at_its_palm():
+    sc = _scene("allegro")
+    m = sc.model
+    assert m.nu == 16
+    np.testing.assert_allclose(m.actuator_gainprm[:, 0], 5.0)
+    np.testing.assert_allclose(m.actuator_biasprm[:, :3], [[0.0, -5.0, 0.0]] * 16)
+    assert not m.actuator_forcelimited.any() and m.actuator_ctrllimited.all()
+    jids = [m.joint(n).id for n in get_hand("allegro").mjcf_joint_names]
+    np.testing.assert_allclose(m.actuator_ctrlrange, m.jnt_range[jids])
+    dofs = m.jnt_dofadr[jids]
+    np.testing.assert_allclose(m.dof_damping[dofs], 0.1)
+    np.testing.assert_allclose(m.dof_armature[dofs], 0.0)
+    np.testing.assert_allclose(m.dof_frictionloss[dofs], 0.0)
+    # the weld holds the palm itself (no mount body): the palm and its target go where a pose puts it
+    palm = m.body("palm").id
+    assert sc.mount is None and m.nmocap == 1 and m.body_mocapid[palm] == -1
+    assert m.neq == 1 and m.eq_type[0] == mujoco.mjtEq.mjEQ_WELD and m.eq_obj2id[0] == palm
+    np.testing.assert_allclose(m.eq_solref[0], [0.02, 1.0])
+    quat = np.array([0.5, 0.5, -0.5, 0.5])
+    S._place(sc, np.array([0.01, -0.02, 0.03]), quat, np.array(get_hand("allegro").open_joints))
+    np.testing.assert_allclose(sc.data.xpos[palm], [0.01, -0.02, 0.03], atol=1e-12)
+    np.testing.assert_allclose(sc.data.mocap_pos[0], [0.01, -0.02, 0.03], atol=1e-12)
 
 
 def test_the_shadowhand_scene_keeps_its_rigid_mocap_root_and_limited_servos():

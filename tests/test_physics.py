@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 import trimesh
 
 from evograsp.hand import load_hand
 from evograsp.objects.sdf import SDFBank, SDFGrid
-from evograsp.physics import contact_count, erf, penetration_mm, physics_terms, spf, srf
+from evograsp.physics import contact_count, erf, penetration_mm, physics_terms, spf, sphere_depth, srf
 from evograsp.pose import JOINT_NAMES, make_pose, random_rotations
 
 RADIUS = 0.04
@@ -188,3 +189,39 @@ def test_sdf_bank_groups_by_object(hand):
     )
     per_grasp = torch.stack([erf(hand, poses[i : i + 1], grids[k])[0] for i, k in enumerate(index.tolist())])
     assert torch.allclose(erf(hand, poses, bound), per_grasp, atol=1e-12)
+
+
+def _lowest_capsule_point(hand, pose: torch.Tensor) -> torch.Tensor:
+    """(B,) the lowest z over the hand's capsules, exactly: a capsule's lowest point is an end of its axis,
+    one radius down."""
+    from evograsp.hand.geometry import CAPSULE
+
+    rot, pos = hand.link_frames(pose)
+    lowest = torch.full((len(pose),), float("inf"), dtype=pose.dtype)
+    for g in hand.geoms:
+        if g.type != CAPSULE:
+            continue
+        r, h = float(g.size[0]), float(g.size[1])
+        ends = torch.as_tensor(g.to_body(np.array([[0, 0, -h], [0, 0, h]])), dtype=pose.dtype)
+        world = ends @ rot[:, g.body].transpose(-1, -2) + pos[:, g.body, None]
+        lowest = torch.minimum(lowest, world[..., 2].amin(-1) - r)
+    return lowest
+
+
+def test_sphere_depth_is_the_capsules_exact_depth(hand):
+    # a slab far wider than the hand, its top face at z = 0: every capsule that dips in meets that face;
+    # random hands, each lowered until its deepest capsule is 0.5 to 6 mm under the face
+    slab = trimesh.creation.box((0.8, 0.8, 0.1), transform=trimesh.transformations.translation_matrix([0, 0, -0.05]))
+    sdf = SDFGrid.from_mesh(slab, voxel=0.004)
+    g = torch.Generator().manual_seed(0)
+    n = 32
+    rot = random_rotations(n, g, dtype=torch.float64)
+    q = hand.clamp_joints(torch.rand(n, hand.num_joints, generator=g, dtype=torch.float64))
+    pose = make_pose(torch.zeros(n, 3, dtype=torch.float64), rot, q)
+    target = torch.linspace(0.0005, 0.006, n, dtype=torch.float64)
+    pose[:, 2] -= _lowest_capsule_point(hand, pose) + target
+    exact = -_lowest_capsule_point(hand, pose)
+    torch.testing.assert_close(exact, target)
+    # the spheres' shortfall between centres is at most spacing² / (8 r): under 0.3 mm on these capsules
+    got = sphere_depth(hand, pose, sdf)
+    assert ((exact - got) >= -1e-4).all() and ((exact - got) < 3e-4).all(), (exact - got).abs().max()

@@ -9,7 +9,7 @@ from evograsp.hand import load_hand
 from evograsp.hand.model import finger_groups
 from evograsp.objects import object_from_mesh
 from evograsp.objects.sdf import SDFBank
-from evograsp.physics import penetration_mm
+from evograsp.physics import penetration_mm, sphere_depth
 from evograsp.pose import make_pose
 from evograsp.sampling.projection import _finger_gaps, contact_gap, project_out, projection_energy, rank_key
 
@@ -79,8 +79,11 @@ def test_reach_closes_the_fingers_onto_a_face_they_hover_over():
     without = project_out(hand, poses, face.sdf, steps=30, reach_weight=0.0)
     assert (contact_gap(hand, without, face.sdf) > 0.03).all()
     out = project_out(hand, poses, face.sdf, steps=30)
-    assert (gaps(out) < 0.003).all(), gaps(out)  # every finger on the face
+    # every finger on the face: each finger's nearest pad within 5 mm (the thumb's capsule, not its pads,
+    # is what meets the face first, and the axis spheres keep that capsule out)
+    assert (gaps(out) < 0.005).all(), gaps(out)
     assert (penetration_mm(hand, out, face.sdf) < 1.5).all()
+    assert (sphere_depth(hand, out, face.sdf) < 2e-4).all()  # the capsules end outside
     torch.testing.assert_close(contact_gap(hand, out, face.sdf), gaps(out).sum(-1))
 
 

@@ -122,6 +122,48 @@ def sample_geom(g: Geom, n: int, rng: np.random.Generator) -> tuple[np.ndarray, 
     return {CAPSULE: _sample_capsule, BOX: _sample_box, MESH: _sample_mesh}[g.type](g, n, rng)
 
 
+#: m: the largest gap between the centres of neighbouring spheres on a capsule's axis. The spheres' union
+#: lies inside the capsule and reaches its surface everywhere but between two centres, where it falls short
+#: by spacing² / (8 · radius): 0.25 mm on an 8 mm finger capsule.
+SPHERE_SPACING = 0.004
+
+
+def capsule_spheres(geoms: list[Geom], spacing: float = SPHERE_SPACING) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Spheres along the axis of every capsule geom: body index (S,), centres (S, 3) in body frames and
+    radii (S,). A capsule is its axis swept by a ball, so ``d(centre) − radius`` over its axis spheres is the
+    capsule's own signed distance to an object (to within the spacing's shortfall above), where points
+    sampled on its surface miss whatever pokes in between them. Other geoms give none."""
+    bodies, centres, radii = [], [], []
+    for g in geoms:
+        if g.type != CAPSULE:
+            continue
+        r, h = float(g.size[0]), float(g.size[1])
+        z = np.linspace(-h, h, int(np.ceil(2 * h / spacing)) + 1)
+        local = np.stack([np.zeros_like(z), np.zeros_like(z), z], 1)
+        bodies.append(np.full(len(z), g.body))
+        centres.append(g.to_body(local))
+        radii.append(np.full(len(z), r))
+    if not bodies:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate(bodies), np.concatenate(centres), np.concatenate(radii)
+
+
+def on_spheres(
+    body: np.ndarray, points: np.ndarray, sphere_body: np.ndarray, centres: np.ndarray, radii: np.ndarray
+) -> np.ndarray:
+    """(N,) whether each body-frame point lies on (or in) the union of its own body's spheres, to 0.5 mm:
+    the surface points of a capsule, which its axis spheres stand for."""
+    out = np.zeros(len(points), dtype=bool)
+    body, points = np.asarray(body), np.asarray(points)
+    for b in np.unique(sphere_body):
+        on_b = body == b
+        if on_b.any():
+            sel = sphere_body == b
+            gap = np.linalg.norm(points[on_b, None] - centres[None, sel], axis=-1) - radii[None, sel]
+            out[on_b] = gap.min(1) < 5e-4
+    return out
+
+
 # --- the generic rules: the point sets from the MJCF alone ------------------------------------------------
 #
 # What :class:`evograsp.hand.description.PointRules` builds every hand's sets with (the ShadowHand's own

@@ -57,6 +57,8 @@ class HandPoints:
     def apply(self, rot: torch.Tensor, pos: torch.Tensor | None, normals: bool = False) -> torch.Tensor:
         """Points (or normals) under body frames rot (B, nb, 3, 3), pos (B, nb, 3) → (B, N, 3)."""
         src = self.normal if normals else self.local
+        if not self.blocks:  # an empty set (a hand with no capsules has no axis spheres)
+            return rot.new_zeros(rot.shape[0], 0, 3)
         parts = torch.split(src, [c for _, c in self.blocks])
         # unbind once: one backward op, where a select per block would each build a full zero gradient
         rots = rot.unbind(1)
@@ -91,6 +93,11 @@ class HandModel:
     contacts: HandPoints
     keypoints: HandPoints
     keypoint_pairs: torch.Tensor  # (P, 2) index pairs compared by SRF
+    spheres: HandPoints  # the centres of the capsules' axis spheres (geometry.capsule_spheres)
+    sphere_radius: torch.Tensor  # (S,) their radii, in the order of ``spheres``
+    #: the surface points off the capsules (on boxes and meshes): with the spheres, the whole collision
+    #: surface, as the projection pushes it out
+    uncovered: HandPoints
     geoms: tuple[geometry.Geom, ...] = field(repr=False)
 
     joint_names: tuple[str, ...] = JOINT_NAMES
@@ -134,6 +141,9 @@ class HandModel:
             self.contacts.to(dtype, device),
             self.keypoints.to(dtype, device),
             self.keypoint_pairs.to(device),
+            self.spheres.to(dtype, device),
+            self.sphere_radius.to(device, dtype),
+            self.uncovered.to(dtype, device),
             self.geoms,
             self.joint_names,
             self.mjcf_joint_names,
@@ -171,6 +181,10 @@ class HandModel:
 
     def contact_points(self, pose: torch.Tensor, frames=None) -> torch.Tensor:
         return self.transform(pose, self.contacts, frames)
+
+    def sphere_centres(self, pose: torch.Tensor, frames=None) -> torch.Tensor:
+        """(B, S, 3) the capsules' axis-sphere centres; their radii are :attr:`sphere_radius`."""
+        return self.transform(pose, self.spheres, frames)
 
     def keypoint_positions(self, pose: torch.Tensor, frames=None) -> torch.Tensor:
         return self.transform(pose, self.keypoints, frames)
@@ -224,6 +238,9 @@ def build_hand(
     # the pair mask indexes the keypoints as given: the rules must emit them sorted by body
     assert torch.equal(kpts.body, torch.as_tensor(kb))
     ranges = model.jnt_range[jids]
+    sb, sc, sr = geometry.capsule_spheres(sets.geoms)
+    order = np.argsort(sb, kind="stable")  # HandPoints sorts by body: the radii follow the same order
+    off = ~geometry.on_spheres(*sets.surface[:2], sb, sc, sr)
     return HandModel(
         tree=tree.to(dtype),
         joint_lower=torch.tensor(ranges[:, 0], dtype=dtype),
@@ -232,6 +249,9 @@ def build_hand(
         contacts=HandPoints.build(*sets.contacts, None, dtype),
         keypoints=kpts,
         keypoint_pairs=torch.as_tensor(np.argwhere(mask), dtype=torch.long),
+        spheres=HandPoints.build(sb[order], sc[order], None, dtype),
+        sphere_radius=torch.as_tensor(sr[order], dtype=dtype),
+        uncovered=HandPoints.build(*(np.asarray(a)[off] for a in sets.surface), dtype),
         geoms=tuple(sets.geoms),
         joint_names=desc.joint_names,
         mjcf_joint_names=desc.mjcf_joint_names,

@@ -111,6 +111,28 @@ _ALLEGRO_JOINTS = tuple(f"{f}j{k}" for f in ("ff", "mf", "rf", "th") for k in ra
 _ALLEGRO_FLEXION = tuple(i for i, n in enumerate(_ALLEGRO_JOINTS) if n[-1] in "123" and n not in ("thj1",))
 
 
+#: Allegro as DexGraspBench simulates it (docs/EVAL.md, "Per hand"): its hand file (assets/hand/allegro/right_hand.xml,
+#: Menagerie's wonik_allegro with its own gains) drives each joint with a position servo of kp 5 (``<position
+#: kp="5"/>``), no kv and no force limit (no ``forcerange``), its target within the joint's range (each class's
+#: ``ctrlrange`` is its ``range``), the joint damped 0.1 (``<joint damping=".1"/>``) with no dry friction and no
+#: armature; the hand hangs on a weld to its mocap target (MuJoCo's default solref, 0.02 s) at the file's world
+#: frame, where the palm sits (``<body name="palm" quat="0 1 0 1">``, no ``pos``; src/util/hand_util.py
+#: MjHO._add_hand): at our palm frame's origin
+_ALLEGRO_DYNAMICS = HandDynamics(
+    kp=5.0,
+    kv=0.0,
+    force_limited=False,
+    ctrl_limited=True,
+    joint_damping=0.1,
+    joint_armature=0.0,
+    joint_frictionloss=0.0,
+    welded_root=True,
+    root_weld_timeconst=0.02,
+    root_mount=(0.0, 0.0, 0.0),
+    source="DexGraspBench assets/hand/allegro/right_hand.xml (its <default>), src/util/hand_util.py _add_hand",
+)
+
+
 def _allegro() -> HandDescription:
     return HandDescription(
         name="allegro",
@@ -125,6 +147,7 @@ def _allegro() -> HandDescription:
         # the thumb's opposition joint cannot reach 0: its open angle is its lower limit
         open_joints=tuple(0.263 if n == "thj0" else 0.0 for n in _ALLEGRO_JOINTS),
         fingertip_bodies=("ff_tip", "mf_tip", "rf_tip", "th_tip"),
+        dynamics=_ALLEGRO_DYNAMICS,
     )
 
 

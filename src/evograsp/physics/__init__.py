@@ -7,7 +7,8 @@ from evograsp.physics.terms import (
     penetration_mm,
     physics_terms,
     spf,
+    sphere_depth,
     srf,
 )
 
-__all__ = ["PhysicsTerms", "contact_count", "erf", "penetration_mm", "physics_terms", "spf", "srf"]
+__all__ = ["PhysicsTerms", "contact_count", "erf", "penetration_mm", "physics_terms", "spf", "sphere_depth", "srf"]

@@ -8,6 +8,9 @@ e.g. an :class:`~evograsp.objects.sdf.SDFGrid` or an :class:`SDFBank` bound to p
   the surface and ignores fingers that are far away (they are not meant to touch).
 * **ERF** (external-penetration repulsion): per grasp, the largest depth of hand surface points inside
   the object, max(0, -d).
+* **sphere depth**: per grasp, the largest depth of the hand's capsules inside the object, from their axis
+  spheres: max(0, radius − d(centre)). Surface points miss what pokes in between them (a convex piece's
+  edge, a curve meeting the capsule's curve); the spheres do not (``geometry.capsule_spheres``).
 * **SRF** (self-penetration repulsion): per grasp, Σ max(0, threshold − ‖k_i − k_j‖) over keypoint pairs
   on different fingers (threshold 2 cm).
 
@@ -63,6 +66,16 @@ def erf(hand: HandModel, pose: torch.Tensor, distance: Distance, frames=None) ->
     grasp = torch.arange(len(deepest), device=deepest.device)
     point = (rot[grasp, body] @ hand.surface.local[deepest][..., None])[..., 0] + pos[grasp, body]  # (B, 3)
     return torch.relu(-distance(point[:, None]))[:, 0]
+
+
+def sphere_depth(hand: HandModel, pose: torch.Tensor, distance: Distance, frames=None) -> torch.Tensor:
+    """(B,) m: the deepest axis sphere's depth inside the object, max(0, radius − d(centre)) (0: a hand
+    without capsules). No gradient."""
+    with torch.no_grad():
+        centres = hand.sphere_centres(pose, frames)
+        if centres.shape[1] == 0:
+            return centres.new_zeros(centres.shape[0])
+        return torch.relu(hand.sphere_radius - distance(centres)).amax(-1)
 
 
 def erf_total(hand: HandModel, pose: torch.Tensor, distance: Distance, frames=None) -> torch.Tensor:

@@ -4,13 +4,22 @@ A generated hand that sinks into the object is not a grasp a robot can execute (
 as generated), and one whose fingers hover off the object holds nothing. The projection moves each
 grasp's root translation and joint angles, a few Adam steps from where the sampler left them, to minimise
 
-    Σ_points max(0, margin − d(p))²  +  w_contact · Σ_near-contacts max(0, d(c) − margin)²
-                                     +  w_reach · Σ_fingers-within-reach max(0, min_{c ∈ finger} |d(c)| − margin)²
+    w_sphere · Σ_spheres max(0, margin + r − d(s))²  +  Σ_points max(0, margin − d(p))²
+        +  w_contact · Σ_near-contacts max(0, d(c) − margin)²
+        +  w_reach · Σ_fingers-within-reach max(0, min_{c ∈ finger} |d(c)| − margin)²
 
-over the hand's surface points p and its palmar contact candidates c (d: the object's signed distance,
-negative inside). The first term pushes every point that is inside, or closer than ``margin``, out
-along the SDF gradient; the second keeps the pads within ``near`` of the surface from drifting further
-than ``margin`` off it, so the hand backs out of the object without letting go of it; the third brings
+over the spheres s of radius r along the hand's capsules' axes (``HandModel.spheres``), its surface
+points p off the capsules (``HandModel.uncovered``: on its boxes and meshes) and its palmar contact
+candidates c (d: the object's signed distance, negative inside). The spheres give a capsule's depth
+exactly (to 0.25 mm), where points sampled on it miss what pokes in between them: on DexGraspBench's
+example objects the ShadowHand's 2048 surface points read its grasps 1.3 mm less deep in the convex
+pieces than MuJoCo's contacts, the spheres within 0.05 mm (correlation 0.99 per grasp). With the spheres
+a capsule's own surface points are not needed: the projection evaluates 880 points and 146 spheres a
+ShadowHand instead of 2048 points. ``w_sphere`` (:data:`SPHERE_WEIGHT`, 10) makes the spheres' push
+outweigh the pulls, so a capsule ends outside rather than where push and pull balance. The first two
+terms push every sphere and point that is inside, or closer than ``margin``, out along the SDF
+gradient; the third keeps the pads within ``near`` of the surface from drifting further
+than ``margin`` off it, so the hand backs out of the object without letting go of it; the fourth brings
 each finger whose nearest pad is within ``reach`` onto the surface (DexGraspNet's contact energy, one
 pad a finger), so a grasp that was a few millimetres short of touching ends touching. The pulls and the
 push meet at ``margin``, so they never pull against each other. The rotation is kept. Joints stay within
@@ -45,7 +54,7 @@ import torch
 
 from evograsp.hand import HandModel
 from evograsp.hand.model import finger_groups
-from evograsp.physics import penetration_mm
+from evograsp.physics import penetration_mm, sphere_depth
 from evograsp.pose import TRANS
 
 #: defaults chosen on MultiDex *training* objects (bench/bench_guidance.py, docs/GENERATION.md); the reach
@@ -64,6 +73,9 @@ TABLE_MARGIN = 0.003  # m above the table: room for the pre-grasp's back-off and
 TABLE_WEIGHT = 1.0
 #: added to the rank key of a grasp whose hand is under the table: after every grasp that is not, deep or not
 UNDER_TABLE_RANK = 2 * DEEP_RANK
+#: the spheres' push, strong enough that the pulls no longer hold a capsule inside: chosen by DexGraspBench's
+#: own penetration and success on its 5 example objects (docs/GENERATION.md, "The capsules' axis spheres")
+SPHERE_WEIGHT = 10.0
 LR_TRANSLATION = 5e-4  # m per Adam step (Adam's steps are about lr long)
 LR_JOINTS = 5e-3  # rad per Adam step
 
@@ -85,7 +97,8 @@ def rank_key(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.Ten
     """(B,) the over-sampling's ranking, least first: :func:`contact_gap`, after every grasp whose deepest
     surface point is within :data:`RANK_DEPTH` for those that are not. No gradient."""
     with torch.no_grad():
-        deep = penetration_mm(hand, poses, distance) > RANK_DEPTH * 1e3
+        depth = torch.maximum(penetration_mm(hand, poses, distance) * 1e-3, sphere_depth(hand, poses, distance))
+        deep = depth > RANK_DEPTH
         return contact_gap(hand, poses, distance) + deep * DEEP_RANK
 
 
@@ -117,8 +130,13 @@ def projection_energy(
         )
     contacts = hand.contact_points(pose, frames)
     dc = distance(contacts)
+    centres = hand.sphere_centres(pose, frames)
+    if centres.shape[1]:  # few (about 150 on the ShadowHand): dense
+        energy = SPHERE_WEIGHT * torch.relu(margin + hand.sphere_radius - distance(centres)).pow(2).sum(-1)
+    else:
+        energy = dc.new_zeros(dc.shape[0])
     off = (dc.abs() < near).detach() * torch.relu(dc - margin)
-    energy = contact_weight * off.pow(2).sum(-1)
+    energy = energy + contact_weight * off.pow(2).sum(-1)
     if reach_weight:
         # the fingers close onto the object; the root does not follow them in (the translation enters
         # every point additively, so this takes the reach term's gradient off the translation only)
@@ -126,15 +144,16 @@ def projection_energy(
         fingers = distance(contacts - t + t.detach())
         gaps = _finger_gaps(fingers, finger_groups(hand) if groups is None else groups)
         energy = energy + reach_weight * ((gaps < reach).detach() * torch.relu(gaps - margin)).pow(2).sum(-1)
+    # the surface term over the points off the capsules: the spheres above stand for the capsules' own
     select, below = (getattr(distance, a, None) for a in ("select_rows", "below")) if sparse else (None, None)
     if select is None or below is None:
-        return energy + torch.relu(margin - distance(hand.surface_points(pose, frames))).pow(2).sum(-1)
+        return energy + torch.relu(margin - distance(hand.transform(pose, hand.uncovered, frames))).pow(2).sum(-1)
     with torch.no_grad():
-        close = below(hand.surface_points(pose, frames), margin)
+        close = below(hand.transform(pose, hand.uncovered, frames), margin)
     rows, cols = torch.nonzero(close, as_tuple=True)
     if len(rows) == 0:
         return energy
-    points = hand.surface.apply_at(*frames, rows, cols)
+    points = hand.uncovered.apply_at(*frames, rows, cols)
     d = select(rows)(points[:, None])[:, 0]
     return energy.index_add(0, rows, torch.relu(margin - d).pow(2))
 
