@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import mujoco
@@ -15,6 +14,7 @@ import pytest
 import torch
 import trimesh
 
+from dgb_files import without_visual_meshes
 from evograsp.errors import InputError
 from evograsp.hand import HandDynamics, get_hand
 from evograsp.objects import object_from_mesh
@@ -74,24 +74,8 @@ def test_v3_judges_allegro_with_dexgraspbench_s_allegro_constants():
 
 
 def _their_allegro() -> mujoco.MjModel:
-    """DexGraspBench's Allegro hand file as MuJoCo compiles it, its visual meshes (which carry no servo, joint or
-    placement constant) left out, so the check needs only the file."""
-    root = ET.parse(Path(DGB_ROOT) / "assets/hand/allegro/right_hand.xml").getroot()
-    root.find("compiler").attrib.pop("meshdir", None)
-    for asset in root.iter("asset"):
-        for m in asset.findall("mesh"):
-            asset.remove(m)
-    for parent in root.iter():
-        for g in parent.findall("geom"):
-            if "visual" in g.get("class", "") or g.get("mesh"):
-                parent.remove(g)
-    for d in root.iter("default"):
-        for g in d.findall("geom"):
-            g.attrib.pop("mass", None)
-            if g.attrib.pop("mesh", None) is not None or g.get("type") == "mesh":
-                g.set("type", "box")
-                g.set("size", "0.001 0.001 0.001")
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    """DexGraspBench's Allegro hand file as MuJoCo compiles it, its visual meshes left out."""
+    return without_visual_meshes(Path(DGB_ROOT) / "assets/hand/allegro/right_hand.xml")
 
 
 @pytest.mark.skipif(not DGB_ROOT, reason="EVOGRASP_DGB_ROOT (a DexGraspBench checkout) unset")

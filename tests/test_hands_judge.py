@@ -14,6 +14,7 @@ import pytest
 import torch
 import trimesh
 
+from dgb_files import without_visual_meshes
 from evograsp.cli import main
 from evograsp.data import GraspSet, ObjectRef
 from evograsp.data import dexgraspbench as dgb
@@ -132,21 +133,7 @@ def _their_model(hand: str) -> mujoco.MjModel:
         pytest.skip(f"{path} includes {inc.get('file')}, absent from the checkout")
     if inc is not None:
         return mujoco.MjModel.from_xml_path(str(path))
-    for asset in root.iter("asset"):
-        for m in asset.findall("mesh"):
-            asset.remove(m)
-    for parent in root.iter():
-        for g in parent.findall("geom"):
-            if "visual" in g.get("class", "") or g.get("mesh"):
-                parent.remove(g)
-    for d in root.iter("default"):
-        for g in d.findall("geom"):
-            g.attrib.pop("mesh", None)
-            g.attrib.pop("mass", None)  # the visual meshes carried the links' mass
-            if g.get("type") == "mesh":
-                g.set("type", "box")
-                g.set("size", "0.001 0.001 0.001")
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    return without_visual_meshes(path)
 
 
 @pytest.mark.skipif(not DGB_ROOT, reason="EVOGRASP_DGB_ROOT (a DexGraspBench checkout) unset")
