@@ -35,9 +35,9 @@ object as every judge collides it.
 
 :func:`rank_key` ranks the projected grasps when the sampler over-samples (``GraspSampler(oversample=…)``):
 :func:`contact_gap` — each finger's nearest pad's distance to the surface, summed over fingers — with
-the grasps still deeper than :data:`RANK_DEPTH` last. On MultiDex and procedural *training* objects the
-gap separates the grasps protocol v2 passes from those it fails better than any other cheap feature
-tried (docs/GENERATION.md).
+the grasps still deeper than :data:`RANK_DEPTH` (by their surface points or their axis spheres) last.
+On MultiDex and procedural *training* objects the gap separates the grasps protocol v2 passes from those
+it fails better than any other cheap feature tried (docs/GENERATION.md).
 
 Only the surface points closer than ``margin`` contribute to the first term, and on a grasp most of a
 hand's points are centimetres away from the object: each step finds them with a gradient-free distance
@@ -95,7 +95,7 @@ def contact_gap(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.
 
 def rank_key(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
     """(B,) the over-sampling's ranking, least first: :func:`contact_gap`, after every grasp whose deepest
-    surface point is within :data:`RANK_DEPTH` for those that are not. No gradient."""
+    surface point and deepest axis sphere are within :data:`RANK_DEPTH` for those that are not. No gradient."""
     with torch.no_grad():
         depth = torch.maximum(penetration_mm(hand, poses, distance) * 1e-3, sphere_depth(hand, poses, distance))
         deep = depth > RANK_DEPTH
