@@ -65,6 +65,7 @@ DGB_SETS = {
     "dexgraspbench_bodex_examples_v3": "the same, judged by v3",
     "dexgraspbench_evograsp_dev": "`evograsp grasp` defaults on the same 5 objects × 4 scales (development set)",
     "dexgraspbench_evograsp_multidex_test": "`evograsp grasp` defaults on the 10 MultiDex test objects (held out)",
+    "dexgraspbench_polished_multidex_test": "the same, `--model bench/checkpoints/cm_polished` (polished; not shipped)",
     "dexgraspbench_leap_synth": "LEAP grasps of the data engine (`--hand leap`)",
     "dexgraspbench_allegro_synth": "Allegro grasps of the data engine (`--hand allegro`)",
 }
@@ -439,6 +440,60 @@ def _pipeline_targets(folder: Path) -> list[Target]:
     return out
 
 
+def polish_section(folder: Path) -> list[str]:
+    d = _load(folder, "polish")
+    if not d or d.get("protocol") != CURRENT_PROTOCOL:
+        return []
+    cfg = d["run_config"]
+    lines = [
+        "## Polishing: the network taught its projected samples (issue 28)",
+        "",
+        f"`evograsp train polish --rounds {cfg['rounds']} --keep {cfg['keep']:g}` (docs/GENERATION.md) on the MultiDex",
+        "training objects, then `python bench/bench_polish.py --run RUN`: the raw network of the starting model",
+        f"(round 0) and of the rounds on the {len(d['objects'])} MultiDex test objects × {d['grasps_per_object']},",
+        "the same seeds for every round. ± is the 95 % interval over the objects. JSON: `polish.json`.",
+        "",
+    ]
+    table = [
+        [
+            r["round"],
+            r["name"],
+            f"{_f(r['suc6'])} ± {_f(r['suc6_ci95'])}",
+            _f(r["pen_mm"], 2),
+            _f(r.get("diversity")),
+        ]
+        for r in sorted(d["rows"], key=lambda r: (r["name"], r["round"]))
+    ]
+    lines += _table(["round", "pipeline", "Suc.6", "Pen. (mm)", "diversity"], table) + [""]
+    shipped, polished = _load(folder, "pipelines"), _load(folder, "pipelines_polished")
+    if not (shipped and polished and shipped.get("protocol") == polished.get("protocol") == CURRENT_PROTOCOL):
+        return lines
+    lines += [
+        "The polished model (`bench/checkpoints/cm_polished`, round 4) beside the shipped one: the pipelines",
+        "benchmark (`evograsp bench --only pipelines --cm bench/checkpoints/cm_polished`, `pipelines_polished.json`)",
+        "and DexGraspBench's evaluator on the `grasp` defaults (the table above). Its raw output is better; through",
+        "the default post-processing it holds less, so it is not the shipped model.",
+        "",
+    ]
+    table = []
+    for r in shipped["rows"]:
+        other = _row(polished, r["name"])
+        if other is None:
+            continue
+        n = shipped["num_objects"] * shipped["grasps_per_object"]
+        table.append([r["name"], _rate_at_depth(r, n), _rate_at_depth(other, n)])
+    dgb = [_load(folder, f"dexgraspbench_{k}_multidex_test") for k in ("evograsp", "polished")]
+    if all(dgb):
+        every = [d["table"]["ALL"] for d in dgb]
+        table.append(
+            [
+                "default pipeline, DexGraspBench's evaluator",
+                *(f"{_f(e['dgb_success'])} at {_f(e['dgb_pen_mm'], 2)} mm" for e in every),
+            ]
+        )
+    return lines + _table(["pipeline (10 MultiDex test objects × 32)", "shipped", "polished"], table) + [""]
+
+
 # --- generalization (the default pipeline on three unseen sets) ----------------------------------------
 
 
@@ -604,6 +659,8 @@ SECTION_FILES = (
     "pipelines",
     "pipelines_leap",
     "pipelines_allegro",
+    "polish",
+    "pipelines_polished",
     "generalization",
     "data_engine_leap",
     "data_engine_allegro",
@@ -615,6 +672,7 @@ SECTIONS: tuple[Callable[[Path], list[str]], ...] = (
     dgb_section,
     calibration_section,
     pipelines_section,
+    polish_section,
     generalization_section,
     hands_section,
     robot_section,

@@ -8,9 +8,9 @@ from typing import Annotated
 import typer
 
 from evograsp.evolution.config import MAX_SEED
-from evograsp.training.config import DISTILL_PHYSICS_SCALE, PRESETS
+from evograsp.training.config import DISTILL_PHYSICS_SCALE, POLISH_DEFAULTS, PRESETS
 
-TEACHER, DISTILL = PRESETS["teacher"], PRESETS["distill"]
+TEACHER, DISTILL, POLISH = PRESETS["teacher"], PRESETS["distill"], POLISH_DEFAULTS
 
 train_app = typer.Typer(
     help="Train the teacher and distil the consistency model (resumable; torchrun for DDP).", no_args_is_help=True
@@ -244,6 +244,64 @@ def distill(
         seed=seed,
         checkpoint_every=checkpoint_every,
     )
+
+
+@train_app.command("polish")
+def polish(
+    model: Annotated[Path, typer.Option("--model", help="the consistency model folder to polish")],
+    out: Out,
+    root: Root = None,
+    format: Format = "multidex",
+    split: Split = "train",
+    rounds: int = typer.Option(POLISH.rounds, "--rounds", min=1, help="draw-and-train rounds (more continue a run)"),
+    draws: int = typer.Option(POLISH.draws, "--draws", min=1, help="chains drawn per object and step count a round"),
+    step_counts: str = typer.Option(
+        ",".join(map(str, POLISH.step_counts)), "--step-counts", help="network step counts drawn, comma-separated"
+    ),
+    keep: float = typer.Option(
+        POLISH.keep, "--keep", help="share of each object's projected samples trained on, best first"
+    ),
+    steps: Steps = POLISH.steps,
+    lr: LearningRate = POLISH.lr,
+    seed: Seed = 0,
+    checkpoint_every: CheckpointEvery = POLISH.checkpoint_every,
+    threads: Threads = None,
+    fresh: Fresh = False,
+) -> None:
+    """Teach a consistency model where the projection puts its own samples (rounds of draw, project, train)."""
+    import torch
+
+    from evograsp.errors import InputError
+    from evograsp.paths import check_writable
+    from evograsp.training.config import PolishConfig
+    from evograsp.training.polish import Polisher
+
+    _check_learning_rate(lr)
+    if not (model / "model.safetensors").is_file():
+        raise InputError(f"not found: {model / 'model.safetensors'}")
+    try:
+        counts = tuple(int(s) for s in step_counts.split(","))
+    except ValueError:
+        raise InputError(f"--step-counts must be whole numbers separated by commas, got '{step_counts}'") from None
+    check_writable(out, "--out", folder=True)
+    config = PolishConfig(
+        model=str(model),
+        out=str(out),
+        data_format=format,
+        data_root=_data_root(root) if format != "grasps" or root is None else str(root),
+        split=split,
+        rounds=rounds,
+        draws=draws,
+        step_counts=counts,
+        keep=keep,
+        steps=steps,
+        lr=lr,
+        seed=seed,
+        checkpoint_every=checkpoint_every,
+    )
+    if threads:
+        torch.set_num_threads(threads)
+    print(f"model written to {Polisher(config).run(fresh=fresh)}")
 
 
 @train_app.command("export")

@@ -110,3 +110,64 @@ def preset(stage: str, **settings) -> TrainConfig:
     if stage not in PRESETS:
         raise InputError(f"stage must be one of {STAGES}")
     return TrainConfig(stage=stage, **{**PRESETS[stage], **settings})
+
+
+@dataclass(frozen=True)
+class PolishConfig(JsonConfig):
+    #: the consistency model folder to polish
+    model: str = ""
+    out: str = "runs/polish"
+    #: the training objects: a dataset of :func:`evograsp.data.load_dataset` (its grasps are not used), or
+    #: "grasps" for a canonical grasp file's objects
+    data_format: str = "multidex"
+    data_root: str = ""
+    split: str = "train"
+    rounds: int = 2
+    #: chains drawn per object, step count and round
+    draws: int = 256
+    #: the network step counts drawn (each its own chains; the targets of all are trained together)
+    step_counts: tuple[int, ...] = (4, 1)
+    #: share of each object's projected samples trained on, best first by rank_key (1: all)
+    keep: float = 1.0
+    #: training steps per round
+    steps: int = 600
+    lr: float = 5e-5
+    warmup: int = 50
+    weight_decay: float = 1e-4
+    grad_clip: float = 1.0
+    objects_per_batch: int = 8
+    grasps_per_object: int = 48
+    #: m: the surface points' distance is measured in these units
+    point_scale: float = 0.01
+    seed: int = 0
+    checkpoint_every: int = 200
+    log_every: int = 50
+
+    def __post_init__(self):
+        object.__setattr__(self, "step_counts", tuple(int(s) for s in self.step_counts))
+        if not self.model:
+            raise InputError("polishing needs --model PATH (a consistency model folder)")
+        for name in ("rounds", "draws", "steps", "objects_per_batch", "grasps_per_object", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise InputError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not self.step_counts or any(s < 1 for s in self.step_counts):
+            raise InputError(f"step counts must be 1 or more, got {list(self.step_counts)}")
+        if not 0 < self.keep <= 1:
+            raise InputError(f"keep must be within (0, 1], got {self.keep}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not (math.isfinite(value) and value > 0) and f.name != "weight_decay":
+                raise InputError(f"{f.name} must be a positive finite number, got {value}")
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise InputError(f"weight_decay must be 0 or more, got {self.weight_decay}")
+
+    @staticmethod
+    def from_dict(d: dict) -> PolishConfig:
+        try:
+            return PolishConfig(**d)
+        except TypeError as e:
+            raise InputError(f"polish config: {e}") from None
+
+
+#: what ``evograsp train polish`` does unless told otherwise
+POLISH_DEFAULTS = PolishConfig(model="(the model)")

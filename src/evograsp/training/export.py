@@ -31,6 +31,9 @@ def export_model(run: str | Path, out: str | Path, command: str, notes: str = ""
     run, out = Path(run), Path(out)
     model = GraspModel.from_pretrained(run / "model")
     model.save_pretrained(out, dtype=torch.float16 if fp16 else torch.float32)
+    if (run / "polish_config.json").is_file():
+        atomic_write_text(out / "MODEL_CARD.md", _polish_card(run, out, model, command, notes, fp16))
+        return out
     s = run_summary(run)
     cfg = s["config"]
     size = (out / "model.safetensors").stat().st_size / 1e6
@@ -75,3 +78,37 @@ Loss curve and metrics: see `docs/RESULTS.md` and the benchmark JSON under `benc
 """
     atomic_write_text(out / "MODEL_CARD.md", card)
     return out
+
+
+def _polish_card(run: Path, out: Path, model: GraspModel, command: str, notes: str, fp16: bool) -> str:
+    """The model card of a polishing run (:mod:`evograsp.training.polish`): what it started from, and the
+    rounds' draws and training."""
+    cfg = read_json(run / "polish_config.json")
+    recs = read_jsonl(run / "metrics.jsonl")
+    # the records number the rounds' steps one after another, each rate covering the steps since the last record
+    steps = [0] + [r["step"] for r in recs]
+    seconds = sum((steps[i + 1] - steps[i]) / r["steps_per_s"] for i, r in enumerate(recs) if r.get("steps_per_s"))
+    last = recs[-1] if recs else {}
+    size = (out / "model.safetensors").stat().st_size / 1e6
+    storage = f"{model.num_parameters() / 1e6:.2f} M parameters, {'fp16' if fp16 else 'fp32'} storage, {size:.1f} MB"
+    data = f"{cfg['data_format']} `{cfg['split']}` split ({Path(cfg['data_root']).name})"
+    if cfg["data_format"] == "grasps":
+        data = f"the objects of `{'/'.join(Path(cfg['data_root']).parts[-2:])}`"
+    counts = ", ".join(str(s) for s in cfg["step_counts"])
+    return f"""# evograsp {model.config.kind} model (polished)
+
+- **Hand**: {model.config.hand} ({model.config.denoiser.pose_dim} numbers a pose)
+- **Kind**: {model.config.kind} ({storage})
+- **Started from**: `{"/".join(Path(cfg["model"]).parts[-3:])}`
+- **Polishing** (`evograsp.training.polish`): {cfg["rounds"]} rounds on {data}; each round drew \
+{cfg["draws"]} chains an object for each of {counts} steps with the default sampling, projected them as the \
+default pipeline does, kept the best {cfg["keep"]:g} by the ranking, and trained the last step for \
+{cfg["steps"]} steps of {cfg["objects_per_batch"]} objects × {cfg["grasps_per_object"]} (lr {cfg["lr"]}, cosine) \
+to land on the projected samples' surface points
+- **Wall time of the training** (the draws aside): {seconds / 3600:.2f} h on 2 CPU cores
+- **Final losses**: {", ".join(f"{k} {v:.4g}" for k, v in last.items() if k.startswith("loss"))}
+- **Command**: `{command}`
+
+Metrics: see `docs/RESULTS.md` and the benchmark JSON under `bench/results/`.
+{notes}
+"""
