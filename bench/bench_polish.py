@@ -23,21 +23,20 @@ from pathlib import Path
 import numpy as np
 
 from evograsp.benchmarks.common import machine, multidex_root, multidex_test_objects, portable, protocol_version
-from evograsp.benchmarks.pipelines import Pipeline, measure
+from evograsp.benchmarks.pipelines import Pipeline, default_pipelines, measure
 from evograsp.console import print_table, write_json
 from evograsp.data import load_dataset
 from evograsp.jsonio import read_json
 from evograsp.models import GraspModel
 from evograsp.objects import load_object
-from evograsp.sampling import RAW_SAMPLING, SAMPLING
+from evograsp.sampling import SAMPLING
 
 RESULTS = Path(__file__).resolve().parent / "results"
+_RAW4, _RAW1, _DEFAULT, _ = default_pipelines()
 ROWS = {
-    "raw4": Pipeline(RAW_SAMPLING.label("CM"), "cm", RAW_SAMPLING),
-    "raw1": Pipeline(
-        RAW_SAMPLING.replace(steps=1, guided=False).label("CM"), "cm", RAW_SAMPLING.replace(steps=1, guided=False)
-    ),
-    "default": Pipeline(SAMPLING.label("CM") + " (default)", "cm", SAMPLING),
+    "raw4": _RAW4,
+    "raw1": _RAW1,
+    "default": _DEFAULT,
     **{
         name: Pipeline(SAMPLING.replace(**kw).label("CM"), "cm", SAMPLING.replace(**kw))
         for name, kw in (

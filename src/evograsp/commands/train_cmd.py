@@ -288,7 +288,7 @@ def polish(
         model=str(model),
         out=str(out),
         data_format=format,
-        data_root=_data_root(root) if format != "grasps" or root is None else str(root),
+        data_root=_data_root(root),
         split=split,
         rounds=rounds,
         draws=draws,

@@ -46,6 +46,10 @@ class PointIndex:
     centres2: torch.Tensor
     neighbours2: torch.Tensor
 
+    def select(self, ids: torch.Tensor) -> PointIndex:
+        """The indices of the objects ``ids`` of a stacked index (each field's first dimension)."""
+        return PointIndex(*(getattr(self, f)[ids] for f in ("centres1", "neighbours1", "centres2", "neighbours2")))
+
     @staticmethod
     def stack(items: list[PointIndex]) -> PointIndex:
         return PointIndex(

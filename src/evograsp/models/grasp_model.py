@@ -34,6 +34,10 @@ class ObjectBatch:
     centroids: torch.Tensor
     index: PointIndex
 
+    def select(self, ids: torch.Tensor) -> ObjectBatch:
+        """The objects ``ids`` of this batch, in that order."""
+        return ObjectBatch(self.clouds[ids], self.centroids[ids], self.index.select(ids))
+
     def rotated(self, rot: torch.Tensor) -> ObjectBatch:
         """The same objects rotated by rot (n, 3, 3) about their centroids (augmentation)."""
         xyz = self.clouds[..., :3] @ rot.transpose(1, 2)

@@ -6,6 +6,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from evograsp.bounds import check_number
 from evograsp.errors import InputError
 from evograsp.jsonio import JsonConfig
 from evograsp.models.config import ModelConfig
@@ -148,18 +149,13 @@ class PolishConfig(JsonConfig):
         if not self.model:
             raise InputError("polishing needs --model PATH (a consistency model folder)")
         for name in ("rounds", "draws", "steps", "objects_per_batch", "grasps_per_object", "checkpoint_every"):
-            if getattr(self, name) < 1:
-                raise InputError(f"{name} must be at least 1, got {getattr(self, name)}")
+            check_number(getattr(self, name), name, low=1, integer=True)
         if not self.step_counts or any(s < 1 for s in self.step_counts):
             raise InputError(f"step counts must be 1 or more, got {list(self.step_counts)}")
-        if not 0 < self.keep <= 1:
-            raise InputError(f"keep must be within (0, 1], got {self.keep}")
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float) and not (math.isfinite(value) and value > 0) and f.name != "weight_decay":
-                raise InputError(f"{f.name} must be a positive finite number, got {value}")
-        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
-            raise InputError(f"weight_decay must be 0 or more, got {self.weight_decay}")
+        check_number(self.keep, "keep", low=0, high=1, low_open=True)
+        for name in ("lr", "grad_clip", "point_scale"):
+            check_number(getattr(self, name), name, low=0, low_open=True)
+        check_number(self.weight_decay, "weight_decay", low=0)
 
     @staticmethod
     def from_dict(d: dict) -> PolishConfig:

@@ -76,18 +76,8 @@ class GraspTrainData:
             glob.append(torch.full((per_object,), k))
         rows, local, glob = torch.cat(rows), torch.cat(local), torch.cat(glob)
         rot = random_rotations(n_objects, gen) if augment else torch.eye(3).expand(n_objects, 3, 3).clone()
-        cond = ObjectBatch(
-            self.conditioning.clouds[ids],
-            self.conditioning.centroids[ids],
-            type(self.conditioning.index)(
-                *(
-                    getattr(self.conditioning.index, f)[ids]
-                    for f in ("centres1", "neighbours1", "centres2", "neighbours2")
-                )
-            ),
-        )
         poses = rotate_poses(self.poses[rows], rot[local])
-        return TrainBatch(poses, local, glob, cond.rotated(rot), rot, ids)
+        return TrainBatch(poses, local, glob, self.conditioning.select(ids).rotated(rot), rot, ids)
 
     def all_poses_rotated(self, gen: torch.Generator, copies: int = 4) -> tuple[torch.Tensor, torch.Tensor]:
         """Poses under ``copies`` random rotations each, with matching rotated centroids (normaliser fitting)."""

@@ -12,18 +12,22 @@ from evograsp.models import GraspModel
 from evograsp.paths import atomic_write_text
 
 
+def train_seconds(recs: list[dict]) -> float:
+    """The training time a metrics log records: each record's rate covers the steps since the previous
+    record (a polishing's rounds number their steps one after another)."""
+    steps = [0] + [r["step"] for r in recs]
+    return sum((steps[i + 1] - steps[i]) / r["steps_per_s"] for i, r in enumerate(recs) if r.get("steps_per_s"))
+
+
 def run_summary(run: Path) -> dict:
     cfg = read_json(run / "train_config.json")
     recs = read_jsonl(run / "metrics.jsonl")
-    # each record's rate covers the steps since the previous record
-    steps = [0] + [r["step"] for r in recs]
-    seconds = sum((steps[i + 1] - steps[i]) / r["steps_per_s"] for i, r in enumerate(recs) if r.get("steps_per_s"))
     last = recs[-1] if recs else {}
     return {
         "config": cfg,
         "steps": last.get("step", 0),
         "final": {k: v for k, v in last.items() if k.startswith("loss")},
-        "train_seconds": seconds,
+        "train_seconds": train_seconds(recs),
     }
 
 
@@ -85,9 +89,7 @@ def _polish_card(run: Path, out: Path, model: GraspModel, command: str, notes: s
     rounds' draws and training."""
     cfg = read_json(run / "polish_config.json")
     recs = read_jsonl(run / "metrics.jsonl")
-    # the records number the rounds' steps one after another, each rate covering the steps since the last record
-    steps = [0] + [r["step"] for r in recs]
-    seconds = sum((steps[i + 1] - steps[i]) / r["steps_per_s"] for i, r in enumerate(recs) if r.get("steps_per_s"))
+    seconds = train_seconds(recs)
     last = recs[-1] if recs else {}
     size = (out / "model.safetensors").stat().st_size / 1e6
     storage = f"{model.num_parameters() / 1e6:.2f} M parameters, {'fp16' if fp16 else 'fp32'} storage, {size:.1f} MB"

@@ -53,8 +53,6 @@ PAIRS_FILE = "pairs.safetensors"
 MODEL_DIR = "model"
 #: the normalised-coordinates error's weight beside the surface points' (it only fixes what moves no point)
 NORMALISED_WEIGHT = 0.01
-#: the object batch's neighbourhood index fields, sliced per training batch
-INDEX_FIELDS = ("centres1", "neighbours1", "centres2", "neighbours2")
 
 
 def training_objects(cfg: PolishConfig) -> list[GraspObject]:
@@ -169,13 +167,7 @@ class Polisher:
         """The polishing loss on ``pairs``' ``rows`` (objects ``ids`` of ``cond``, ``local`` each row's
         position among them): the surface points' mean squared distance (in ``point_scale`` units) plus
         :data:`NORMALISED_WEIGHT` × the normalised coordinates' mean squared error."""
-        batch = ObjectBatch(
-            cond.clouds[ids],
-            cond.centroids[ids],
-            type(cond.index)(
-                *(getattr(cond.index, f)[ids] for f in ("centres1", "neighbours1", "centres2", "neighbours2"))
-            ),
-        )
+        batch = cond.select(ids)
         x, t, y = pairs["x"][rows], pairs["t"][rows], pairs["y"][rows]
         pred = self.scheduler.consistency_function(model(x, t, model.encode(batch), local), t, x)
         centroids = batch.centroids[local]
