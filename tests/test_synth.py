@@ -209,3 +209,45 @@ def test_synth_makes_and_verifies_leap_grasps_with_the_optimizer(tmp_path):
     assert SynthConfig(hand="leap").proposers == ("model",)  # every hand has the model proposer (its own model)
     with pytest.raises(InputError):
         SynthConfig(hand="robotiq", proposers=("optimizer",))
+
+
+@pytest.mark.slow
+def test_relabel_with_the_judge_that_made_a_file_gives_its_verdicts_and_resumes(synth_run, tmp_path):
+    from evograsp.synth.relabel import relabel
+
+    root, _, _, _ = synth_run
+    shard = GraspSet.load(next((root / "run" / "objects").glob("*.safetensors")))  # every proposal, failed or not
+    shard.save(tmp_path / "given.safetensors")
+    res = relabel(tmp_path / "given.safetensors", tmp_path / "rl", workers=1, show_progress=False)
+    (again,) = [GraspSet.load(p) for p in (tmp_path / "rl" / "objects").glob("*.safetensors")]
+    assert torch.equal(again.extras["suc6"], shard.extras["suc6"].bool())
+    assert torch.equal(again.extras["previous_suc6"], shard.extras["suc6"].bool())
+    assert torch.equal(again.extras["proposer"], shard.extras["proposer"])  # the provenance travels
+    s = res.summary
+    assert s["given"] == len(shard) and s["kept"] == s["passed_before"] == int(shard.extras["suc6"].sum())
+    if s["kept"]:
+        kept = GraspSet.load(tmp_path / "rl" / "grasps.safetensors")
+        assert bool(kept.extras["suc6"].all()) and kept.info["protocol"] == "v3"
+        assert torch.equal(kept.poses, shard.poses[shard.extras["suc6"].bool()])
+    # finished objects are not judged again; other settings are refused before anything is written
+    path = next((tmp_path / "rl" / "objects").glob("*.safetensors"))
+    before = path.stat().st_mtime_ns
+    relabel(tmp_path / "given.safetensors", tmp_path / "rl", workers=1, show_progress=False)
+    assert path.stat().st_mtime_ns == before
+    with pytest.raises(InputError, match="other settings"):
+        relabel(tmp_path / "given.safetensors", tmp_path / "rl", protocol="v2", workers=1, show_progress=False)
+
+
+def test_relabel_refuses_another_hands_file_and_bad_input_in_one_line(tmp_path):
+    from evograsp.data.format import ObjectRef
+
+    box = tmp_path / "box.stl"
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(box)
+    GraspSet(torch.zeros(2, 33), torch.zeros(2, dtype=torch.long), [ObjectRef("box", str(box))]).save(
+        tmp_path / "g.safetensors"
+    )
+    out = tmp_path / "rl"
+    assert main(["data", "relabel", str(tmp_path / "g.safetensors"), "--out", str(out), "--hand", "leap"]) == 2
+    assert main(["data", "relabel", str(tmp_path / "none.safetensors"), "--out", str(out)]) == 2
+    assert main(["data", "relabel", str(tmp_path / "g.safetensors"), "--out", str(out), "--protocol", "v9"]) == 2
+    assert not out.exists()

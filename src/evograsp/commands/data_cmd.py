@@ -98,6 +98,33 @@ def convert(
     print(f"wrote {len(grasps)} grasps of {len(grasps.objects)} objects to {out} ({grasps.hand} hand)")
 
 
+@data_app.command("relabel")
+def relabel(
+    grasps: Path = typer.Argument(..., help="canonical grasp file to judge anew (e.g. a 'data synth' run's)"),
+    out: Path = typer.Option(..., "--out", help="run folder (resumable: shards per object, grasps.safetensors)"),
+    protocol: str | None = typer.Option(None, "--protocol", help="protocol of the judge (default: the current one)"),
+    hand: str | None = typer.Option(None, "--hand", help="the hand the file must be of (default: the file's own)"),
+    workers: int | None = typer.Option(None, "--workers", help="worker processes (default: one per core)"),
+    backend: str = typer.Option("process", "--backend", help="process (local) or ray (needs the ray extra)"),
+    fresh: bool = typer.Option(False, "--fresh", help="discard what --out holds and start over"),
+) -> None:
+    """Judge a grasp file anew with today's judge and keep the grasps that pass."""
+    from evograsp.bounds import check_number
+    from evograsp.paths import check_writable
+    from evograsp.synth.relabel import relabel as run_relabel
+
+    if workers is not None:
+        check_number(workers, "--workers", low=1, integer=True)
+    check_writable(out, "--out", folder=True)
+    s = run_relabel(grasps, out, protocol, hand, workers=workers, backend=backend, fresh=fresh).summary
+    before = "" if s["passed_before"] is None else f" (the file said {s['passed_before']})"
+    print(
+        f"{s['kept']} of {s['given']} {s['hand']} grasps pass {s['protocol']}{before}, "
+        f"{s['finished']} of {s['objects']} objects; {len(s['skipped'])} skipped"
+    )
+    print(f"wrote {out / 'grasps.safetensors'}" if s["kept"] else "no grasp passes: no grasps.safetensors written")
+
+
 @data_app.command("synth")
 def synth(
     out: Path = typer.Option(..., "--out", help="run folder (resumable: shards per object, grasps.safetensors)"),
