@@ -86,3 +86,43 @@ def test_bad_inputs_give_one_line(mug, tmp_path, capsys):
     assert main(["grasp", "--mesh", str(mug), "--num", "0", "--out", out]) == 2
     assert main(["grasp", "--mesh", str(mug), "--refine", "-1", "--out", out]) == 2
     assert not Path(out).exists()  # nothing half-written
+
+
+@pytest.mark.slow
+def test_verify_writes_the_drawn_grasps_that_held_first_with_their_verdicts(mug, tmp_path, capsys):
+    from evograsp.objects import load_object
+    from evograsp.sampling import GraspSampler
+    from evograsp.sampling.defaults import SAMPLING
+    from evograsp.sim import evaluate_object
+
+    out = tmp_path / "v.safetensors"
+    args = ["grasp", "--mesh", str(mug), "--num", "3", "--oversample", "2", "--seed", "2", "--out", str(out)]
+    assert main([*args, "--verify", "--workers", "1"]) == 0
+    assert "drawn grasps held" in capsys.readouterr().out
+    got = GraspSet.load(out)
+    info = got.info["verify"]
+    assert info["protocol"] == "v3" and info["candidates"] == 6 and len(got) == 3
+    # the candidates are the default pipeline's own draws, all of them
+    obj = load_object(mug)
+    model = GraspModel.from_pretrained(shipped_model_path("consistency"))
+    drawn = GraspSampler(model, SAMPLING.replace(oversample=1)).sample(obj, 6, seed=2).poses
+    index = [int((drawn - p).abs().amax(1).argmin()) for p in got.poses]
+    assert torch.allclose(drawn[index], got.poses, atol=1e-6) and len(set(index)) == 3
+    # the verdicts are the judge's, and every grasp that held is written before any that did not
+    again = evaluate_object(obj, got.poses, workers=1, progress=False)
+    held = got.extras["suc6"]
+    assert torch.equal(held, torch.as_tensor(again.suc6)) and info["written_held"] == int(held.sum())
+    assert held.tolist() == sorted(held.tolist(), reverse=True)
+    assert int(held.sum()) == min(3, info["held"])
+
+
+def test_verify_options_are_refused_alone_or_wrong_in_one_line(mug, tmp_path, capsys):
+    out = tmp_path / "v.safetensors"
+    base = ["grasp", "--mesh", str(mug), "--num", "2", "--out", str(out)]
+    assert main([*base, "--verify-protocol", "v2"]) == 2
+    assert "go with --verify" in one_line_error(capsys)
+    assert main([*base, "--verify", "--verify-protocol", "v9"]) == 2
+    one_line_error(capsys)
+    assert main([*base, "--verify", "--workers", "0"]) == 2
+    one_line_error(capsys)
+    assert not out.exists()

@@ -55,6 +55,18 @@ def grasp(
         help="draw this many grasps per grasp written and keep those whose fingers touch the object best "
         "(1: every grasp drawn)",
     ),
+    verify: bool = typer.Option(
+        False,
+        "--verify",
+        help="judge every drawn grasp in simulation and write those that held first (their verdicts in the file; "
+        "one simulation per drawn grasp: seconds, not a fraction of one)",
+    ),
+    verify_protocol: str | None = typer.Option(
+        None, "--verify-protocol", help="with --verify: the judge's protocol (default: the current one)"
+    ),
+    workers: int | None = typer.Option(
+        None, "--workers", help="with --verify: simulation worker processes (default: one per core)"
+    ),
     table: bool = typer.Option(
         False,
         "--table",
@@ -80,6 +92,16 @@ def grasp(
     from evograsp.sampling import GraspSampler, check_model_hand, check_sampling
 
     check_draws(num, oversample)
+    if verify or verify_protocol is not None or workers is not None:
+        from evograsp.bounds import check_number
+        from evograsp.errors import InputError
+        from evograsp.sim import get_protocol
+
+        if not verify:
+            raise InputError("--verify-protocol and --workers go with --verify")
+        verify_protocol = get_protocol(verify_protocol).version  # an unknown protocol is one line, now
+        if workers is not None:
+            check_number(workers, "--workers", low=1, integer=True)
     desc = get_hand(hand)  # an unknown hand is one line, before the model loads
     tab = resolve_table({}, table, table_height)
     check_writable(out, "--out")
@@ -97,9 +119,20 @@ def grasp(
         project_steps=project,
         oversample=oversample,
     )
-    res = GraspSampler(net, config).sample(obj, num, seed=seed, table=None if tab is None else [height])
-    poses, obj_index, trajectory = res.poses, res.obj_index, res.trajectory.transpose(0, 1).contiguous()
-    extra_info, dropped = {}, 0
+    extras, extra_info, dropped = {}, {}, 0
+    if verify:
+        from evograsp.synth.verify import verified_sample
+
+        v = verified_sample(
+            net, obj, num, config, seed=seed, protocol=verify_protocol, table=tab, height=height, workers=workers
+        )
+        poses, trajectory, extras = v.poses, v.trajectory.transpose(0, 1).contiguous(), dict(v.verdicts)
+        obj_index = torch.zeros(len(poses), dtype=torch.long)
+        timesteps, seconds, extra_info["verify"] = v.timesteps, v.sample_seconds, v.info
+    else:
+        res = GraspSampler(net, config).sample(obj, num, seed=seed, table=None if tab is None else [height])
+        poses, obj_index, trajectory = res.poses, res.obj_index, res.trajectory.transpose(0, 1).contiguous()
+        timesteps, seconds = res.timesteps, res.seconds
     if tab is not None:
         import numpy as np
 
@@ -109,12 +142,13 @@ def grasp(
         keep = torch.from_numpy(~(np.nan_to_num(waypoint_table_depth(obj, poses, height, hand=desc), nan=np.inf) > 0))
         dropped = int((~keep).sum())
         poses, obj_index, trajectory = poses[keep], obj_index[keep], trajectory[keep]
-        extra_info = {"table": tab.to_info(height), "table_dropped": dropped}
+        extras = {k: v[keep] for k, v in extras.items()}
+        extra_info.update({"table": tab.to_info(height), "table_dropped": dropped})
     gs = GraspSet(
         poses,
         obj_index,
         [ObjectRef(obj.name, str(mesh.resolve()), scale)],
-        {"trajectory": trajectory},
+        {"trajectory": trajectory, **extras},
         {
             "model": str(model) if model else f"shipped:{desc.name}/consistency",
             "kind": net.config.kind,
@@ -124,18 +158,31 @@ def grasp(
             "project_steps": project,
             "oversample": oversample,
             "seed": seed,
-            "timesteps": res.timesteps,
-            "seconds": res.seconds,
+            "timesteps": timesteps,
+            "seconds": seconds,
             **extra_info,
         },
         hand=desc.name,
     )
     gs.save(out)
     print(
-        f"wrote {len(poses)} grasps for {obj.name} to {out} in {res.seconds:.2f} s "
+        f"wrote {len(poses)} grasps for {obj.name} to {out} in {seconds:.2f} s "
         f"({desc.name} hand, {net.config.kind}, {steps} steps, {'guided' if not no_guidance else 'unguided'}, "
-        f"project {project}" + (f", best {num} of {num * oversample})" if oversample > 1 else ")")
+        f"project {project}"
+        + (
+            f", {num * oversample} drawn and judged)"
+            if verify
+            else f", best {num} of {num * oversample})"
+            if oversample > 1
+            else ")"
+        )
     )
+    if verify:
+        i = extra_info["verify"]
+        print(
+            f"verified by {i['protocol']}: {i['held']} of {i['candidates']} drawn grasps held; "
+            f"{int(extras['suc6'].sum())} of the {len(poses)} written held ({i['seconds']:.1f} s in all)"
+        )
     if tab is not None:
         print(
             f"table at z = {height:.4f} m: dropped {dropped} of {num} grasps whose hand went under it "

@@ -1,0 +1,95 @@
+"""Grasps verified in simulation (``evograsp grasp --verify``): every candidate the sampler draws is judged,
+and the ones that held are written first.
+
+The default pipeline keeps the ``num`` best of ``oversample × num`` draws by a geometric ranking
+(:func:`~evograsp.sampling.projection.rank_key`: fingers on the surface, none too deep), which predicts
+a simulator's verdict only weakly. Verification replaces the guess by the test itself: the same
+``oversample × num`` candidates (the same draws as the default pipeline's, projected alike) are judged by
+the protocol (the current one unless told; on the table with ``table``), and the ``num`` written are those
+that held (Suc.6), best ranked first, then, if fewer held, the best ranked of the rest: a file always has
+``num`` grasps, and its ``extra.suc6`` says which held. It costs one simulation per candidate
+(``workers`` processes), so it is an option, not the default.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from evograsp.synth.engine import VERDICTS
+
+
+@dataclass
+class VerifiedSample:
+    """The ``num`` grasps written (best first), their trajectories (steps + 1, num, D), their verdicts
+    (``VERDICTS`` as tensors) and what the verification found (``info``)."""
+
+    poses: torch.Tensor
+    trajectory: torch.Tensor
+    verdicts: dict[str, torch.Tensor]
+    timesteps: list[int]
+    sample_seconds: float
+    info: dict = field(default_factory=dict)
+
+
+def verified_sample(
+    model,
+    obj,
+    num: int,
+    config=None,
+    *,
+    seed: int = 0,
+    protocol: str | None = None,
+    table=None,
+    height: float | None = None,
+    workers: int | None = None,
+) -> VerifiedSample:
+    """``num`` grasps of ``obj`` from ``model`` sampled with ``config`` (a
+    :class:`~evograsp.sampling.defaults.SamplingConfig`, default the sampling defaults), its
+    ``config.oversample × num`` candidates judged by ``protocol`` (module doc). ``table``: a
+    :class:`~evograsp.data.table.Table` under the object, its resolved ``height`` (m): the candidates are
+    then drawn above it, ranked with it and judged on it (the protocol's tabletop variant)."""
+    from evograsp.bounds import check_draws
+    from evograsp.data.table import table_depth
+    from evograsp.objects.sdf import SDFBank
+    from evograsp.sampling import GraspSampler
+    from evograsp.sampling.defaults import SAMPLING
+    from evograsp.sampling.projection import UNDER_TABLE_RANK, rank_key
+    from evograsp.sim import evaluate_object
+
+    config = config or SAMPLING
+    k = config.oversample
+    check_draws(num, k)
+    start = time.perf_counter()
+    # the default pipeline's own draws (oversample × num from one generator, projected alike), all kept
+    sampler = GraspSampler(model, config.replace(oversample=1))
+    res = sampler.sample(obj, num * k, seed=seed, table=None if height is None else [height])
+    poses = res.poses
+    collision = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(poses), dtype=torch.long))
+    key = rank_key(sampler.metric_hand, poses, collision)
+    if height is not None:
+        heights = torch.full((len(poses),), float(height))
+        key = key + UNDER_TABLE_RANK * (table_depth(sampler.metric_hand, poses, heights) > 0)
+    judged = evaluate_object(
+        obj, poses, protocol=protocol, workers=workers, progress=False, hand=sampler.description, table=table
+    )
+    held = torch.as_tensor(np.asarray(judged.suc6), dtype=torch.bool)
+    # held first, each part by the ranking (lexsort is stable: ties keep the draw order)
+    order = torch.from_numpy(np.lexsort((key.numpy(), (~held).numpy()))[:num])
+    verdicts = {}
+    for v in VERDICTS:
+        a = torch.as_tensor(np.asarray(getattr(judged, v)))
+        verdicts[v] = (a.float() if "mm" in v else a.bool())[order]
+    info = {
+        "protocol": judged.protocol.version,
+        "candidates": len(poses),
+        "held": int(held.sum()),
+        "written_held": int(held[order].sum()),
+        "sim_cpu_seconds": float(judged.sim_seconds),
+        "seconds": time.perf_counter() - start,
+    }
+    trajectory = res.trajectory[:, order]
+    return VerifiedSample(poses[order], trajectory, verdicts, res.timesteps, res.seconds, info)
