@@ -357,3 +357,20 @@ def test_the_evolution_curve_matches_records_by_round_not_by_their_place_in_the_
     resumed = {"a": [ordered["a"][0], ordered["a"][2], ordered["a"][1]], "b": ordered["b"]}  # round 2 logged early
     assert mean_curve(resumed, "eval_suc6")[2] == pytest.approx(0.6)
     assert mean_curve(resumed, "eval_suc6")[::2] == mean_curve(ordered, "eval_suc6")[::2]
+
+
+@pytest.mark.slow
+def test_another_hands_pipelines_land_beside_the_shadowhands_not_over_them(objects, tmp_path, monkeypatch):
+    from evograsp.benchmarks import pipelines
+
+    for kind, seed in (("teacher", 0), ("consistency", 1)):
+        tiny_model(kind, seed=seed, hand="allegro").save_pretrained(tmp_path / "m" / kind)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "pipelines.json").write_text('{"hand": "shadow"}')
+    m = tmp_path / "m"
+    data = pipelines.pipelines(
+        str(m / "teacher"), str(m / "consistency"), objects, tmp_path / "out", num=2, workers=1, teacher_steps=3
+    )
+    assert data["hand"] == "allegro"
+    assert json.loads((tmp_path / "out" / "pipelines_allegro.json").read_text())["hand"] == "allegro"
+    assert json.loads((tmp_path / "out" / "pipelines.json").read_text()) == {"hand": "shadow"}

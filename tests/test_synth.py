@@ -251,3 +251,19 @@ def test_relabel_refuses_another_hands_file_and_bad_input_in_one_line(tmp_path):
     assert main(["data", "relabel", str(tmp_path / "none.safetensors"), "--out", str(out)]) == 2
     assert main(["data", "relabel", str(tmp_path / "g.safetensors"), "--out", str(out), "--protocol", "v9"]) == 2
     assert not out.exists()
+
+
+def test_relabel_runs_with_progress_bars_turned_off(tmp_path, monkeypatch, capsys):
+    from evograsp.data.format import ObjectRef
+
+    monkeypatch.setenv("EVOGRASP_NO_PROGRESS", "1")
+    box = tmp_path / "box.stl"
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(box)
+    GraspSet(torch.zeros(1, 33), torch.zeros(1, dtype=torch.long), [ObjectRef("box", str(box))]).save(
+        tmp_path / "g.safetensors"
+    )
+    assert (
+        main(["data", "relabel", str(tmp_path / "g.safetensors"), "--out", str(tmp_path / "rl"), "--workers", "1"]) == 0
+    )
+    assert "0 of 1 shadow grasps pass v3" in capsys.readouterr().out
+    assert not (tmp_path / "rl" / "grasps.safetensors").exists()

@@ -80,6 +80,14 @@ def portable(value):
     return "/".join(path.parts[-2:])
 
 
+def result_name(name: str, hand: str) -> str:
+    """A benchmark's file name for a hand: ``name`` for the ShadowHand (the name the results had before
+    there were hands), ``<name>_<hand>`` for another, so that one folder holds every hand's runs side by side."""
+    from evograsp.hand.registry import DEFAULT_HAND
+
+    return name if hand == DEFAULT_HAND else f"{name}_{hand}"
+
+
 def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

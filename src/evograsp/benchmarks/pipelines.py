@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evograsp.benchmarks.common import Table, machine, protocol_version, save_result
+from evograsp.benchmarks.common import Table, machine, protocol_version, result_name, save_result
 from evograsp.console import progress
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
@@ -122,7 +122,8 @@ def pipelines(
     steps: int = SAMPLING.steps,
     protocol=None,
 ) -> dict:
-    """Run :func:`default_pipelines` on ``objects``; writes ``pipelines.json`` and ``pipelines.md``."""
+    """Run :func:`default_pipelines` on ``objects``; writes ``pipelines.json`` and ``pipelines.md``
+    (``pipelines_<hand>.*`` for another hand than the ShadowHand: :func:`~evograsp.benchmarks.common.result_name`)."""
     version = protocol_version(protocol)
     rows = default_pipelines(teacher_steps, steps)
     models = {"cm": GraspModel.from_pretrained(cm), "teacher": GraspModel.from_pretrained(teacher)}
@@ -143,7 +144,7 @@ def pipelines(
         "reference_row": ref["name"],
         "machine": machine(),
     }
-    save_result(out, "pipelines", data, [table(data)])
+    save_result(out, result_name("pipelines", data["hand"]), data, [table(data)])
     return data
 
 

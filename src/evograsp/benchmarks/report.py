@@ -66,6 +66,8 @@ DGB_SETS = {
     "dexgraspbench_evograsp_dev": "`evograsp grasp` defaults on the same 5 objects × 4 scales (development set)",
     "dexgraspbench_evograsp_multidex_test": "`evograsp grasp` defaults on the 10 MultiDex test objects (held out)",
     "dexgraspbench_polished_multidex_test": "the same, `--model bench/checkpoints/cm_polished` (polished; not shipped)",
+    "dexgraspbench_verified_multidex_test": "the same objects, `evograsp grasp --verify` (every drawn grasp "
+    "simulated by v3, those that held written first: not the default, tens of seconds an object)",
     "dexgraspbench_leap_synth": "LEAP grasps of the data engine (`--hand leap`)",
     "dexgraspbench_allegro_synth": "Allegro grasps of the data engine (`--hand allegro`)",
 }
@@ -238,6 +240,19 @@ def _dgb_targets(folder: Path) -> list[Target]:
                 f"{every['dgb_pen_mm']:.2f} mm",
                 every["dgb_pen_mm"] <= 1.5,
                 "dexgraspbench_evograsp_multidex_test",
+            )
+        )
+    verified = _load(folder, "dexgraspbench_verified_multidex_test")
+    if verified:  # a slow post-hoc level, shown beside the defaults' (the issue's level), never in their place
+        every = verified["table"]["ALL"]
+        s, n, pen = every["dgb_success"], every["n"], every["dgb_pen_mm"]
+        out.append(
+            Target(
+                27,
+                "not the defaults: `grasp --verify` (every draw simulated) passes DexGraspBench ≥ 0.70 at ≤ 1.5 mm",
+                f"{s:.3f} ± {_se(s, n):.3f} at {pen:.2f} mm",
+                s >= 0.70 and pen <= 1.5,
+                "dexgraspbench_verified_multidex_test",
             )
         )
     return out
@@ -536,8 +551,9 @@ def hands_section(folder: Path) -> list[str]:
     if engines:
         lines += [
             "Each hand's shipped models learnt from its own data-engine grasps (the runs marked), judged by v3",
-            "when made (model cards in `src/evograsp/checkpoints/<hand>/`). JSON: `data_engine_<hand>.json`, each",
-            "run with its command.",
+            "when made, or, where the run says so, judged anew by today's v3 (`evograsp data relabel`: the kept",
+            "grasps that still pass); model cards in `src/evograsp/checkpoints/<hand>/`. JSON:",
+            "`data_engine_<hand>.json`, each run with its commands.",
             "",
         ]
         table = []
@@ -547,6 +563,9 @@ def hands_section(folder: Path) -> list[str]:
                 for prop, p in run["proposers"].items():
                     row = [d["hand"], run["objects"], c["num"], c["seed"], prop, p["proposed"], p["kept"]]
                     shipped = "yes" if run.get("trained_shipped_models") else "no"
+                    rel = run.get("relabelled")
+                    if rel and rel.get("protocol") == CURRENT_PROTOCOL:
+                        shipped += f", relabelled: {rel['kept']} pass today's {rel['protocol']}"
                     table.append([*row, _f(p["success_rate"]), _f(run["kept_per_cpu_s"], 2), shipped])
         cols = ["hand", "objects", "proposals an object", "seed", "proposer", "proposed", "kept", "kept / proposed"]
         lines += _table([*cols, "kept per CPU-s", "the shipped models' data"], table) + [""]

@@ -23,7 +23,14 @@ from evograsp.benchmarks import (
     round_timing,
 )
 from evograsp.benchmarks import evolution_objects as object_sets  # a function of that name is here
-from evograsp.benchmarks.common import machine, models_hand, multidex_test_objects, portable, protocol_version
+from evograsp.benchmarks.common import (
+    machine,
+    models_hand,
+    multidex_test_objects,
+    portable,
+    protocol_version,
+    result_name,
+)
 from evograsp.console import write_json
 from evograsp.evolution.config import EvolveConfig
 from evograsp.jsonio import dumps
@@ -209,7 +216,8 @@ def _steps(c: _Run, done: dict) -> dict:
 
 
 def _evolution(c: _Run, done: dict) -> dict:
-    return evolution_curve.evolution_curve(c.models.cm, c.evo_objs, c.out, c.cfg, **c.evo_kw)
+    name = result_name("evolution", c.hand)  # evolution_<hand>.json beside the ShadowHand's
+    return evolution_curve.evolution_curve(c.models.cm, c.evo_objs, c.out, c.cfg, name=name, **c.evo_kw)
 
 
 def _degraded(c: _Run, done: dict) -> dict | None:
@@ -219,7 +227,9 @@ def _degraded(c: _Run, done: dict) -> dict | None:
     # the original model's curve: this run's, a finished one of the same configuration in out, or run now
     base = (
         done.get("evolution")
-        or evolution_curve.stored_curve(c.out, "evolution", c.cfg, c.evo_objs, c.protocol, c.seeds, c.hand)
+        or evolution_curve.stored_curve(
+            c.out, result_name("evolution", c.hand), c.cfg, c.evo_objs, c.protocol, c.seeds, c.hand
+        )
         or _evolution(c, done)
     )
     return degraded.compare_degraded(curve, base, c.out)

@@ -123,7 +123,8 @@ def _relabel(grasps: GraspSet, out: Path, version: str, workers, backend, group,
     ]
     used = sum(1 for n in grasps.counts() if n)
     bar = progress(total=used, desc="relabel", unit="obj", initial=used - len(todo))
-    bar.disable = not show_progress
+    if not show_progress:  # (a bar made disabled, EVOGRASP_NO_PROGRESS=1, cannot be turned on)
+        bar.disable = True
     for g in range(0, len(todo), group):
         ks = todo[g : g + group]
         idx = torch.cat([grasps.indices_of(k) for k in ks])
