@@ -113,7 +113,48 @@ def test_verify_writes_the_drawn_grasps_that_held_first_with_their_verdicts(mug,
     held = got.extras["suc6"]
     assert torch.equal(held, torch.as_tensor(again.suc6)) and info["written_held"] == int(held.sum())
     assert held.tolist() == sorted(held.tolist(), reverse=True)
-    assert int(held.sum()) == min(3, info["held"])
+    assert int(held.sum()) == min(3, info["held"]) and 3 <= info["judged"] <= 6
+    assert info["judged"] == 6 or info["written_held"] == 3  # judging stops once as many held as are written
+
+
+def test_verify_writes_what_judging_every_candidate_would(mug, monkeypatch):
+    """The early stop (rank order, a batch at a time) changes which grasps are simulated, not which are
+    written: against a judge that passes a fixed set, the written grasps are the held ones by rank."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from evograsp import sim
+    from evograsp.objects import load_object
+    from evograsp.objects.sdf import SDFBank
+    from evograsp.sampling import GraspSampler
+    from evograsp.sampling.defaults import SAMPLING
+    from evograsp.sampling.projection import rank_key
+    from evograsp.synth.engine import VERDICTS
+    from evograsp.synth.verify import verified_sample
+
+    judged = []
+
+    def judge(obj, poses, **kw):  # holds every grasp whose wrist is on the +x side of the object
+        judged.append(len(poses))
+        ok = (poses[:, 0] > 0).numpy()
+        arrays = {v: ok.copy() if v in ("suc6", "suc1", "admissible") else np.zeros(len(poses)) for v in VERDICTS}
+        return SimpleNamespace(**arrays, sim_seconds=0.0, protocol=SimpleNamespace(version="fake"))
+
+    monkeypatch.setattr(sim, "evaluate_object", judge)
+    model, obj = tiny_model("consistency", seed=3), load_object(mug)
+    config = SAMPLING.replace(project_steps=2)
+    for num, k in ((4, 3), (2, 5)):
+        judged.clear()
+        got = verified_sample(model, obj, num, config.replace(oversample=k), seed=5)
+        drawn = GraspSampler(model, config.replace(oversample=1)).sample(obj, num * k, seed=5).poses
+        bank = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(drawn), dtype=torch.long))
+        key = rank_key(GraspSampler(model).metric_hand, drawn, bank).numpy()
+        held = (drawn[:, 0] > 0).numpy()
+        expect = np.lexsort((key, ~held))[:num]
+        assert torch.allclose(got.poses, drawn[expect], atol=1e-6)
+        assert got.verdicts["suc6"].tolist() == held[expect].tolist()
+        assert sum(judged) == got.info["judged"] <= num * k and all(n <= num for n in judged)
 
 
 def test_verify_options_are_refused_alone_or_wrong_in_one_line(mug, tmp_path, capsys):

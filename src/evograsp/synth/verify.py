@@ -7,8 +7,10 @@ a simulator's verdict only weakly. Verification replaces the guess by the test i
 ``oversample × num`` candidates (the same draws as the default pipeline's, projected alike) are judged by
 the protocol (the current one unless told; on the table with ``table``), and the ``num`` written are those
 that held (Suc.6), best ranked first, then, if fewer held, the best ranked of the rest: a file always has
-``num`` grasps, and its ``extra.suc6`` says which held. It costs one simulation per candidate
-(``workers`` processes), so it is an option, not the default.
+``num`` grasps, and its ``extra.suc6`` says which held. The candidates are judged in rank order, ``num``
+at a time, until ``num`` have held, which writes what judging them all would (each grasp is simulated on
+its own) in fewer simulations. It costs up to one simulation per candidate (``workers`` processes), so it
+is an option, not the default.
 """
 
 from __future__ import annotations
@@ -73,22 +75,36 @@ def verified_sample(
     if height is not None:
         heights = torch.full((len(poses),), float(height))
         key = key + UNDER_TABLE_RANK * (table_depth(sampler.metric_hand, poses, heights) > 0)
-    judged = evaluate_object(
-        obj, poses, protocol=protocol, workers=workers, progress=False, hand=sampler.description, table=table
-    )
-    held = torch.as_tensor(np.asarray(judged.suc6), dtype=torch.bool)
-    # held first, each part by the ranking (lexsort is stable: ties keep the draw order)
-    order = torch.from_numpy(np.lexsort((key.numpy(), (~held).numpy()))[:num])
+    # judged in rank order, a batch of num at a time, until num have held: the held ones first by rank
+    # are then the same as if every candidate had been judged (each grasp is simulated on its own)
+    rank = torch.from_numpy(np.argsort(key.numpy(), kind="stable"))
+    found: dict[str, list[np.ndarray]] = {v: [] for v in VERDICTS}
+    done, n_held, sim_seconds, version = 0, 0, 0.0, None
+    while done < len(rank) and n_held < num:
+        batch = rank[done : done + num]
+        r = evaluate_object(
+            obj, poses[batch], protocol=protocol, workers=workers, progress=False, hand=sampler.description, table=table
+        )
+        for v in VERDICTS:
+            found[v].append(np.asarray(getattr(r, v)))
+        done, n_held = done + len(batch), n_held + int(np.asarray(r.suc6).sum())
+        sim_seconds, version = sim_seconds + float(r.sim_seconds), r.protocol.version
+    judged = rank[:done]
+    held = torch.from_numpy(np.concatenate(found["suc6"]).astype(bool))
+    # held first, each part in rank order (argsort is stable: the judged ones are already ranked)
+    pick = torch.from_numpy(np.argsort(~held.numpy(), kind="stable")[:num])
+    order = judged[pick]
     verdicts = {}
     for v in VERDICTS:
-        a = torch.as_tensor(np.asarray(getattr(judged, v)))
-        verdicts[v] = (a.float() if "mm" in v else a.bool())[order]
+        a = torch.as_tensor(np.concatenate(found[v]))
+        verdicts[v] = (a.float() if "mm" in v else a.bool())[pick]
     info = {
-        "protocol": judged.protocol.version,
+        "protocol": version,
         "candidates": len(poses),
-        "held": int(held.sum()),
-        "written_held": int(held[order].sum()),
-        "sim_cpu_seconds": float(judged.sim_seconds),
+        "judged": done,
+        "held": n_held,
+        "written_held": int(held[pick].sum()),
+        "sim_cpu_seconds": sim_seconds,
         "seconds": time.perf_counter() - start,
     }
     trajectory = res.trajectory[:, order]
