@@ -391,6 +391,21 @@ def test_a_second_synthesis_into_one_folder_is_refused(held):
         synthesize([], folder, SynthConfig())
 
 
+def test_a_second_relabelling_into_one_folder_is_refused(held, tmp_path):
+    import torch
+    import trimesh
+
+    from evograsp.data.format import GraspSet, ObjectRef
+    from evograsp.synth.relabel import relabel
+
+    folder, proc = held
+    trimesh.creation.box((0.05, 0.05, 0.05)).export(tmp_path / "box.stl")
+    one = GraspSet(torch.zeros(1, 33), torch.zeros(1, dtype=torch.long), [ObjectRef("box", str(tmp_path / "box.stl"))])
+    with pytest.raises(InputError, match=f"pid {proc.pid}"):
+        relabel(one.save(tmp_path / "g.safetensors"), folder, workers=1, show_progress=False)
+    assert not (folder / "relabel_config.json").exists()
+
+
 def test_a_stale_lock_of_a_killed_process_is_taken_over(held):
     folder, proc = held
     proc.kill()
