@@ -85,7 +85,7 @@ def result_name(name: str, hand: str) -> str:
     there were hands), ``<name>_<hand>`` for another, so that one folder holds every hand's runs side by side."""
     from evograsp.hand.registry import DEFAULT_HAND
 
-    return name if hand == DEFAULT_HAND else f"{name}_{hand}"
+    return {DEFAULT_HAND: name}.get(hand, f"{name}_{hand}")  # the default hand's names predate the others
 
 
 def save_result(out_dir: Path, name: str, data: dict, tables: list[Table]) -> Path:
