@@ -1,4 +1,4 @@
-"""``evograsp data check|convert``."""
+"""``evograsp data check|convert|relabel|synth|improve``."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import typer
 
 from evograsp.synth.config import SYNTH_DEFAULTS as _SYNTH  # data synth's option defaults: the engine's own
 
-data_app = typer.Typer(help="Benchmark datasets: check and convert.", no_args_is_help=True)
+data_app = typer.Typer(help="Datasets: check, convert, relabel; make them (synth, improve).", no_args_is_help=True)
 
 FORMAT_HELP = (
     "dataset layout: multidex (DexGrasp-Anything MultiDex_UR), dexgraspnet (raw), dga (DexGrasp-Anything .pt), "
