@@ -66,8 +66,9 @@ DGB_SETS = {
     "dexgraspbench_evograsp_dev": "`evograsp grasp` defaults on the same 5 objects × 4 scales (development set)",
     "dexgraspbench_evograsp_multidex_test": "`evograsp grasp` defaults on the 10 MultiDex test objects (held out)",
     "dexgraspbench_polished_multidex_test": "the same, `--model bench/checkpoints/cm_polished` (polished; not shipped)",
-    "dexgraspbench_verified_multidex_test": "the same objects, `evograsp grasp --verify` (every drawn grasp "
-    "simulated by v3, those that held written first: not the default, tens of seconds an object)",
+    "dexgraspbench_verified_dev": "`evograsp grasp --verify` on the development set (DexGraspBench's 5 objects × 4 "
+    "scales; the candidates simulated by v3, those that held written first: not the default, ~10 s an object)",
+    "dexgraspbench_verified_multidex_test": "the same on the 10 MultiDex test objects (held out)",
     "dexgraspbench_leap_synth": "LEAP grasps of the data engine (`--hand leap`)",
     "dexgraspbench_allegro_synth": "Allegro grasps of the data engine (`--hand allegro`)",
 }
@@ -249,7 +250,7 @@ def _dgb_targets(folder: Path) -> list[Target]:
         out.append(
             Target(
                 27,
-                "not the defaults: `grasp --verify` (every draw simulated) passes DexGraspBench ≥ 0.70 at ≤ 1.5 mm",
+                "not the defaults: `grasp --verify` (candidates simulated) passes DexGraspBench ≥ 0.70 at ≤ 1.5 mm",
                 f"{s:.3f} ± {_se(s, n):.3f} at {pen:.2f} mm",
                 s >= 0.70 and pen <= 1.5,
                 "dexgraspbench_verified_multidex_test",
