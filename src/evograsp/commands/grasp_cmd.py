@@ -58,8 +58,8 @@ def grasp(
     verify: bool = typer.Option(
         False,
         "--verify",
-        help="judge every drawn grasp in simulation and write those that held first (their verdicts in the file; "
-        "one simulation per drawn grasp: seconds, not a fraction of one)",
+        help="judge the drawn grasps in simulation, best ranked first, until --num have held, and write those that "
+        "held first (their verdicts in the file; up to one simulation per drawn grasp: seconds, not a fraction of one)",
     ),
     verify_protocol: str | None = typer.Option(
         None, "--verify-protocol", help="with --verify: the judge's protocol (default: the current one)"
@@ -180,7 +180,8 @@ def grasp(
     if verify:
         i = extra_info["verify"]
         print(
-            f"verified by {i['protocol']}: {i['held']} of {i['candidates']} drawn grasps held; "
+            f"verified by {i['protocol']}: {i['held']} of the {i['judged']} judged of {i['candidates']} "
+            "drawn grasps held; "
             f"{int(extras['suc6'].sum())} of the {len(poses)} written held ({i['seconds']:.1f} s in all)"
         )
     if tab is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
@@ -129,6 +130,20 @@ class GraspSampler:
             self._metric_hand = load_hand(hand=self.description.name)
         return self._metric_hand
 
+    def ranking(
+        self,
+        poses: torch.Tensor,
+        collision: Callable[[torch.Tensor], torch.Tensor],
+        heights: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """(B,) the over-sampling's ranking of ``poses``, least first: :func:`~evograsp.sampling.projection.rank_key`
+        on the metric's hand against ``collision`` (each pose's object as the simulator collides it), and, given
+        ``heights`` (B,) of tables, a hand under its table after every one that is not (it cannot be executed)."""
+        key = rank_key(self.metric_hand, poses, collision)
+        if heights is not None:
+            key = key + UNDER_TABLE_RANK * (table_depth(self.metric_hand, poses, heights) > 0)
+        return key
+
     @classmethod
     def raw(cls, model: GraspModel, *, hand: HandModel | None = None, **settings) -> GraspSampler:
         """The raw network: :data:`~evograsp.sampling.defaults.RAW_SAMPLING` (no projection, no over-sampling)."""
@@ -206,10 +221,7 @@ class GraspSampler:
             poses = project_out(self.metric_hand, poses, collision, self.project_steps, table=heights)
         traj, noises = torch.stack(traj), torch.stack(noises)
         if self.oversample > 1:
-            key = rank_key(self.metric_hand, poses, collision)
-            if heights is not None:  # a hand under the table cannot be executed: after every one that can
-                key = key + UNDER_TABLE_RANK * (table_depth(self.metric_hand, poses, heights) > 0)
-            keep = _best_per_object(key, len(objs), num)
+            keep = _best_per_object(self.ranking(poses, collision, heights), len(objs), num)
             poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
         seconds = time.perf_counter() - start
         return SampleResult(poses, obj_index, traj, noises, ts, seconds, guided, hand=self.description.name)

@@ -146,14 +146,39 @@ def check_resumable(out: str | Path, cfg: SynthConfig, fresh: bool = False) -> N
         synth_folder(out).check_settings(cfg.to_dict())
 
 
+def clear_outputs(out: Path) -> None:
+    """``--fresh``: remove what a run wrote into ``out`` (its shards, kept grasps, skipped objects and
+    summary), nothing else."""
+    for p in (out / "objects").glob("*.safetensors"):
+        p.unlink()
+    for name in (GRASPS_FILE, "skipped.json", "summary.json"):
+        (out / name).unlink(missing_ok=True)
+
+
+def verdict_tensors(result) -> dict[str, torch.Tensor]:
+    """The judge's per-grasp :data:`VERDICTS` of an ``ObjectResult`` as stored in grasp files: lengths in
+    mm as float32, the rest as bool."""
+    return {
+        v: torch.as_tensor(np.asarray(getattr(result, v)), dtype=torch.float32 if "mm" in v else torch.bool)
+        for v in VERDICTS
+    }
+
+
+def shard_verdicts(result) -> dict[str, torch.Tensor]:
+    """What a shard stores of a judgement: :func:`verdict_tensors` and the object's motion in each push
+    (``displacement_mm``, ``rotation_deg``: (N, 6))."""
+    return {
+        **verdict_tensors(result),
+        "displacement_mm": torch.as_tensor(result.displacement_mm, dtype=torch.float32),
+        "rotation_deg": torch.as_tensor(result.rotation_deg, dtype=torch.float32),
+    }
+
+
 def _check_config(folder: ResumableFolder, cfg: SynthConfig, fresh: bool) -> None:
     out = folder.path
     check_resumable(out, cfg, fresh)
     if fresh:
-        for p in (out / "objects").glob("*.safetensors"):
-            p.unlink()
-        for name in (GRASPS_FILE, "skipped.json", "summary.json"):
-            (out / name).unlink(missing_ok=True)
+        clear_outputs(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "objects").mkdir(exist_ok=True)
     folder.write_settings(cfg.to_dict())
@@ -175,11 +200,7 @@ def _judge(cfg: SynthConfig, items: list[tuple], workers, backend) -> dict:
 
 def _write_shard(out: Path, cfg: SynthConfig, so: SynthObject, poses, proposer_ids, energies, cpu, result) -> Path:
     n = len(poses)
-    extras = {"proposer": torch.as_tensor(proposer_ids, dtype=torch.int64)}
-    for v in VERDICTS:
-        extras[v] = torch.as_tensor(np.asarray(getattr(result, v)), dtype=torch.float32 if "mm" in v else torch.bool)
-    extras["displacement_mm"] = torch.as_tensor(result.displacement_mm, dtype=torch.float32)
-    extras["rotation_deg"] = torch.as_tensor(result.rotation_deg, dtype=torch.float32)
+    extras = {"proposer": torch.as_tensor(proposer_ids, dtype=torch.int64), **shard_verdicts(result)}
     for k, v in energies.items():
         extras[f"energy.{k}"] = v.float()
     mesh = _relative(so.mesh, out / "objects")

@@ -26,7 +26,6 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from evograsp.console import progress
@@ -34,7 +33,7 @@ from evograsp.data.format import GraspSet, ObjectRef, check_hand
 from evograsp.errors import InputError
 from evograsp.jsonio import read_json, write_json
 from evograsp.resumable import ResumableFolder
-from evograsp.synth.engine import GRASPS_FILE, VERDICTS, _relative, _shard_path
+from evograsp.synth.engine import GRASPS_FILE, VERDICTS, _relative, _shard_path, clear_outputs, shard_verdicts
 
 CONFIG_FILE = "relabel_config.json"
 #: the source's per-grasp extras a relabelling replaces (the old judge's verdicts and measurements)
@@ -99,19 +98,18 @@ def relabel(
     settings["hand"] = grasps.hand
     out = Path(out)
     with relabel_folder(out) as folder:
-        if not fresh:
-            folder.check_settings(settings)
+        if fresh:
+            clear_outputs(out)
         else:
-            for p in (out / "objects").glob("*.safetensors"):
-                p.unlink()
-            for name in (GRASPS_FILE, "skipped.json", "summary.json"):
-                (out / name).unlink(missing_ok=True)
+            folder.check_settings(settings)
         (out / "objects").mkdir(parents=True, exist_ok=True)
         folder.write_settings(settings)
-        return _relabel(grasps, out, version, workers, backend, group, show_progress)
+        return _relabel(grasps, out, version, settings["source"], workers, backend, group, show_progress)
 
 
-def _relabel(grasps: GraspSet, out: Path, version: str, workers, backend, group, show_progress) -> RelabelResult:
+def _relabel(
+    grasps: GraspSet, out: Path, version: str, source: str, workers, backend, group, show_progress
+) -> RelabelResult:
     from evograsp.sim import evaluate_set
 
     skipped_path = out / "skipped.json"
@@ -141,7 +139,7 @@ def _relabel(grasps: GraspSet, out: Path, version: str, workers, backend, group,
             bar.update(1)
         write_json(skipped_path, skipped)
     bar.close()
-    kept, summary = collect(out, grasps, version, skipped)
+    kept, summary = collect(out, grasps, version, source, skipped)
     write_json(out / "summary.json", summary)
     return RelabelResult(out, summary, kept, skipped)
 
@@ -152,10 +150,7 @@ def _write_shard(out: Path, grasps: GraspSet, k: int, result) -> Path:
     extras = {name: v[idx] for name, v in grasps.extras.items() if name not in REPLACED}
     if "suc6" in grasps.extras:  # the old verdict, for the summary's before / now
         extras["previous_suc6"] = grasps.extras["suc6"][idx].bool()
-    for v in VERDICTS:
-        extras[v] = torch.as_tensor(np.asarray(getattr(result, v)), dtype=torch.float32 if "mm" in v else torch.bool)
-    extras["displacement_mm"] = torch.as_tensor(result.displacement_mm, dtype=torch.float32)
-    extras["rotation_deg"] = torch.as_tensor(result.rotation_deg, dtype=torch.float32)
+    extras.update(shard_verdicts(result))
     shard = GraspSet(
         grasps.poses[idx],
         torch.zeros(len(idx), dtype=torch.long),
@@ -167,7 +162,7 @@ def _write_shard(out: Path, grasps: GraspSet, k: int, result) -> Path:
     return shard.save(_shard_path(out, ref.name))
 
 
-def collect(out: Path, grasps: GraspSet, version: str, skipped: dict[str, str]):
+def collect(out: Path, grasps: GraspSet, version: str, source: str, skipped: dict[str, str]):
     """Merge the finished shards' passing grasps into ``grasps.safetensors``; the run's summary."""
     poses, index, refs, extras, per_object = [], [], [], {}, {}
     given = kept_n = before_n = 0
@@ -192,7 +187,7 @@ def collect(out: Path, grasps: GraspSet, version: str, skipped: dict[str, str]):
     kept = None
     if poses:
         common = {k: torch.cat(v) for k, v in extras.items() if len(v) == len(poses)}
-        info = {"kind": "evograsp.relabel", "protocol": version, "source": str(read_json(out / CONFIG_FILE)["source"])}
+        info = {"kind": "evograsp.relabel", "protocol": version, "source": source}
         kept = GraspSet(torch.cat(poses), torch.cat(index), refs, common, info=info, hand=grasps.hand)
         kept.save(out / GRASPS_FILE)
     else:

@@ -1,5 +1,5 @@
-"""Grasps verified in simulation (``evograsp grasp --verify``): every candidate the sampler draws is judged,
-and the ones that held are written first.
+"""Grasps verified in simulation (``evograsp grasp --verify``): the candidates the sampler draws are judged,
+best ranked first, and the ones that held are written first.
 
 The default pipeline keeps the ``num`` best of ``oversample × num`` draws by a geometric ranking
 (:func:`~evograsp.sampling.projection.rank_key`: fingers on the surface, none too deep), which predicts
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from evograsp.synth.engine import VERDICTS
+from evograsp.synth.engine import VERDICTS, verdict_tensors
 
 
 @dataclass
@@ -55,11 +55,9 @@ def verified_sample(
     :class:`~evograsp.data.table.Table` under the object, its resolved ``height`` (m): the candidates are
     then drawn above it, ranked with it and judged on it (the protocol's tabletop variant)."""
     from evograsp.bounds import check_draws
-    from evograsp.data.table import table_depth
     from evograsp.objects.sdf import SDFBank
     from evograsp.sampling import GraspSampler
     from evograsp.sampling.defaults import SAMPLING
-    from evograsp.sampling.projection import UNDER_TABLE_RANK, rank_key
     from evograsp.sim import evaluate_object
 
     config = config or SAMPLING
@@ -71,33 +69,28 @@ def verified_sample(
     res = sampler.sample(obj, num * k, seed=seed, table=None if height is None else [height])
     poses = res.poses
     collision = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(poses), dtype=torch.long))
-    key = rank_key(sampler.metric_hand, poses, collision)
-    if height is not None:
-        heights = torch.full((len(poses),), float(height))
-        key = key + UNDER_TABLE_RANK * (table_depth(sampler.metric_hand, poses, heights) > 0)
+    heights = None if height is None else torch.full((len(poses),), float(height))
+    key = sampler.ranking(poses, collision, heights)  # the default pipeline's own ranking
     # judged in rank order, a batch of num at a time, until num have held: the held ones first by rank
     # are then the same as if every candidate had been judged (each grasp is simulated on its own)
     rank = torch.from_numpy(np.argsort(key.numpy(), kind="stable"))
-    found: dict[str, list[np.ndarray]] = {v: [] for v in VERDICTS}
+    found: list[dict[str, torch.Tensor]] = []
     done, n_held, sim_seconds, version = 0, 0, 0.0, None
     while done < len(rank) and n_held < num:
         batch = rank[done : done + num]
         r = evaluate_object(
             obj, poses[batch], protocol=protocol, workers=workers, progress=False, hand=sampler.description, table=table
         )
-        for v in VERDICTS:
-            found[v].append(np.asarray(getattr(r, v)))
-        done, n_held = done + len(batch), n_held + int(np.asarray(r.suc6).sum())
+        found.append(verdict_tensors(r))
+        done, n_held = done + len(batch), n_held + int(found[-1]["suc6"].sum())
         sim_seconds, version = sim_seconds + float(r.sim_seconds), r.protocol.version
     judged = rank[:done]
-    held = torch.from_numpy(np.concatenate(found["suc6"]).astype(bool))
+    verdicts = {v: torch.cat([f[v] for f in found]) for v in VERDICTS}
+    held = verdicts["suc6"]
     # held first, each part in rank order (argsort is stable: the judged ones are already ranked)
     pick = torch.from_numpy(np.argsort(~held.numpy(), kind="stable")[:num])
     order = judged[pick]
-    verdicts = {}
-    for v in VERDICTS:
-        a = torch.as_tensor(np.concatenate(found[v]))
-        verdicts[v] = (a.float() if "mm" in v else a.bool())[pick]
+    verdicts = {v: a[pick] for v, a in verdicts.items()}
     info = {
         "protocol": version,
         "candidates": len(poses),
