@@ -215,7 +215,8 @@ def test_v3_is_the_default_the_field_s_test_with_v2_s_depth_gate():
     assert DEFAULT_PROTOCOL is PROTOCOL_V3 and get_protocol() is PROTOCOL_V3 and get_protocol("v3") is PROTOCOL_V3
     a, b = PROTOCOL_V3.to_json(), PROTOCOL_DEXGRASPBENCH.to_json()
     differ = {k for k in a if a[k] != b[k]}
-    assert differ == {"version", "max_penetration"} and PROTOCOL_V3.max_penetration == 0.005
+    assert differ == {"version", "max_penetration", "hand_geometry"} and PROTOCOL_V3.max_penetration == 0.005
+    assert (PROTOCOL_V3.hand_geometry, PROTOCOL_DEXGRASPBENCH.hand_geometry) == ("own", "benchmark")
 
 
 def test_under_v3_a_hand_sunk_into_the_object_fails_whatever_the_simulation_says(box):

@@ -69,6 +69,8 @@ DGB_SETS = {
     "dexgraspbench_verified_dev": "`evograsp grasp --verify` on the development set (DexGraspBench's 5 objects × 4 "
     "scales; the candidates simulated by v3, those that held written first: not the default, ~10 s an object)",
     "dexgraspbench_verified_multidex_test": "the same on the 10 MultiDex test objects (held out)",
+    "dexgraspbench_verified_dgb_multidex_test": "the same candidates judged by the rebuilt test instead of v3 "
+    "(`grasp --verify --verify-protocol dexgraspbench`; held out)",
     "dexgraspbench_leap_synth": "LEAP grasps of the data engine (`--hand leap`)",
     "dexgraspbench_allegro_synth": "Allegro grasps of the data engine (`--hand allegro`)",
 }
@@ -97,9 +99,11 @@ def dgb_section(folder: Path) -> list[str]:
         "",
         "DexGraspBench's own evaluator (github JYChen18/DexGraspBench, `task=eval` with its defaults, run",
         "unchanged in its own environment) beside evograsp's protocols on the same three waypoints of every",
-        "grasp. `dexgraspbench` is its test rebuilt in evograsp's simulator; v3 (the default judge) is that",
-        "test plus a 5 mm depth gate. Command: `python bench/bench_dexgraspbench.py --dgb-root DGB",
-        "(--grasps F ... | --dgb-grasps DIR) --label L --protocols v3 dexgraspbench`; `--report FILE` prints",
+        "grasp. `dexgraspbench` is its test rebuilt in evograsp's simulator, our ShadowHand touching with the",
+        "collision shapes of its hand file (Menagerie's) and the object with its own convex pieces; v3 (the",
+        "default judge) is that test with our hand's own shapes plus a 5 mm depth gate. Command: `python",
+        "bench/bench_dexgraspbench.py --dgb-root DGB (--grasps F ... | --dgb-grasps DIR) --label L --protocols",
+        "v3 dexgraspbench`; `--report FILE` prints",
         "the per-object tables. Pen.: ours by the SDF (hand points in the mesh) and by contact depth against",
         "the convex pieces; DexGraspBench's is its contact depth.",
         "",
@@ -243,17 +247,23 @@ def _dgb_targets(folder: Path) -> list[Target]:
                 "dexgraspbench_evograsp_multidex_test",
             )
         )
-    verified = _load(folder, "dexgraspbench_verified_multidex_test")
-    if verified:  # a slow post-hoc level, shown beside the defaults' (the issue's level), never in their place
+    for name, how in (
+        ("dexgraspbench_verified_multidex_test", "`grasp --verify` (candidates simulated by v3)"),
+        ("dexgraspbench_verified_dgb_multidex_test", "`grasp --verify --verify-protocol dexgraspbench`"),
+    ):
+        verified = _load(folder, name)
+        if not verified:
+            continue
+        # a slow post-hoc level, shown beside the defaults' (the issue's level), never in their place
         every = verified["table"]["ALL"]
         s, n, pen = every["dgb_success"], every["n"], every["dgb_pen_mm"]
         out.append(
             Target(
                 27,
-                "not the defaults: `grasp --verify` (candidates simulated) passes DexGraspBench ≥ 0.70 at ≤ 1.5 mm",
+                f"not the defaults: {how} passes DexGraspBench ≥ 0.70 at ≤ 1.5 mm",
                 f"{s:.3f} ± {_se(s, n):.3f} at {pen:.2f} mm",
                 s >= 0.70 and pen <= 1.5,
-                "dexgraspbench_verified_multidex_test",
+                name,
             )
         )
     return out

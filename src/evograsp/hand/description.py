@@ -184,6 +184,10 @@ class HandDescription:
     #: its own servo and joint constants, which a protocol with ``hand_dynamics`` (v3) judges it with
     #: (None: the protocol's; :class:`HandDynamics`)
     dynamics: HandDynamics | None = None
+    #: the MJCF with the collision shapes (and self-contacts) of the hand file the field's benchmark simulates,
+    #: on this description's kinematics, where they differ from ``xml``'s (a protocol with ``hand_geometry``
+    #: "benchmark" judges with it); None: ``xml`` is already that file's
+    benchmark_xml: Callable[[], str] | None = None
 
     def __post_init__(self):
         n = len(self.mjcf_joint_names)

@@ -17,7 +17,13 @@ import numpy as np
 import torch
 import trimesh
 
-from evograsp.objects.decompose import COACD_PARAMS, convex_decomposition
+from evograsp.objects.decompose import (
+    COACD_PARAMS,
+    bundled_piece_files,
+    convex_decomposition,
+    pieces_digest,
+    read_pieces,
+)
 from evograsp.objects.mesh import MeshInfo, file_digest, load_mesh, validate_mesh
 from evograsp.objects.sampling import surface_point_cloud
 from evograsp.objects.sdf import DEFAULT_MARGIN, DEFAULT_VOXEL, SDFGrid
@@ -43,10 +49,15 @@ class GraspObject:
     scale: float = 1.0
     _parts: list | None = field(default=None, repr=False)
     _collision: SDFGrid | None = field(default=None, repr=False)
+    #: the convex piece files the mesh came with (:func:`~evograsp.objects.decompose.bundled_piece_files`)
+    piece_files: tuple[Path, ...] = ()
 
     @property
     def convex_parts(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Convex pieces for the simulator, decomposed once and cached on disk."""
+        """Convex pieces for the simulator: the mesh's own where it comes with them, else decomposed once and
+        cached on disk."""
+        if self._parts is None and self.piece_files:
+            self._parts = read_pieces(list(self.piece_files), self.scale)
         if self._parts is None:
             path = cache_dir("objects") / f"{self.key}.parts.npz"
             if path.is_file():
@@ -89,7 +100,7 @@ def _save_npz(path: Path, arrays: dict) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def _cache_key(content: str, scale: float, n_points: int, seed: int) -> str:
+def _cache_key(content: str, scale: float, n_points: int, seed: int, pieces: str | None = None) -> str:
     params = dict(
         v=CACHE_VERSION,
         content=content,
@@ -100,10 +111,12 @@ def _cache_key(content: str, scale: float, n_points: int, seed: int) -> str:
         margin=DEFAULT_MARGIN,
         coacd=COACD_PARAMS,
     )
+    if pieces is not None:  # the mesh's own convex pieces (their content), not CoACD's
+        params["pieces"] = pieces
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:24]
 
 
-def _build(name, mesh, info, key, source, scale, n_points, seed) -> GraspObject:
+def _build(name, mesh, info, key, source, scale, n_points, seed, piece_files=()) -> GraspObject:
     path = cache_dir("objects") / f"{key}.npz"
     if path.is_file():
         with np.load(path, allow_pickle=False) as z:
@@ -123,17 +136,20 @@ def _build(name, mesh, info, key, source, scale, n_points, seed) -> GraspObject:
         key=key,
         source=source,
         scale=scale,
+        piece_files=tuple(piece_files),
     )
 
 
 def load_object(
     path: str | Path, scale: float = 1.0, name: str | None = None, n_points: int = NUM_POINTS, seed: int = 0
 ) -> GraspObject:
-    """Load a mesh file (obj, stl, ply, glb, gltf, off) as a :class:`GraspObject`."""
+    """Load a mesh file (obj, stl, ply, glb, gltf, off) as a :class:`GraspObject`; a mesh that comes with its own
+    convex pieces (DexGraspBench's and BODex's object layout) is simulated with those."""
     path = Path(path)
     mesh, info = load_mesh(path, scale)
-    key = _cache_key(file_digest(path), scale, n_points, seed)
-    return _build(name or path.stem, mesh, info, key, str(path), scale, n_points, seed)
+    pieces = bundled_piece_files(path)
+    key = _cache_key(file_digest(path), scale, n_points, seed, pieces_digest(pieces) if pieces else None)
+    return _build(name or path.stem, mesh, info, key, str(path), scale, n_points, seed, pieces)
 
 
 def object_from_mesh(

@@ -382,9 +382,10 @@ def _prepare(
     if prep.table is not None:
         ident += f":table={prep.table!r}"
     key = hashlib.sha256(ident.encode()).hexdigest()[:24]
+    xml = desc.benchmark_xml if protocol.hand_geometry == "benchmark" and desc.benchmark_xml is not None else desc.xml
     spec = worker.SceneSpec(
         key,
-        desc.xml(),
+        xml(),
         hand.mjcf_joint_names,
         tuple(parts),
         protocol,

@@ -24,6 +24,9 @@ DIRECTIONS: tuple[tuple[float, float, float], ...] = (
 )
 DIRECTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 EXECUTIONS = ("place", "approach", "staged")
+#: "own": each hand's own collision model (``HandDescription.xml``); "benchmark": the collision shapes of the
+#: hand file DexGraspBench simulates, on the same kinematics (``HandDescription.benchmark_xml``, where it has one)
+HAND_GEOMETRIES = ("own", "benchmark")
 INTEGRATORS = ("euler", "implicitfast")
 
 
@@ -70,6 +73,8 @@ class Protocol:
     hand_solimp: tuple[float, float, float] | None = None
     #: False: the bodies the hand's description calls its arm (the ShadowHand's forearm and wrist) touch nothing
     arm_collisions: bool = True
+    #: which collision shapes the hand touches with (:data:`HAND_GEOMETRIES`)
+    hand_geometry: str = "own"
     # --- object -------------------------------------------------------------------------------
     density: float = 1000.0  # kg/m³
     fixed_mass: float | None = None  # kg; None: density × volume of the convex pieces
@@ -199,6 +204,8 @@ class Protocol:
             raise InputError(f"protocol {self.version}: execution must be one of {', '.join(EXECUTIONS)}")
         if not self.kv >= 0:
             raise InputError(f"protocol {self.version}: kv must be non-negative, got {self.kv}")
+        if self.hand_geometry not in HAND_GEOMETRIES:
+            raise InputError(f"protocol {self.version}: hand_geometry must be one of {', '.join(HAND_GEOMETRIES)}")
         if self.integrator not in INTEGRATORS:
             raise InputError(f"protocol {self.version}: integrator must be one of {', '.join(INTEGRATORS)}")
         if not self.stage_time > 0 or self.stage_substeps < 1:
@@ -327,6 +334,7 @@ PROTOCOL_DEXGRASPBENCH = Protocol(
     hand_solref=(0.005, 1.0),  # hand_util.py _add_hand
     hand_solimp=(0.5, 0.99, 0.0001),
     arm_collisions=False,  # assets/hand/README.md: forearm and wrist removed
+    hand_geometry="benchmark",  # assets/hand/<hand>/right_hand.xml's collision shapes (the ShadowHand's: Menagerie's)
     fixed_mass=0.1,  # eval.yaml obj_mass
     linear_damping=0.0,
     angular_damping=0.0,
@@ -364,7 +372,7 @@ PROTOCOL_DEXGRASPBENCH = Protocol(
 #: for 2 s along ±x, ±y, ±z, 5 cm / 15° from where the object stood, a pre-grasp that must start outside)
 #: and v2's admissibility: a grasp whose hand, as generated, is more than 5 mm inside the object fails,
 #: so that depth never buys a label (docs/EVAL.md, "Protocol v3").
-PROTOCOL_V3 = dataclasses.replace(PROTOCOL_DEXGRASPBENCH, version="v3", max_penetration=0.005)
+PROTOCOL_V3 = dataclasses.replace(PROTOCOL_DEXGRASPBENCH, version="v3", max_penetration=0.005, hand_geometry="own")
 
 #: Protocol v3 on a table (DexGraspBench's tabletop idea: the object on a floor, lift the hand, the object must
 #: follow): v3's execution and thresholds, the object resting on a plane under its weight, then a 10 cm lift

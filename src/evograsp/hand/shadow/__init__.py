@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from evograsp.hand.assets import ROOT_BODY, canonical_hand_xml
 from evograsp.hand.description import HandDescription
+from evograsp.hand.shadow.benchmark import benchmark_xml
 from evograsp.hand.shadow.constants import FINGERTIP_BODIES, FLEXION_JOINTS, MJCF_JOINT_NAMES, PALM_NORMAL
 from evograsp.hand.shadow.points import ShadowPointRules
 from evograsp.pose import JOINT_NAMES
@@ -51,4 +52,5 @@ def description() -> HandDescription:
         point_rules=ShadowPointRules(),
         # near the grasp centre in front of the palm (the shipped models' anchor)
         grasp_anchor=(0.01, -0.03, 0.35),
+        benchmark_xml=benchmark_xml,
     )
