@@ -66,6 +66,8 @@ DGB_SETS = {
     "dexgraspbench_evograsp_dev": "`evograsp grasp` defaults on the same 5 objects × 4 scales (development set)",
     "dexgraspbench_evograsp_multidex_test": "`evograsp grasp` defaults on the 10 MultiDex test objects (held out)",
     "dexgraspbench_polished_multidex_test": "the same, `--model bench/checkpoints/cm_polished` (polished; not shipped)",
+    "dexgraspbench_dgb_relabel_multidex_test": "the same, `--model bench/checkpoints/cm_dgb_relabel` (finetuned on the "
+    "MultiDex training grasps that hold by the rebuilt test; not shipped)",
     "dexgraspbench_verified_dev": "`evograsp grasp --verify` on the development set (DexGraspBench's 5 objects × 4 "
     "scales; the candidates simulated by v3, those that held written first: not the default, ~10 s an object)",
     "dexgraspbench_verified_multidex_test": "the same on the 10 MultiDex test objects (held out)",
