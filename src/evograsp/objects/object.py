@@ -54,10 +54,8 @@ class GraspObject:
 
     @property
     def convex_parts(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Convex pieces for the simulator: the mesh's own where it comes with them, else decomposed once and
-        cached on disk."""
-        if self._parts is None and self.piece_files:
-            self._parts = read_pieces(list(self.piece_files), self.scale)
+        """Convex pieces for the simulator: the mesh's own where it comes with them, else its decomposition;
+        read or decomposed once and cached on disk (the key holds the pieces' content)."""
         if self._parts is None:
             path = cache_dir("objects") / f"{self.key}.parts.npz"
             if path.is_file():
@@ -65,7 +63,10 @@ class GraspObject:
                     n = int(z["count"])
                     self._parts = [(z[f"v{i}"], z[f"f{i}"]) for i in range(n)]
             else:
-                self._parts = convex_decomposition(self.mesh)
+                if self.piece_files:
+                    self._parts = read_pieces(list(self.piece_files), self.scale)
+                else:
+                    self._parts = convex_decomposition(self.mesh)
                 arrays = {"count": np.array(len(self._parts))}
                 for i, (v, f) in enumerate(self._parts):
                     arrays[f"v{i}"], arrays[f"f{i}"] = v, f
