@@ -65,11 +65,11 @@ DGB_SETS = {
     "dexgraspbench_bodex_examples_v3": "the same, judged by v3",
     "dexgraspbench_evograsp_dev": "`evograsp grasp` defaults on the same 5 objects × 4 scales (development set)",
     "dexgraspbench_evograsp_multidex_test": "`evograsp grasp` defaults on the 10 MultiDex test objects (held out)",
-    "dexgraspbench_polished_multidex_test": "the same, `--model bench/checkpoints/cm_polished` (polished; not shipped)",
-    "dexgraspbench_dgb_relabel_multidex_test": "the same, `--model bench/checkpoints/cm_dgb_relabel` (finetuned on the "
-    "MultiDex training grasps that hold by the rebuilt test; not shipped)",
+    "dexgraspbench_polished_multidex_test": "the same, `--model bench/checkpoints/cm_polished` (polished from the "
+    "previously shipped model; not shipped)",
     "dexgraspbench_verified_dev": "`evograsp grasp --verify` on the development set (DexGraspBench's 5 objects × 4 "
-    "scales; the candidates simulated by v3, those that held written first: not the default, ~10 s an object)",
+    "scales; the candidates simulated by v3, those that held written first: not the default, ~10 s an object; "
+    "made with the previously shipped model)",
     "dexgraspbench_verified_multidex_test": "the same on the 10 MultiDex test objects (held out)",
     "dexgraspbench_verified_dgb_multidex_test": "the same candidates judged by the rebuilt test instead of v3 "
     "(`grasp --verify --verify-protocol dexgraspbench`; held out)",
@@ -263,7 +263,7 @@ def _dgb_targets(folder: Path) -> list[Target]:
             Target(
                 27,
                 f"not the defaults: {how} passes DexGraspBench ≥ 0.70 at ≤ 1.5 mm",
-                f"{s:.3f} ± {_se(s, n):.3f} at {pen:.2f} mm",
+                f"{s:.3f} ± {_se(s, n):.3f} at {pen:.2f} mm (the previous model)",
                 s >= 0.70 and pen <= 1.5,
                 name,
             )
@@ -497,7 +497,8 @@ def polish_section(folder: Path) -> list[str]:
     if not (shipped and polished and shipped.get("protocol") == polished.get("protocol") == CURRENT_PROTOCOL):
         return lines
     lines += [
-        "The polished model (`bench/checkpoints/cm_polished`, round 4) beside the shipped one: the pipelines",
+        "The polished model (`bench/checkpoints/cm_polished`, round 4, polished from the previously shipped model)",
+        "beside the shipped one: the pipelines",
         "benchmark (`evograsp bench --only pipelines --cm bench/checkpoints/cm_polished`, `pipelines_polished.json`)",
         "and DexGraspBench's evaluator on the `grasp` defaults (the table above). Its raw output is better; through",
         "the default post-processing it holds less, so it is not the shipped model.",
