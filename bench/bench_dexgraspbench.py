@@ -265,6 +265,13 @@ def main(argv: list[str] | None = None) -> None:
     result = {
         "label": label,
         "source": [p.name for p in args.grasps] if args.grasps else "DexGraspBench grasp folder " + grasp_dir.name,
+        # what made the grasps, as each source file records it (the model; the ranking that kept them)
+        "made_by": [
+            json.loads(m)
+            for m in sorted(
+                {json.dumps({k: GraspSet.load(p).info.get(k) for k in ("model", "ranking")}) for p in args.grasps or []}
+            )
+        ],
         "waypoints": waypoints,
         "dexgraspbench": {"commit": _commit(dgb_root), **timing},
         # each as it judges this hand (its own servo and mount constants, where it has them: Protocol.for_hand)

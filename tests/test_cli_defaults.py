@@ -75,6 +75,7 @@ def test_the_sampling_defaults_are_written_once_and_shared_by_library_command_de
     assert opts["steps"] == SAMPLING.steps and opts["no_guidance"] == (not SAMPLING.guided)
     assert opts["solver"] == SAMPLING.solver and opts["refine"] == SAMPLING.refine_steps
     assert opts["project"] == SAMPLING.project_steps and opts["oversample"] == SAMPLING.oversample
+    assert opts["ranking"] == SAMPLING.ranking
     # the demo: its student's default pipeline is the config, and it is among the pipelines it judges and times
     cfg = DemoConfig()
     assert cfg.sampling() == SAMPLING

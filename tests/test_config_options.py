@@ -53,6 +53,7 @@ COMMANDS = {
             "refine": "refine_steps",
             "project": "project_steps",
             "oversample": "oversample",
+            "ranking": "ranking",
         },
     ),
 }

@@ -48,7 +48,8 @@ def test_grasp_writes_a_reproducible_canonical_file(mug, tmp_path, capsys):
     meta = ga.info
     assert meta["guided"] and meta["refine_steps"] == 0 and meta["steps"] == 4 and meta["timesteps"] == [99, 74, 49, 24]
     assert meta["project_steps"] == 20  # the output ends with the projection out of the object
-    assert meta["oversample"] == 3  # the best-touching third of three times as many drawn
+    assert meta["oversample"] == 3  # the best-ranked third of three times as many drawn
+    assert meta["ranking"] == "critic"  # ranked by the ShadowHand's shipped critic
     d = tmp_path / "d.safetensors"
     assert main(["grasp", "--mesh", str(mug), "--num", "6", "--seed", "1", "--oversample", "1", "--out", str(d)]) == 0
     assert GraspSet.load(d).info["oversample"] == 1 and not torch.equal(GraspSet.load(d).poses, ga.poses)
@@ -129,7 +130,6 @@ def test_verify_writes_what_judging_every_candidate_would(mug, monkeypatch):
     from evograsp.objects.sdf import SDFBank
     from evograsp.sampling import GraspSampler
     from evograsp.sampling.defaults import SAMPLING
-    from evograsp.sampling.projection import rank_key
     from evograsp.synth.engine import VERDICTS
     from evograsp.synth.verify import verified_sample
 
@@ -149,7 +149,8 @@ def test_verify_writes_what_judging_every_candidate_would(mug, monkeypatch):
         got = verified_sample(model, obj, num, config.replace(oversample=k), seed=5)
         drawn = GraspSampler(model, config.replace(oversample=1)).sample(obj, num * k, seed=5).poses
         bank = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(drawn), dtype=torch.long))
-        key = rank_key(GraspSampler(model).metric_hand, drawn, bank).numpy()
+        centres = obj.points.mean(0).expand(len(drawn), 3)
+        key = GraspSampler(model, config).ranking(drawn, bank, None, centres).numpy()  # the default's ranking
         held = (drawn[:, 0] > 0).numpy()
         expect = np.lexsort((key, ~held))[:num]
         assert torch.allclose(got.poses, drawn[expect], atol=1e-6)

@@ -97,7 +97,8 @@ def test_oversampling_keeps_the_best_touching_grasps_of_each_object():
     objs = [_obj(), object_from_mesh(trimesh.creation.icosphere(3, 0.04), "ball")]
     model = tiny_model("consistency")
     every = GraspSampler.raw(model, project_steps=3).sample(objs, 6, steps=2, seed=5)  # 6 drawn an object
-    best = GraspSampler.raw(model, project_steps=3, oversample=2).sample(objs, 3, steps=2, seed=5)  # the same draws
+    # the same draws, ranked by the contact gap (the critic's ranking: tests/test_critic.py)
+    best = GraspSampler.raw(model, project_steps=3, oversample=2, ranking="contact").sample(objs, 3, steps=2, seed=5)
     assert best.obj_index.tolist() == [0] * 3 + [1] * 3
     assert best.poses.shape == (6, 33) and best.trajectory.shape == (3, 6, 33) and best.noises.shape == (2, 6, 33)
     gap = rank_key(load_hand(), every.poses, SDFBank([o.sdf for o in objs]).bind(every.obj_index))
@@ -121,7 +122,7 @@ def test_projection_and_ranking_push_out_of_the_object_as_the_simulator_collides
     obj._parts = [(np.asarray(big.vertices), np.asarray(big.faces))]
     model = tiny_model("consistency")
     raw = GraspSampler.raw(model).sample(obj, 4, steps=2, seed=3)
-    out = GraspSampler.raw(model, project_steps=5, oversample=2).sample(obj, 2, steps=2, seed=3)
+    out = GraspSampler.raw(model, project_steps=5, oversample=2, ranking="contact").sample(obj, 2, steps=2, seed=3)
     drawn = GraspSampler.raw(model, project_steps=5).sample(obj, 4, steps=2, seed=3)
     collision = SDFBank([obj.collision_sdf]).bind(raw.obj_index)
     assert torch.equal(drawn.poses, project_out(load_hand(), raw.poses, collision, 5))

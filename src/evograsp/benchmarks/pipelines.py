@@ -96,6 +96,8 @@ def measure(
                 "name": p.name,
                 "model": p.model,
                 "config": p.config.to_dict(),
+                # what picked the kept grasps ("critic", "contact gap"; None: nothing was over-sampled)
+                "ranking": runs[p.name].ranking_name if p.config.oversample > 1 else None,
                 "suc6": float(np.concatenate([r.suc6 for r in results]).mean()),
                 "suc1": float(np.concatenate([r.suc1 for r in results]).mean()),
                 "pen_mm": float(np.concatenate([r.pen_mm for r in results]).mean()),

@@ -33,6 +33,13 @@ def _se(p: float, n: int) -> float:
     return math.sqrt(max(p * (1 - p), 0.0) / n) if n else float("nan")
 
 
+def _ranking(row: dict) -> str | None:
+    """What kept a pipelines row's grasps: its record, or, in a row from before the critic, the contact gap."""
+    if "ranking" in row:
+        return row["ranking"]
+    return "contact gap" if row.get("config", {}).get("oversample", 1) > 1 else None
+
+
 def _rate_at_depth(row: dict, n: int) -> str:
     """ "Suc.6 ± its SE at Pen. mm" of a pipeline row judged over ``n`` grasps."""
     return f"{row['suc6']:.3f} ± {_se(row['suc6'], n):.3f} at {row['pen_mm']:.2f} mm"
@@ -504,13 +511,19 @@ def polish_section(folder: Path) -> list[str]:
         "the default post-processing it holds less, so it is not the shipped model.",
         "",
     ]
-    table = []
+    table, ranked = [], []
     for r in shipped["rows"]:
         other = _row(polished, r["name"])
         if other is None:
             continue
         n = shipped["num_objects"] * shipped["grasps_per_object"]
         table.append([r["name"], _rate_at_depth(r, n), _rate_at_depth(other, n)])
+        if _ranking(r) != _ranking(other):
+            ranked.append(
+                f"{r['name']}: the shipped model's kept by the {_ranking(r)}, the polished's by the {_ranking(other)}"
+            )
+    if ranked:  # measured at different times: say what differs besides the model
+        lines[-1:-1] = ["Not only the model differs: " + "; ".join(ranked) + "."]
     dgb = [_load(folder, f"dexgraspbench_{k}_multidex_test") for k in ("evograsp", "polished")]
     if all(dgb):
         every = [d["table"]["ALL"] for d in dgb]

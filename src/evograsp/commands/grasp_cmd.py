@@ -52,8 +52,16 @@ def grasp(
         _S.oversample,
         "--oversample",
         min=1,
-        help="draw this many grasps per grasp written and keep those whose fingers touch the object best "
-        "(1: every grasp drawn)",
+        help="draw this many grasps per grasp written and keep those --ranking puts first (1: every grasp drawn)",
+    ),
+    ranking: str = typer.Option(
+        _S.ranking,
+        "--ranking",
+        help="what picks the --num of the drawn grasps: critic (the hand's grasp critic), contact (the fingers' gap to "
+        "the surface) or auto (the critic where the hand ships one)",
+    ),
+    critic: Path | None = typer.Option(
+        None, "--critic", help="a critic folder (evograsp train critic) to rank with instead of the shipped one"
     ),
     verify: bool = typer.Option(
         False,
@@ -86,12 +94,16 @@ def grasp(
     from evograsp.data import GraspSet, ObjectRef
     from evograsp.data.table import resolve_table
     from evograsp.hand.registry import get_hand
-    from evograsp.models.shipped import load_model
+    from evograsp.models.shipped import load_critic, load_model
     from evograsp.objects import load_object
     from evograsp.paths import check_writable
     from evograsp.sampling import GraspSampler, check_model_hand, check_sampling
 
     check_draws(num, oversample)
+    if critic is not None and ranking == "contact":
+        from evograsp.errors import InputError
+
+        raise InputError("--critic ranks by a critic: it does not go with --ranking contact")
     if verify or verify_protocol is not None or workers is not None:
         from evograsp.bounds import check_number
         from evograsp.errors import InputError
@@ -118,19 +130,36 @@ def grasp(
         refine_steps=refine_steps,
         project_steps=project,
         oversample=oversample,
+        ranking="critic" if critic is not None else ranking,
     )
+    judge = None if critic is None else load_critic(critic)
+    if judge is not None and judge.config.hand != desc.name:
+        from evograsp.errors import InputError
+
+        raise InputError(f"--critic: a {judge.config.hand} critic cannot rank {desc.name} grasps")
     extras, extra_info, dropped = {}, {}, 0
     if verify:
         from evograsp.synth.verify import verified_sample
 
         v = verified_sample(
-            net, obj, num, config, seed=seed, protocol=verify_protocol, table=tab, height=height, workers=workers
+            net,
+            obj,
+            num,
+            config,
+            seed=seed,
+            protocol=verify_protocol,
+            table=tab,
+            height=height,
+            workers=workers,
+            critic=judge,
         )
         poses, trajectory, extras = v.poses, v.trajectory.transpose(0, 1).contiguous(), dict(v.verdicts)
         obj_index = torch.zeros(len(poses), dtype=torch.long)
         timesteps, seconds, extra_info["verify"] = v.timesteps, v.sample_seconds, v.info
     else:
-        res = GraspSampler(net, config).sample(obj, num, seed=seed, table=None if tab is None else [height])
+        sampler = GraspSampler(net, config, critic=judge)
+        extra_info["ranking"] = sampler.ranking_name if oversample > 1 else None
+        res = sampler.sample(obj, num, seed=seed, table=None if tab is None else [height])
         poses, obj_index, trajectory = res.poses, res.obj_index, res.trajectory.transpose(0, 1).contiguous()
         timesteps, seconds = res.timesteps, res.seconds
     if tab is not None:

@@ -304,6 +304,65 @@ def polish(
     print(f"model written to {Polisher(config).run(fresh=fresh)}")
 
 
+@train_app.command("critic")
+def critic(
+    grasps: list[Path] = typer.Argument(
+        ..., help="judged grasp files, or data relabel / synth run folders (their objects/*.safetensors shards)"
+    ),
+    out: Path = typer.Option(
+        ..., "--out", help="critic folder to write (config.json, model.safetensors, MODEL_CARD.md)"
+    ),
+    hand: str = typer.Option("shadow", "--hand", help="the hand of the grasps: shadow, leap or allegro"),
+    epochs: int = typer.Option(30, "--epochs", min=1, help="passes over the judged grasps, for each member"),
+    members: int = typer.Option(4, "--members", min=1, help="MLPs trained from other seeds, their logits averaged"),
+    lr: float = typer.Option(1e-3, "--lr", help="AdamW learning rate"),
+    weight_decay: float = typer.Option(1e-3, "--weight-decay", min=0.0, help="AdamW weight decay"),
+    folds: int = typer.Option(
+        5, "--folds", min=0, help="first measure it on unseen objects: folds over the objects (0: skip)"
+    ),
+    seed: Seed = 0,
+    notes: str = typer.Option("", "--notes", help="a paragraph for the model card (e.g. how the grasps were made)"),
+) -> None:
+    """Train the grasp critic that ranks the over-sampled grasps, on grasps judged in simulation."""
+    import sys
+
+    from evograsp.hand.registry import get_hand
+    from evograsp.paths import check_writable
+    from evograsp.training.critic import KEEP, train_critic
+
+    _check_learning_rate(lr)
+    desc = get_hand(hand)
+    check_writable(out, "--out", folder=True)
+    command = ""
+    if sys.argv[1:3] == ["train", "critic"]:  # the card shows the notes once, not inside the command too
+        args = sys.argv[3:]
+        if "--notes" in args:
+            k = args.index("--notes")
+            args = [*args[:k], "--notes …", *args[k + 2 :]]
+        command = "evograsp train critic " + " ".join(args)
+    s = train_critic(
+        grasps,
+        out,
+        hand=desc.name,
+        epochs=epochs,
+        lr=lr,
+        weight_decay=weight_decay,
+        members=members,
+        folds=folds,
+        seed=seed,
+        command=command,
+        notes=notes,
+    )
+    print(f"critic written to {out}: {s['grasps']} grasps on {s['objects']} objects (success {s['success_rate']:.3f})")
+    cv = s.get("cross_validation")
+    if cv:
+        print(
+            f"on unseen objects ({cv['folds']} folds): within-object AUC {cv['within_object_auc']:.3f}; the {KEEP} "
+            f"first of each object hold {cv[f'top{KEEP}_critic']:.3f} (contact gap {cv[f'top{KEEP}_contact_gap']:.3f}, "
+            f"best possible {cv[f'top{KEEP}_best_possible']:.3f})"
+        )
+
+
 @train_app.command("export")
 def export(
     run: Path = typer.Option(..., "--run", help="a finished run folder (train_config.json, metrics.jsonl, model/)"),

@@ -114,8 +114,9 @@ by preference alignment. Total time {summary["seconds"]:.0f} s.</p>
 <h2>Results</h2>
 <p>{summary["config"]["grasps"]} grasps per object and pipeline, the same seed for each.
 <b>guided</b>: physics-guided steps; <b>real-time</b>: no guidance; <b>project N</b>: N steps of the projection
-out of the object; <b>best of k</b>: k times as many grasps drawn, the best-touching kept; <b>(raw)</b>: the
-network's output as sampled. <code>evograsp grasp</code> (and <code>GraspSampler(model)</code>) gives
+out of the object; <b>best of k</b>: k times as many grasps drawn, the best ranked kept (by the hand's critic,
+else the fingers' contact); <b>(raw)</b>: the network's output as sampled. <code>evograsp grasp</code>
+(and <code>GraspSampler(model)</code>) gives
 {html.escape(str(summary.get("default", "")))}. The teacher runs on {html.escape(timed_on)} only.</p>{table}
 <h2>Speed</h2><p>The pipelines of the table above, each timed by the very call whose grasps it judged
 (post-processing included), on {html.escape(timed_on)}.</p>{speed_table}

@@ -29,3 +29,22 @@ def load_model(path: str | Path | None = None, hand: str = "shadow"):
     from evograsp.models.grasp_model import GraspModel
 
     return GraspModel.from_pretrained(shipped_model_path(hand=hand) if path is None else path)
+
+
+def shipped_critic_path(hand: str = "shadow") -> Path | None:
+    """Folder of ``hand``'s shipped grasp critic (``checkpoints/<hand>/critic``), None where it ships none."""
+    from evograsp.hand.registry import get_hand
+
+    path = Path(str(resources.files("evograsp") / "checkpoints" / get_hand(hand).name / "critic"))
+    return path if (path / "model.safetensors").is_file() else None
+
+
+def load_critic(path: str | Path | None = None, hand: str = "shadow"):
+    """A critic folder, or ``hand``'s shipped critic when ``path`` is None (an error where it ships none)."""
+    from evograsp.models.critic import GraspCritic
+
+    if path is None:
+        path = shipped_critic_path(hand)
+        if path is None:
+            raise EvograspError(f"no grasp critic is shipped for the {hand} hand (rank by the contact gap instead)")
+    return GraspCritic.from_pretrained(path)

@@ -18,6 +18,9 @@ from evograsp.errors import InputError
 SOLVERS = ("auto", "ddpm", "ddim")
 #: how the guidance's ERF is reduced over the hand's penetrating points (the metric's is the max)
 ERF_REDUCTIONS = ("sum", "max")
+#: how the over-sampling chooses: "critic" (the hand's grasp critic, evograsp.models.critic), "contact" (the
+#: fingers' gap to the surface, sampling.projection.rank_key), "auto" (the critic where the hand ships one)
+RANKINGS = ("auto", "critic", "contact")
 
 
 @dataclass(frozen=True)
@@ -42,10 +45,14 @@ class SamplingConfig:
     #: 3× over-sampling: more grasps that hold in less time than 30 steps with 2×, on procedural and MultiDex
     #: training objects, bench/bench_projection.py)
     project_steps: int = 20
-    #: grasps drawn per grasp kept: the kept ones are those whose fingers touch best after the projection
-    #: (sampling.projection.rank_key); chosen under protocol v2 on procedural and MultiDex *training*
-    #: objects (bench/bench_projection.py)
+    #: grasps drawn per grasp kept: the kept ones are those ``ranking`` puts first after the projection; k = 3
+    #: chosen under protocol v2, with the contact gap's ranking (sampling.projection.rank_key), on procedural
+    #: and MultiDex *training* objects (bench/bench_projection.py)
     oversample: int = 3
+    #: how the over-sampling picks its grasps (:data:`RANKINGS`; grasps still deep in the object last either
+    #: way): the ShadowHand's critic keeps, of the same candidates, grasps that hold more often by
+    #: DexGraspBench's test than the contact gap does (docs/GENERATION.md, "The ranking: a critic")
+    ranking: str = "auto"
 
     def __post_init__(self):
         if self.steps < 1:
@@ -58,6 +65,8 @@ class SamplingConfig:
             raise InputError("refine_steps and project_steps must be 0 or more")
         if self.oversample < 1:
             raise InputError(f"oversample must be at least 1, got {self.oversample}")
+        if self.ranking not in RANKINGS:
+            raise InputError(f"unknown ranking '{self.ranking}' (one of {', '.join(RANKINGS)})")
 
     @classmethod
     def raw(cls, **settings) -> SamplingConfig:

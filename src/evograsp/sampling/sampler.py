@@ -13,6 +13,7 @@ from evograsp.data.table import table_depth
 from evograsp.errors import InputError
 from evograsp.hand import DEFAULT_HAND, HandDescription, HandModel, get_hand, load_hand
 from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
+from evograsp.models.critic import GraspCritic
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
@@ -24,7 +25,7 @@ from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     SamplingConfig,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.projection import UNDER_TABLE_RANK, project_out, rank_key
+from evograsp.sampling.projection import DEEP_RANK, RANK_DEPTH, UNDER_TABLE_RANK, project_out, rank_key
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
 
@@ -101,7 +102,13 @@ class GraspSampler:
     default) must be that hand's too."""
 
     def __init__(
-        self, model: GraspModel, config: SamplingConfig | None = None, *, hand: HandModel | None = None, **settings
+        self,
+        model: GraspModel,
+        config: SamplingConfig | None = None,
+        *,
+        hand: HandModel | None = None,
+        critic: GraspCritic | None = None,
+        **settings,
     ):
         if config is not None and not isinstance(config, SamplingConfig):
             raise TypeError(f"config must be a SamplingConfig, got {type(config).__name__} (hand= is keyword-only)")
@@ -118,9 +125,40 @@ class GraspSampler:
         self.guidance = PhysicsGuidance(self.hand, cfg.erf_weight, cfg.strength, cfg.erf_reduce)
         self.refine_steps, self.refine_size = cfg.refine_steps, cfg.refine_size
         self.project_steps = cfg.project_steps
-        # draw oversample × num grasps an object and keep the num whose fingers touch best (rank_key)
+        # draw oversample × num grasps an object and keep the num the ranking puts first (critic or contact gap)
         self.oversample = cfg.oversample
+        self._critic = self._check_critic(cfg.ranking, critic)
         self._cache: dict = {}
+
+    def _check_critic(self, ranking: str, critic: GraspCritic | None) -> GraspCritic | None:
+        if critic is None:
+            if ranking == "critic":
+                from evograsp.models.shipped import shipped_critic_path
+
+                if shipped_critic_path(self.description.name) is None:
+                    raise InputError(f"ranking 'critic': no critic is shipped for the {self.description.name} hand")
+            return None
+        if ranking == "contact":
+            raise InputError("a critic was given with ranking 'contact'")
+        if critic.config.hand != self.description.name:
+            raise InputError(f"a {critic.config.hand} critic cannot rank {self.description.name} grasps")
+        return critic.eval()
+
+    @property
+    def critic(self) -> GraspCritic | None:
+        """The over-sampling's critic: the one given, else the hand's shipped one where ``config.ranking`` is
+        "critic", or "auto" and the hand ships one (loaded on first use); None: the contact gap ranks."""
+        if self._critic is None and self.config.ranking != "contact":
+            from evograsp.models.shipped import load_critic, shipped_critic_path
+
+            if shipped_critic_path(self.description.name) is not None:
+                self._critic = load_critic(hand=self.description.name)
+        return self._critic
+
+    @property
+    def ranking_name(self) -> str:
+        """What ranks the over-sampled grasps: "critic" or "contact gap"."""
+        return "critic" if self.critic is not None else "contact gap"
 
     @property
     def metric_hand(self) -> HandModel:
@@ -135,11 +173,19 @@ class GraspSampler:
         poses: torch.Tensor,
         collision: Callable[[torch.Tensor], torch.Tensor],
         heights: torch.Tensor | None = None,
+        centres: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(B,) the over-sampling's ranking of ``poses``, least first: :func:`~evograsp.sampling.projection.rank_key`
-        on the metric's hand against ``collision`` (each pose's object as the simulator collides it), and, given
-        ``heights`` (B,) of tables, a hand under its table after every one that is not (it cannot be executed)."""
-        key = rank_key(self.metric_hand, poses, collision)
+        on the metric's hand against ``collision`` (each pose's object as the simulator collides it) — or, with a
+        critic, its logit negated, after every grasp that is not deeper than ``RANK_DEPTH`` for those that are
+        (``centres`` (B, 3): each pose's object centre, the mean of its points) — and, given ``heights`` (B,) of
+        tables, a hand under its table after every one that is not (it cannot be executed)."""
+        if self.critic is None:
+            key = rank_key(self.metric_hand, poses, collision)
+        else:
+            if centres is None:
+                raise InputError("the critic's ranking needs each pose's object centre")
+            key = critic_key(self.critic, self.metric_hand, poses, collision, centres)
         if heights is not None:
             key = key + UNDER_TABLE_RANK * (table_depth(self.metric_hand, poses, heights) > 0)
         return key
@@ -221,10 +267,28 @@ class GraspSampler:
             poses = project_out(self.metric_hand, poses, collision, self.project_steps, table=heights)
         traj, noises = torch.stack(traj), torch.stack(noises)
         if self.oversample > 1:
-            keep = _best_per_object(self.ranking(poses, collision, heights), len(objs), num)
+            centres = torch.stack([o.points.mean(0) for o in objs])[obj_index]
+            keep = _best_per_object(self.ranking(poses, collision, heights, centres), len(objs), num)
             poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
         seconds = time.perf_counter() - start
         return SampleResult(poses, obj_index, traj, noises, ts, seconds, guided, hand=self.description.name)
+
+
+def critic_key(
+    critic: GraspCritic,
+    hand: HandModel,
+    poses: torch.Tensor,
+    collision: Callable[[torch.Tensor], torch.Tensor],
+    centres: torch.Tensor,
+) -> torch.Tensor:
+    """(B,) the critic's ranking key, least first: −logit (clipped to ±DEEP_RANK / 2), plus ``DEEP_RANK`` for a
+    grasp deeper than ``RANK_DEPTH`` (as :func:`~evograsp.sampling.projection.rank_key` has them)."""
+    from evograsp.physics import penetration_mm, sphere_depth
+
+    with torch.no_grad():
+        depth = torch.maximum(penetration_mm(hand, poses, collision) * 1e-3, sphere_depth(hand, poses, collision))
+        logit = critic.score(hand, poses, collision, centres).clamp(-DEEP_RANK / 2, DEEP_RANK / 2)
+        return -logit + (depth > RANK_DEPTH) * DEEP_RANK
 
 
 def _best_per_object(score: torch.Tensor, num_objects: int, num: int) -> torch.Tensor:

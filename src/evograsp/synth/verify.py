@@ -48,6 +48,7 @@ def verified_sample(
     table=None,
     height: float | None = None,
     workers: int | None = None,
+    critic=None,
 ) -> VerifiedSample:
     """``num`` grasps of ``obj`` from ``model`` sampled with ``config`` (a
     :class:`~evograsp.sampling.defaults.SamplingConfig`, default the sampling defaults), its
@@ -65,12 +66,13 @@ def verified_sample(
     check_draws(num, k)
     start = time.perf_counter()
     # the default pipeline's own draws (oversample × num from one generator, projected alike), all kept
-    sampler = GraspSampler(model, config.replace(oversample=1))
+    sampler = GraspSampler(model, config.replace(oversample=1), critic=critic)
     res = sampler.sample(obj, num * k, seed=seed, table=None if height is None else [height])
     poses = res.poses
     collision = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(poses), dtype=torch.long))
     heights = None if height is None else torch.full((len(poses),), float(height))
-    key = sampler.ranking(poses, collision, heights)  # the default pipeline's own ranking
+    centres = obj.points.mean(0).expand(len(poses), 3)
+    key = sampler.ranking(poses, collision, heights, centres)  # the default pipeline's own ranking
     # judged in rank order, a batch of num at a time, until num have held: the held ones first by rank
     # are then the same as if every candidate had been judged (each grasp is simulated on its own)
     rank = torch.from_numpy(np.argsort(key.numpy(), kind="stable"))
@@ -98,6 +100,7 @@ def verified_sample(
         "held": n_held,
         "written_held": int(held[pick].sum()),
         "sim_cpu_seconds": sim_seconds,
+        "ranking": sampler.ranking_name,
         "seconds": time.perf_counter() - start,
     }
     trajectory = res.trajectory[:, order]
