@@ -97,9 +97,15 @@ def rank_key(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.Ten
     """(B,) the over-sampling's ranking, least first: :func:`contact_gap`, after every grasp whose deepest
     surface point and deepest axis sphere are within :data:`RANK_DEPTH` for those that are not. No gradient."""
     with torch.no_grad():
+        return contact_gap(hand, poses, distance) + too_deep(hand, poses, distance) * DEEP_RANK
+
+
+def too_deep(hand: HandModel, poses: torch.Tensor, distance: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+    """(B,) whether a grasp's deepest surface point or axis sphere is more than :data:`RANK_DEPTH` inside (every
+    ranking puts those last). No gradient."""
+    with torch.no_grad():
         depth = torch.maximum(penetration_mm(hand, poses, distance) * 1e-3, sphere_depth(hand, poses, distance))
-        deep = depth > RANK_DEPTH
-        return contact_gap(hand, poses, distance) + deep * DEEP_RANK
+        return depth > RANK_DEPTH
 
 
 def projection_energy(

@@ -25,7 +25,7 @@ from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     SamplingConfig,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
-from evograsp.sampling.projection import DEEP_RANK, RANK_DEPTH, UNDER_TABLE_RANK, project_out, rank_key
+from evograsp.sampling.projection import DEEP_RANK, UNDER_TABLE_RANK, project_out, rank_key, too_deep
 from evograsp.schedulers import ConsistencyScheduler, DDIMScheduler, DDPMScheduler
 
 
@@ -283,12 +283,8 @@ def critic_key(
 ) -> torch.Tensor:
     """(B,) the critic's ranking key, least first: −logit (clipped to ±DEEP_RANK / 2), plus ``DEEP_RANK`` for a
     grasp deeper than ``RANK_DEPTH`` (as :func:`~evograsp.sampling.projection.rank_key` has them)."""
-    from evograsp.physics import penetration_mm, sphere_depth
-
-    with torch.no_grad():
-        depth = torch.maximum(penetration_mm(hand, poses, collision) * 1e-3, sphere_depth(hand, poses, collision))
-        logit = critic.score(hand, poses, collision, centres).clamp(-DEEP_RANK / 2, DEEP_RANK / 2)
-        return -logit + (depth > RANK_DEPTH) * DEEP_RANK
+    logit = critic.score(hand, poses, collision, centres).clamp(-DEEP_RANK / 2, DEEP_RANK / 2)
+    return -logit + too_deep(hand, poses, collision) * DEEP_RANK
 
 
 def _best_per_object(score: torch.Tensor, num_objects: int, num: int) -> torch.Tensor:
