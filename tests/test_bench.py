@@ -70,8 +70,12 @@ def test_pipelines_reports_raw_network_default_and_teacher_side_by_side(models, 
         "CM-1 (raw)",
         f"{SAMPLING.label('CM')} (default)",
         "teacher DDPM-3 guided (raw)",
+        f"{SAMPLING.label('CM')}, contact-gap ranking",  # the ShadowHand's default ranks by its critic
     ]
-    assert [r["model"] for r in rows] == ["cm", "cm", "cm", "teacher"] and data["reference_row"] == rows[3]["name"]
+    assert [r["model"] for r in rows] == ["cm", "cm", "cm", "teacher", "cm"]
+    assert data["reference_row"] == rows[3]["name"]
+    assert [r["ranking"] for r in rows] == [None, None, "critic", None, "contact gap"]
+    assert rows[4]["config"] == SAMPLING.replace(ranking="contact").to_dict()
     assert rows[0]["config"] == RAW_SAMPLING.to_dict() and rows[2]["config"] == SAMPLING.to_dict()
     assert rows[1]["config"]["steps"] == 1 and rows[3]["config"] == RAW_SAMPLING.replace(steps=3).to_dict()
     for r in rows:

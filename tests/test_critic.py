@@ -187,21 +187,28 @@ def test_a_run_folder_gives_its_shards_and_a_folder_without_any_is_refused(tmp_p
         labelled_files([tmp_path / "empty"])
 
 
-def test_the_shadowhand_ships_a_critic_and_the_other_hands_rank_by_the_contact_gap():
+def test_every_hand_ships_a_critic_of_its_own_features_and_its_default_judge_and_auto_ranks_by_it():
     from evograsp.models.shipped import load_critic, shipped_critic_path
     from evograsp.sampling import GraspSampler
 
-    path = shipped_critic_path("shadow")
-    critic = load_critic(hand="shadow")
-    assert critic.config.hand == "shadow" and critic.config.protocol == "dexgraspbench"
-    assert (
-        critic.config.features == feature_count(load_hand())
-        and "**Hand**: shadow" in (path / "MODEL_CARD.md").read_text()
-    )
-    assert GraspSampler(tiny_model("consistency")).ranking_name == "critic"
-    for hand in ("leap", "allegro"):
-        assert shipped_critic_path(hand) is None
+    # the ShadowHand's learnt DexGraspBench's verdicts; LEAP's and Allegro's their default judge's (v3)
+    for hand, protocol in (("shadow", "dexgraspbench"), ("leap", "v3"), ("allegro", "v3")):
+        path = shipped_critic_path(hand)
+        critic = load_critic(hand=hand)
+        assert critic.config.hand == hand and critic.config.protocol == protocol
+        assert critic.config.features == feature_count(load_hand(hand=hand))
+        assert f"**Hand**: {hand}" in (path / "MODEL_CARD.md").read_text()
         model = tiny_model("consistency", hand=hand)
-        assert GraspSampler(model).ranking_name == "contact gap"  # "auto": the critic only where one ships
-        with pytest.raises(InputError, match=f"no critic is shipped for the {hand} hand"):
-            GraspSampler(model, ranking="critic")
+        assert GraspSampler(model).ranking_name == "critic"  # "auto": the hand's critic
+        assert GraspSampler(model, ranking="contact").ranking_name == "contact gap"
+
+
+def test_ranking_critic_is_refused_in_one_line_for_a_hand_that_ships_none(monkeypatch):
+    from evograsp.models import shipped
+    from evograsp.sampling import GraspSampler
+
+    monkeypatch.setattr(shipped, "shipped_critic_path", lambda hand="shadow": None)
+    model = tiny_model("consistency", hand="leap")
+    assert GraspSampler(model).ranking_name == "contact gap"  # "auto": the critic only where one ships
+    with pytest.raises(InputError, match="no critic is shipped for the leap hand"):
+        GraspSampler(model, ranking="critic")

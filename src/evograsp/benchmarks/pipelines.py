@@ -7,7 +7,9 @@ pipelines in a rotated order, so that a change in the machine's load falls on al
 * the raw CM-1 (one step: nothing to guide);
 * the default pipeline (:data:`~evograsp.sampling.defaults.SAMPLING`: CM-4 guided + the projection out
   of the object + best-of-3 over-sampling), what ``GraspSampler(model).sample`` and ``evograsp grasp`` give;
-* the teacher, DDPM-100 guided, raw.
+* the teacher, DDPM-100 guided, raw;
+* where the hand's default ranks its candidates by a critic, the default pipeline ranked by the contact gap
+  instead (the same draws: what the critic adds).
 
 Columns: Suc.6 and Pen. (mm) under the protocol, diversity (the judge's: the joints' spread over the
 successful grasps, :meth:`~evograsp.sim.evaluate.EvaluationResult.summary`, averaged over the objects with
@@ -129,6 +131,10 @@ def pipelines(
     version = protocol_version(protocol)
     rows = default_pipelines(teacher_steps, steps)
     models = {"cm": GraspModel.from_pretrained(cm), "teacher": GraspModel.from_pretrained(teacher)}
+    default = rows[2].config
+    if GraspSampler(models["cm"], default).ranking_name == "critic":
+        # the default's own candidates kept by the contact gap instead: what the hand's critic adds, same run
+        rows.append(Pipeline(default.label("CM") + ", contact-gap ranking", "cm", default.replace(ranking="contact")))
     results = measure(models, rows, objects, num, seed, workers, protocol)
     ref = next(r for r in results if r["model"] == "teacher")
     for r in results:
