@@ -68,6 +68,12 @@ def feature_count(hand: HandModel) -> int:
     return 4 * len(hand.contacts) + len(hand.sphere_radius) + hand.num_joints + 3
 
 
+def object_centre(obj) -> torch.Tensor:
+    """(3,) an object's centre as the critic reads it (:func:`critic_features`' ``centres``): the mean of its
+    surface points. Training and every ranking take it from here, so the two cannot drift apart."""
+    return obj.points.mean(0)
+
+
 def critic_features(hand: HandModel, poses: torch.Tensor, distance, centres: torch.Tensor) -> torch.Tensor:
     """(B, F) the critic's features (module docstring) of ``poses`` (B, pose_dim) against ``distance`` (a
     signed distance (B, P, 3) → (B, P), differentiable in the points: its gradient gives the normals) and

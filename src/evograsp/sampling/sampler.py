@@ -13,7 +13,7 @@ from evograsp.data.table import table_depth
 from evograsp.errors import InputError
 from evograsp.hand import DEFAULT_HAND, HandDescription, HandModel, get_hand, load_hand
 from evograsp.models import GraspModel, ModelConfig, ObjectBatch, batch_objects
-from evograsp.models.critic import GraspCritic
+from evograsp.models.critic import GraspCritic, object_centre
 from evograsp.objects import GraspObject
 from evograsp.objects.sdf import SDFBank
 from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
@@ -267,7 +267,7 @@ class GraspSampler:
             poses = project_out(self.metric_hand, poses, collision, self.project_steps, table=heights)
         traj, noises = torch.stack(traj), torch.stack(noises)
         if self.oversample > 1:
-            centres = torch.stack([o.points.mean(0) for o in objs])[obj_index]
+            centres = torch.stack([object_centre(o) for o in objs])[obj_index]
             keep = _best_per_object(self.ranking(poses, collision, heights, centres), len(objs), num)
             poses, obj_index, traj, noises = poses[keep], obj_index[keep], traj[:, keep], noises[:, keep]
         seconds = time.perf_counter() - start

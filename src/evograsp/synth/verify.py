@@ -56,6 +56,7 @@ def verified_sample(
     :class:`~evograsp.data.table.Table` under the object, its resolved ``height`` (m): the candidates are
     then drawn above it, ranked with it and judged on it (the protocol's tabletop variant)."""
     from evograsp.bounds import check_draws
+    from evograsp.models.critic import object_centre
     from evograsp.objects.sdf import SDFBank
     from evograsp.sampling import GraspSampler
     from evograsp.sampling.defaults import SAMPLING
@@ -71,7 +72,7 @@ def verified_sample(
     poses = res.poses
     collision = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(poses), dtype=torch.long))
     heights = None if height is None else torch.full((len(poses),), float(height))
-    centres = obj.points.mean(0).expand(len(poses), 3)
+    centres = object_centre(obj).expand(len(poses), 3)
     key = sampler.ranking(poses, collision, heights, centres)  # the default pipeline's own ranking
     # judged in rank order, a batch of num at a time, until num have held: the held ones first by rank
     # are then the same as if every candidate had been judged (each grasp is simulated on its own)

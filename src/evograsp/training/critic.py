@@ -28,7 +28,7 @@ from evograsp.data.format import GraspSet, check_hand
 from evograsp.errors import InputError
 from evograsp.hand.model import load_hand
 from evograsp.jsonio import write_json
-from evograsp.models.critic import CriticConfig, GraspCritic, critic_features, feature_count
+from evograsp.models.critic import CriticConfig, GraspCritic, critic_features, feature_count, object_centre
 from evograsp.objects import load_object
 from evograsp.objects.sdf import SDFBank
 from evograsp.paths import atomic_write_text
@@ -88,7 +88,7 @@ def critic_data(paths: list[str | Path], hand: str = "shadow", show_progress: bo
             obj = load_object(ref.mesh, ref.scale, name=ref.name)
             poses = gs.poses[idx].float()
             bound = SDFBank([obj.collision_sdf]).bind(torch.zeros(len(idx), dtype=torch.long))
-            centres = obj.points.mean(0).expand(len(idx), 3)
+            centres = object_centre(obj).expand(len(idx), 3)
             xs.append(critic_features(model, poses, bound, centres))
             ys.append(gs.extras["suc6"][idx].float())
             ranks.append(rank_key(model, poses, bound))
