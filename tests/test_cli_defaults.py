@@ -59,7 +59,7 @@ def test_the_sampling_defaults_are_written_once_and_shared_by_library_command_de
     from evograsp.commands.grasp_cmd import grasp
     from evograsp.demo.run import DemoConfig
     from evograsp.evolution import EvolveConfig, Evolver
-    from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
+    from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig, sampling_defaults
     from tiny import tiny_model
 
     assert SamplingConfig() == SAMPLING and (SAMPLING.project_steps, SAMPLING.oversample) == (20, 3)
@@ -74,7 +74,8 @@ def test_the_sampling_defaults_are_written_once_and_shared_by_library_command_de
     opts = {k: p.default.default for k, p in inspect.signature(grasp).parameters.items()}
     assert opts["steps"] == SAMPLING.steps and opts["no_guidance"] == (not SAMPLING.guided)
     assert opts["solver"] == SAMPLING.solver and opts["refine"] == SAMPLING.refine_steps
-    assert opts["project"] == SAMPLING.project_steps and opts["oversample"] == SAMPLING.oversample
+    # the post-processing's: the --hand's own (sampling_defaults; the ShadowHand's are SAMPLING's)
+    assert opts["project"] is None and opts["oversample"] is None and sampling_defaults("shadow") is SAMPLING
     assert opts["ranking"] == SAMPLING.ranking
     # the demo: its student's default pipeline is the config, and it is among the pipelines it judges and times
     cfg = DemoConfig()

@@ -51,8 +51,6 @@ COMMANDS = {
             "no_guidance": "guided",
             "solver": "solver",
             "refine": "refine_steps",
-            "project": "project_steps",
-            "oversample": "oversample",
             "ranking": "ranking",
         },
     ),

@@ -72,6 +72,45 @@ def test_grasp_with_hand_leap_writes_a_leap_grasp_file(leap_model, can, tmp_path
     assert len(on_table) + on_table.info["table_dropped"] == 2
 
 
+def test_a_hands_own_sampling_defaults_change_its_post_processing_only_and_reach_library_command_and_demo(
+    leap_model, can, tmp_path, capsys
+):
+    """LEAP's and Allegro's networks sink deeper than the ShadowHand's, so their descriptions set a longer
+    projection; ``sampling_defaults(hand)`` is the one place that applies it, and a description that tries to
+    change the network's own sampling is refused in one line."""
+    import dataclasses
+
+    from evograsp.demo.run import DemoConfig
+    from evograsp.hand import HAND_NAMES
+    from evograsp.sampling import SAMPLING, sampling_defaults
+    from evograsp.sampling.defaults import HAND_SETTINGS
+
+    for name in HAND_NAMES:
+        own = sampling_defaults(name)
+        assert own == SAMPLING.replace(**dict(get_hand(name).sampling)), name
+        assert {k for k, v in own.to_dict().items() if v != SAMPLING.to_dict()[k]} <= set(HAND_SETTINGS), name
+    assert sampling_defaults("leap").project_steps > SAMPLING.project_steps
+    assert sampling_defaults("allegro").project_steps > SAMPLING.project_steps
+    # the library, the demo and the command line take the model's hand's own
+    model = GraspModel.from_pretrained(leap_model)
+    assert GraspSampler(model).config == sampling_defaults("leap")
+    assert GraspSampler(model, oversample=1).config == sampling_defaults("leap").replace(oversample=1)
+    assert DemoConfig(hand="leap").sampling() == sampling_defaults("leap")
+    out = tmp_path / "leap.safetensors"
+    args = ["grasp", "--hand", "leap", "--model", str(leap_model), "--mesh", str(can), "--num", "1", "--steps", "1"]
+    assert main([*args, "--oversample", "1", "--out", str(out)]) == 0
+    assert f"project {sampling_defaults('leap').project_steps})" in capsys.readouterr().out
+    assert GraspSet.load(out).info["project_steps"] == sampling_defaults("leap").project_steps
+    assert main([*args, "--project", "3", "--oversample", "1", "--out", str(out)]) == 0  # an option still wins
+    assert GraspSet.load(out).info["project_steps"] == 3
+    capsys.readouterr()
+    bad = dataclasses.replace(LEAP, sampling=(("steps", 2),))
+    with pytest.raises(InputError, match="change only project_steps, oversample, not steps"):
+        sampling_defaults(bad)
+    with pytest.raises(InputError, match="distinct"):
+        dataclasses.replace(LEAP, sampling=(("oversample", 2), ("oversample", 3)))
+
+
 def test_grasp_refuses_a_model_of_another_hand_in_one_line_and_writes_nothing(leap_model, can, tmp_path, capsys):
     out = tmp_path / "g.safetensors"
     assert main(["grasp", "--hand", "shadow", "--model", str(leap_model), "--mesh", str(can), "--out", str(out)]) == 2

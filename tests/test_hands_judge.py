@@ -23,6 +23,7 @@ from evograsp.errors import InputError
 from evograsp.hand import get_hand, load_hand
 from evograsp.hand.registry import MENAGERIE
 from evograsp.pose import matrix_to_rot6d, random_rotations
+from evograsp.sampling.defaults import sampling_defaults
 
 #: a DexGraspBench checkout (its hand files; the FK check against them)
 DGB_ROOT = os.environ.get("EVOGRASP_DGB_ROOT")
@@ -239,6 +240,7 @@ def test_info_describes_the_hand_asked_for(capsys):
     code, out, err = _run(capsys, "info", "--hand", "leap")
     assert code == 0, err
     assert "hand: leap" in out and "16 joints" in out and "root palm" in out and "hand=leap" in out
+    assert f"grasp defaults: CM-4 guided + project {sampling_defaults('leap').project_steps}, best of 3" in out
     code, _, err = _run(capsys, "info", "--hand", "nohand")
     _one_line_error(code, err, "unknown hand 'nohand'")
 

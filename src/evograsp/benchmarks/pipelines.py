@@ -29,7 +29,7 @@ from evograsp.benchmarks.common import Table, machine, protocol_version, result_
 from evograsp.console import progress
 from evograsp.models import GraspModel
 from evograsp.objects import GraspObject
-from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
+from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig, sampling_defaults
 
 
 @dataclass(frozen=True)
@@ -40,11 +40,12 @@ class Pipeline:
     config: SamplingConfig
 
 
-def default_pipelines(teacher_steps: int = 100, steps: int = SAMPLING.steps) -> list[Pipeline]:
-    """The four rows: raw CM-``steps`` guided, raw CM-1, the default pipeline, the raw teacher."""
+def default_pipelines(teacher_steps: int = 100, steps: int = SAMPLING.steps, hand: str | None = None) -> list[Pipeline]:
+    """The four rows: raw CM-``steps`` guided, raw CM-1, the default pipeline (``hand``'s own defaults:
+    :func:`~evograsp.sampling.defaults.sampling_defaults`), the raw teacher."""
     raw = RAW_SAMPLING.replace(steps=steps)
     one = RAW_SAMPLING.replace(steps=1, guided=False)  # one step adds no noise, so there is nothing to guide
-    default = SAMPLING.replace(steps=steps)
+    default = sampling_defaults(hand).replace(steps=steps)
     teacher = RAW_SAMPLING.replace(steps=teacher_steps)
     return [
         Pipeline(raw.label("CM"), "cm", raw),
@@ -129,8 +130,8 @@ def pipelines(
     """Run :func:`default_pipelines` on ``objects``; writes ``pipelines.json`` and ``pipelines.md``
     (``pipelines_<hand>.*`` for another hand than the ShadowHand: :func:`~evograsp.benchmarks.common.result_name`)."""
     version = protocol_version(protocol)
-    rows = default_pipelines(teacher_steps, steps)
     models = {"cm": GraspModel.from_pretrained(cm), "teacher": GraspModel.from_pretrained(teacher)}
+    rows = default_pipelines(teacher_steps, steps, models["cm"].config.hand)
     default = rows[2].config
     if GraspSampler(models["cm"], default).ranking_name == "critic":
         # the default's own candidates kept by the contact gap instead: what the hand's critic adds, same run

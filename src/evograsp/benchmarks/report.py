@@ -82,6 +82,9 @@ DGB_SETS = {
     "(`grasp --verify --verify-protocol dexgraspbench`; held out)",
     "dexgraspbench_leap_synth": "LEAP grasps of the data engine (`--hand leap`)",
     "dexgraspbench_allegro_synth": "Allegro grasps of the data engine (`--hand allegro`)",
+    "dexgraspbench_leap_multidex_test": "`evograsp grasp --hand leap` defaults (project 60) on the 10 MultiDex test "
+    "objects (held out)",
+    "dexgraspbench_leap_multidex_test_p20": "the same draws with `--project 20` (LEAP's previous default)",
 }
 
 

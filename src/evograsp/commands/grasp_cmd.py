@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from evograsp.evolution.config import MAX_SEED
-from evograsp.sampling.defaults import SAMPLING
+from evograsp.sampling.defaults import SAMPLING, sampling_defaults
 
 _S = SAMPLING  # the option defaults are the library's own (GraspSampler(model), the demo)
 
@@ -42,17 +42,21 @@ def grasp(
         min=0,
         help="physics descent steps on the final guided sample (v1's default was 10)",
     ),
-    project: int = typer.Option(
-        _S.project_steps,
+    project: int | None = typer.Option(
+        None,
         "--project",
         min=0,
-        help="steps of the projection out of the object that ends sampling (0: the model's output as is)",
+        help=f"steps of the projection out of the object that ends sampling (0: the model's output as is; default: "
+        f"the --hand's, {_S.project_steps} unless its description sets its own)",
+        show_default=False,
     ),
-    oversample: int = typer.Option(
-        _S.oversample,
+    oversample: int | None = typer.Option(
+        None,
         "--oversample",
         min=1,
-        help="draw this many grasps per grasp written and keep those --ranking puts first (1: every grasp drawn)",
+        help=f"draw this many grasps per grasp written and keep those --ranking puts first (1: every grasp drawn; "
+        f"default: the --hand's, {_S.oversample} unless its description sets its own)",
+        show_default=False,
     ),
     ranking: str = typer.Option(
         _S.ranking,
@@ -99,6 +103,10 @@ def grasp(
     from evograsp.paths import check_writable
     from evograsp.sampling import GraspSampler, check_model_hand, check_sampling
 
+    desc = get_hand(hand)  # an unknown hand is one line, before the model loads
+    own = sampling_defaults(desc)  # --project and --oversample default to the hand's own
+    project = own.project_steps if project is None else project
+    oversample = own.oversample if oversample is None else oversample
     check_draws(num, oversample)
     if critic is not None and ranking == "contact":
         from evograsp.errors import InputError
@@ -114,7 +122,6 @@ def grasp(
         verify_protocol = get_protocol(verify_protocol).version  # an unknown protocol is one line, now
         if workers is not None:
             check_number(workers, "--workers", low=1, integer=True)
-    desc = get_hand(hand)  # an unknown hand is one line, before the model loads
     tab = resolve_table({}, table, table_height)
     check_writable(out, "--out")
     refine_steps = 0 if no_guidance else refine  # refinement polishes guided samples only
@@ -123,7 +130,7 @@ def grasp(
     check_sampling(net.config, steps, solver)  # before the (slower) mesh: a bad option fails at once
     obj = load_object(mesh, scale)
     height = tab.height_for(obj) if tab is not None else None
-    config = SAMPLING.replace(
+    config = own.replace(
         steps=steps,
         guided=not no_guidance,
         solver=solver,

@@ -32,6 +32,7 @@ def info(
     from evograsp.hand import load_hand
     from evograsp.hand.registry import HAND_NAMES, MENAGERIE, get_hand
     from evograsp.paths import cache_dir, data_roots
+    from evograsp.sampling.defaults import sampling_defaults
 
     desc = get_hand(hand)  # an unknown --hand is refused in one line
     model = load_hand(hand=desc.name)
@@ -52,6 +53,7 @@ def info(
     )
     if desc.name in DGB_HANDS:
         print(f"  DexGraspBench: hand={DGB_HANDS[desc.name].config} ({DGB_HANDS[desc.name].xml})")
+    print(f"  grasp defaults: {sampling_defaults(desc).label()}")
     print(f"cache: {cache_dir()}")
     roots = data_roots()
     if not roots:

@@ -11,7 +11,7 @@ from evograsp.demo.objects import demo_objects
 from evograsp.demo.report import best_and_worst, write_report
 from evograsp.hand import DEFAULT_HAND
 from evograsp.models import GraspModel
-from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig
+from evograsp.sampling import RAW_SAMPLING, SAMPLING, GraspSampler, SamplingConfig, sampling_defaults
 from evograsp.sim import get_protocol
 
 
@@ -26,8 +26,9 @@ class DemoConfig:
     teacher_steps: int = 100
     #: the teacher's pipelines run on this many objects (the first ones; its 100 guided steps are slow)
     teacher_objects: int = 1
-    project_steps: int = SAMPLING.project_steps
-    oversample: int = SAMPLING.oversample
+    #: the student's post-processing; None: the hand's own (:func:`~evograsp.sampling.defaults.sampling_defaults`)
+    project_steps: int | None = None
+    oversample: int | None = None
     seed: int = 0
     workers: int | None = None
     #: the hand grasping (a registry name): its shipped models unless others are given (of that hand)
@@ -38,9 +39,15 @@ class DemoConfig:
         return DemoConfig(objects=("box", "bottle"), grasps=8, rounds=1, teacher_steps=10)
 
     def sampling(self) -> SamplingConfig:
-        """The student's default pipeline: :data:`~evograsp.sampling.defaults.SAMPLING` (what ``evograsp
-        grasp`` gives) with this demo's steps and post-processing, the same unless they were changed."""
-        return SAMPLING.replace(steps=self.steps, project_steps=self.project_steps, oversample=self.oversample)
+        """The student's default pipeline: the hand's defaults (:func:`~evograsp.sampling.defaults.sampling_defaults`,
+        what ``evograsp grasp --hand`` gives) with this demo's steps and post-processing, the same unless they
+        were changed."""
+        own = sampling_defaults(self.hand)
+        return own.replace(
+            steps=self.steps,
+            project_steps=own.project_steps if self.project_steps is None else self.project_steps,
+            oversample=own.oversample if self.oversample is None else self.oversample,
+        )
 
     def pipelines(self) -> list[tuple[str, str, SamplingConfig]]:
         """(name, "teacher" or "cm", settings) of every pipeline the demo judges and times, in its tables'

@@ -155,7 +155,8 @@ class HandDescription:
     * its fingertip bodies, and how many leading joints are a wrist (driven by a stiffer servo),
     * the rules its point sets and fingers follow (:class:`PointRules`; the generic ones by default),
     * its own servo and joint constants, where it is simulated with other ones than the protocol's
-      (:class:`HandDynamics`; None: the protocol's).
+      (:class:`HandDynamics`; None: the protocol's),
+    * its own sampling defaults, where its shipped model wants other ones than the shared defaults.
 
     A registered description pickles by name (:mod:`evograsp.hand.registry` registers that), so its xml
     builder need not be picklable.
@@ -188,6 +189,11 @@ class HandDescription:
     #: on this description's kinematics, where they differ from ``xml``'s (a protocol with ``hand_geometry``
     #: "benchmark" judges with it); None: ``xml`` is already that file's
     benchmark_xml: Callable[[], str] | None = None
+    #: this hand's own sampling defaults, as (field, value) pairs of
+    #: :class:`~evograsp.sampling.defaults.SamplingConfig`, where they differ from the shared ones; chosen for the
+    #: hand's shipped model on training and development objects (docs/GENERATION.md, "Per-hand defaults").
+    #: :func:`~evograsp.sampling.defaults.sampling_defaults` applies them
+    sampling: tuple[tuple[str, bool | int | float | str], ...] = ()
 
     def __post_init__(self):
         n = len(self.mjcf_joint_names)
@@ -220,6 +226,9 @@ class HandDescription:
             raise InputError(f"hand {self.name}: grasp_anchor must be 3 numbers")
         if self.dynamics is not None and not isinstance(self.dynamics, HandDynamics):
             raise InputError(f"hand {self.name}: dynamics must be a HandDynamics")
+        names = [pair[0] if isinstance(pair, tuple) and len(pair) == 2 else None for pair in self.sampling]
+        if None in names or len(set(names)) != len(names):
+            raise InputError(f"hand {self.name}: sampling must be distinct (field, value) pairs")
 
     @property
     def num_joints(self) -> int:

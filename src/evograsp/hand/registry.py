@@ -102,6 +102,10 @@ def _leap() -> HandDescription:
         open_joints=(0.0,) * len(_LEAP_JOINTS),
         fingertip_bodies=("if_ds", "mf_ds", "rf_ds", "th_ds"),
         dynamics=_LEAP_DYNAMICS,
+        # its network's grasps sink deeper than the ShadowHand's and it has no axis spheres: 20 steps leave a fifth
+        # of its candidates over 5 mm deep; of 20, 40, 60 and 100 steps, 60 gave the critic's 32 of 96 that hold
+        # most on the development set (docs/GENERATION.md, "Per-hand defaults")
+        sampling=(("project_steps", 60),),
     )
 
 
@@ -148,6 +152,10 @@ def _allegro() -> HandDescription:
         open_joints=tuple(0.263 if n == "thj0" else 0.0 for n in _ALLEGRO_JOINTS),
         fingertip_bodies=("ff_tip", "mf_tip", "rf_tip", "th_tip"),
         dynamics=_ALLEGRO_DYNAMICS,
+        # its network's grasps sink deeper than the ShadowHand's: 20 steps leave 15 % of its candidates over 5 mm
+        # deep; of 20, 40 and 60 steps, 60 gave the critic's 32 of 96 that hold most on the development set
+        # (docs/GENERATION.md, "Per-hand defaults")
+        sampling=(("project_steps", 60),),
     )
 
 

@@ -16,6 +16,7 @@ _EXPORTS = {
     "SAMPLING": "evograsp.sampling.defaults",
     "SOLVERS": "evograsp.sampling.defaults",
     "SamplingConfig": "evograsp.sampling.defaults",
+    "sampling_defaults": "evograsp.sampling.defaults",
     "PhysicsGuidance": "evograsp.sampling.guidance",
     "GraspSampler": "evograsp.sampling.sampler",
     "SampleResult": "evograsp.sampling.sampler",

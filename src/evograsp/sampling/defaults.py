@@ -1,6 +1,7 @@
 """The sampling defaults, written once (torch-free, so the CLI imports nothing heavy for its ``--help``).
 
-:data:`SAMPLING` is what every user of the generator gets unless it says otherwise:
+:data:`SAMPLING` is what every user of the generator gets unless it says otherwise (a hand's description may
+change some of it for that hand: :func:`sampling_defaults`, the one place that reads those changes):
 ``GraspSampler(model).sample(obj, n)`` in Python, ``evograsp grasp`` (its option defaults are read from
 it), the demo and the held-out evaluation's settings that evolution does not fix itself
 (:meth:`evograsp.evolution.config.EvolveConfig.eval_sampling`). :meth:`SamplingConfig.raw` is the network's own
@@ -100,6 +101,30 @@ class SamplingConfig:
 
 #: the one set of sampling defaults (see the module's docstring)
 SAMPLING = SamplingConfig()
+
+
+#: what a hand's description may change: the post-processing only, so the network's own sampling (and
+#: :data:`RAW_SAMPLING`, the benchmarks' raw rows) is every hand's
+HAND_SETTINGS = ("project_steps", "oversample")
+
+
+def sampling_defaults(hand: str | None = None) -> SamplingConfig:
+    """The defaults a hand's grasps are sampled with: :data:`SAMPLING` with the changes its description makes
+    (:attr:`~evograsp.hand.description.HandDescription.sampling`; ``hand``: a registry name or a description,
+    None: the default hand). The ShadowHand makes none; LEAP's and Allegro's networks sink deeper into the object
+    and take a longer projection (docs/GENERATION.md, "Per-hand defaults")."""
+    from evograsp.hand.registry import get_hand  # lazily: this module stays light for the CLI's --help
+
+    desc = get_hand() if hand is None else get_hand(hand)
+    if not desc.sampling:
+        return SAMPLING
+    other = sorted(k for k, _ in desc.sampling if k not in HAND_SETTINGS)
+    if other:
+        only = ", ".join(HAND_SETTINGS)
+        raise InputError(f"hand {desc.name}: a hand's sampling defaults change only {only}, not {', '.join(other)}")
+    return SAMPLING.replace(**dict(desc.sampling))
+
+
 #: the raw network (:meth:`SamplingConfig.raw`)
 RAW_SAMPLING = SamplingConfig.raw()
 

@@ -23,6 +23,7 @@ from evograsp.sampling.defaults import (  # noqa: F401 (re-exported)
     SAMPLING,
     SOLVERS,
     SamplingConfig,
+    sampling_defaults,
 )
 from evograsp.sampling.guidance import PhysicsGuidance
 from evograsp.sampling.projection import DEEP_RANK, UNDER_TABLE_RANK, project_out, rank_key, too_deep
@@ -88,10 +89,11 @@ def make_scheduler(model: GraspModel, steps: int, solver: str = "auto"):
 class GraspSampler:
     """Generates grasps for objects. Object conditioning (FPS/kNN) is cached per object key.
 
-    ``config`` (default :data:`~evograsp.sampling.defaults.SAMPLING`, the one set of defaults that
-    ``evograsp grasp`` and the demo share) says how: network steps and guidance (the defaults of
-    :meth:`sample`), then the post-processing — the projection out of the object and best-of-k
-    over-sampling. ``settings`` override single fields of it (``GraspSampler(model, oversample=1)``).
+    ``config`` (default: the model's hand's, :func:`~evograsp.sampling.defaults.sampling_defaults` — the one set
+    of defaults that ``evograsp grasp`` and the demo share, with that hand's own changes) says how: network
+    steps and guidance (the defaults of :meth:`sample`), then the post-processing — the projection out of the
+    object and best-of-k over-sampling. ``settings`` override single fields of it
+    (``GraspSampler(model, oversample=1)``).
     :meth:`raw` is the network's own output, without post-processing (the benchmarks' raw rows). Evolution
     builds its samplers from its own settings (:meth:`~evograsp.evolution.config.EvolveConfig.round_sampling`):
     its training rounds never over-sample, since HPO scores the sampled transitions x_{n−1} | x_n and a
@@ -112,11 +114,12 @@ class GraspSampler:
     ):
         if config is not None and not isinstance(config, SamplingConfig):
             raise TypeError(f"config must be a SamplingConfig, got {type(config).__name__} (hand= is keyword-only)")
-        self.config = (config or SAMPLING).replace(**settings) if settings else (config or SAMPLING)
-        cfg = self.config
         self.model = model.eval()
         #: the hand the model makes grasps of (its config's): every hand model below is this hand's
         self.description = get_hand(model.config.hand)
+        base = config or sampling_defaults(self.description)
+        self.config = base.replace(**settings) if settings else base
+        cfg = self.config
         if hand is not None:
             check_model_hand(model.config, hand.description, "the sampler's hand")
         # 512 surface points suffice for guidance (the Pen. metric uses the default 2048)

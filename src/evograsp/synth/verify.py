@@ -59,10 +59,10 @@ def verified_sample(
     from evograsp.models.critic import object_centre
     from evograsp.objects.sdf import SDFBank
     from evograsp.sampling import GraspSampler
-    from evograsp.sampling.defaults import SAMPLING
+    from evograsp.sampling.defaults import sampling_defaults
     from evograsp.sim import evaluate_object
 
-    config = config or SAMPLING
+    config = config or sampling_defaults(model.config.hand)
     k = config.oversample
     check_draws(num, k)
     start = time.perf_counter()
