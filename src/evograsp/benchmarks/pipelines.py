@@ -1,12 +1,13 @@
 """The pipelines benchmark: what the network gives raw beside what a user gets, in one run.
 
-Four pipelines on the same objects with the same seeds, interleaved (object by object, each object's
+Four or five pipelines on the same objects with the same seeds, interleaved (object by object, each object's
 pipelines in a rotated order, so that a change in the machine's load falls on all of them alike):
 
 * the raw network: CM-4 guided, no projection, no over-sampling;
 * the raw CM-1 (one step: nothing to guide);
-* the default pipeline (:data:`~evograsp.sampling.defaults.SAMPLING`: CM-4 guided + the projection out
-  of the object + best-of-3 over-sampling), what ``GraspSampler(model).sample`` and ``evograsp grasp`` give;
+* the default pipeline (the hand's, :func:`~evograsp.sampling.defaults.sampling_defaults`: CM-4 guided + the
+  projection out of the object + best-of-3 over-sampling), what ``GraspSampler(model).sample`` and ``evograsp
+  grasp --hand`` give;
 * the teacher, DDPM-100 guided, raw;
 * where the hand's default ranks its candidates by a critic, the default pipeline ranked by the contact gap
   instead (the same draws: what the critic adds).

@@ -19,7 +19,7 @@ from evograsp.sim import get_protocol
 class DemoConfig:
     objects: tuple[str, ...] | None = None  # None = all
     grasps: int = 32
-    #: the student's sampling steps and post-processing: the shared defaults (:meth:`sampling`)
+    #: the student's sampling steps: the shared default (its pipeline: :meth:`sampling`)
     steps: int = SAMPLING.steps
     rounds: int = 3
     evolve_object: str = "bottle"
